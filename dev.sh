@@ -1,0 +1,73 @@
+#!/usr/bin/env bash
+# One entry point for a fresh machine: creates .venv, installs the pinned set, then runs
+#   ./dev.sh demo    the main job (artimap demo on the embedded default store)
+#   ./dev.sh test    lint (ruff), types (mypy --strict) and the whole test suite
+#   ./dev.sh bench   every benchmark in benchmarks/
+#   ./dev.sh setup   only the environment
+set -euo pipefail
+cd "$(dirname "$0")"
+
+VENV=${ARTIMAP_VENV:-.venv}
+
+find_python() {
+    for cand in python3.11 python3.12 python3.13 python3; do
+        if command -v "$cand" >/dev/null 2>&1 &&
+            "$cand" -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else 1)'; then
+            echo "$cand"
+            return 0
+        fi
+    done
+    echo "error: Python >= 3.11 is required (none found on PATH)" >&2
+    return 1
+}
+
+setup() {
+    local stamp="$VENV/.artimap-installed"
+    if [ -f "$stamp" ] && [ "$stamp" -nt pyproject.toml ] && [ "$stamp" -nt constraints.txt ]; then
+        return 0
+    fi
+    local py
+    py=$(find_python)
+    if [ ! -x "$VENV/bin/python" ]; then
+        echo "== creating $VENV with $py"
+        "$py" -m venv "$VENV"
+    fi
+    echo "== installing artimap and its pinned dependencies into $VENV"
+    "$VENV/bin/python" -m pip install --quiet --upgrade pip
+    "$VENV/bin/python" -m pip install --quiet -c constraints.txt -e '.[dev]'
+    touch "$stamp"
+}
+
+cmd=${1:-help}
+shift || true
+case "$cmd" in
+    setup)
+        setup
+        ;;
+    demo)
+        setup
+        exec "$VENV/bin/artimap" demo "$@"
+        ;;
+    test)
+        setup
+        echo "== ruff check"
+        "$VENV/bin/ruff" check .
+        echo "== ruff format --check"
+        "$VENV/bin/ruff" format --check .
+        echo "== mypy (strict for the packages)"
+        "$VENV/bin/mypy"
+        echo "== pytest"
+        exec "$VENV/bin/pytest" "$@"
+        ;;
+    bench)
+        setup
+        for b in benchmarks/*.py; do
+            echo "== $b"
+            "$VENV/bin/python" "$b" "$@"
+        done
+        ;;
+    *)
+        sed -n '2,6p' "$0"
+        exit 2
+        ;;
+esac
