@@ -1,3 +1,5 @@
 """The semantic map: a typed API over an RDF graph, SHACL-checked on every write."""
 
-__all__: list[str] = []
+from knowledge.namespaces import ARTIMAP, DATA, GRAPH, KNOWROB, SOMA
+
+__all__ = ["ARTIMAP", "DATA", "GRAPH", "KNOWROB", "SOMA"]
