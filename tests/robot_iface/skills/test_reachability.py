@@ -1,0 +1,148 @@
+"""Reachability map, its disk cache, and inverse reachability (base placement)."""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from articulation import Pose
+from articulation.errors import InvalidInputError
+from robot_iface.skills import (
+    BasePlacementConfig,
+    Box,
+    CollisionWorld,
+    ReachabilityConfig,
+    ReachabilityMap,
+    build_reachability_map,
+    grasp_orientation,
+    load_or_build_reachability_map,
+    place_base,
+    robot_fingerprint,
+)
+from robot_iface.skills import _reachability as reach_mod
+from tests.robot_iface.fakes import KinematicRobot
+
+SMALL = ReachabilityConfig(
+    x_range_m=(-0.2, 1.2), y_range_m=(-1.0, 1.0), z_range_m=(0.4, 1.4), resolution_m=0.2, yaw_bins=8
+)
+
+
+@pytest.fixture(scope="module")
+def rmap() -> ReachabilityMap:
+    return build_reachability_map(KinematicRobot(), SMALL)
+
+
+def test_map_scores_match_ik(rmap: ReachabilityMap) -> None:
+    robot = KinematicRobot()
+    assert 0.05 < rmap.reachable_fraction() < 0.95
+    xs, _ys, zs = SMALL.axes()
+    checked = 0
+    for i in range(0, len(xs), 2):
+        for k in range(len(zs)):
+            target = Pose((xs[i], 0.0, zs[k]), grasp_orientation(0.0).as_quat())
+            q = robot.inverse_kinematics(target)
+            ok = q is not None
+            assert (rmap.score_poses([target])[0] > 0) == ok
+            checked += 1
+    assert checked > 5
+    # beyond the arm's reach
+    assert rmap.score_poses([Pose((1.2, 0.0, 0.8), grasp_orientation(0.0).as_quat())])[0] == 0
+    # outside the grid
+    assert rmap.score_poses([Pose((3.0, 0.0, 0.8))])[0] == 0
+
+
+TINY = ReachabilityConfig(
+    x_range_m=(0.0, 1.0), y_range_m=(-0.8, 0.8), z_range_m=(0.4, 1.2), resolution_m=0.4, yaw_bins=4
+)
+
+
+def test_cache_hit_and_key_change(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    robot = KinematicRobot()
+    builds = {"n": 0}
+    real = reach_mod.build_reachability_map
+
+    def counting(*args, **kwargs):
+        builds["n"] += 1
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(reach_mod, "build_reachability_map", counting)
+    a = load_or_build_reachability_map(robot, TINY, cache_dir=tmp_path)
+    b = load_or_build_reachability_map(robot, TINY, cache_dir=tmp_path)
+    assert builds["n"] == 1 and np.array_equal(a.scores, b.scores) and a.key == b.key
+    assert len(list(tmp_path.glob("reach-*.npz"))) == 1
+    cfg4 = ReachabilityConfig(TINY.x_range_m, TINY.y_range_m, TINY.z_range_m, 0.4, 2)
+    c = load_or_build_reachability_map(robot, cfg4, cache_dir=tmp_path)
+    assert builds["n"] == 2 and c.key != a.key
+    # a corrupt cache file is rebuilt, not trusted
+    path = next(p for p in tmp_path.glob("reach-*.npz") if a.key in p.name)
+    path.write_bytes(b"garbage")
+    load_or_build_reachability_map(robot, TINY, cache_dir=tmp_path)
+    assert builds["n"] == 3
+
+
+def test_fingerprint_changes_with_kinematics() -> None:
+    a, b = KinematicRobot(), KinematicRobot()
+    assert robot_fingerprint(a) == robot_fingerprint(b)
+
+    class Longer(KinematicRobot):
+        def forward_kinematics(self, q=None):
+            X = super().forward_kinematics(q)
+            return Pose(X.position + 0.01, X.quaternion)
+
+    assert robot_fingerprint(Longer()) != robot_fingerprint(a)
+
+
+def test_place_base_reaches_a_handle_and_avoids_the_cabinet(rmap: ReachabilityMap) -> None:
+    robot = KinematicRobot()
+    # a cabinet front facing -x at x = 2.0; handle in front of it, approached along +x
+    cabinet = Box(Pose((2.3, 0.0, 0.5)), (0.3, 0.4, 0.5), name="cabinet")
+    handle = Pose((1.97, 0.1, 0.8), grasp_orientation(0.0).as_quat())
+    cands = place_base(rmap, [handle], world=CollisionWorld([cabinet]))
+    assert cands
+    best = cands[0]
+    assert cabinet.distance([[best.base.x, best.base.y, 0.2]])[0] >= 0.33
+    X_base_handle = best.base.as_pose().inverse() @ handle
+    q = robot.inverse_kinematics(X_base_handle)
+    assert q is not None
+    # scores are sorted best first
+    assert all(a.score >= b.score for a, b in itertools.pairwise(cands))
+
+
+def test_place_base_for_a_whole_trajectory_and_swept_volume(rmap: ReachabilityMap) -> None:
+    robot = KinematicRobot()
+    # a drawer pulled out along -x by 0.4 m
+    traj = [
+        Pose((1.9 - s, 0.0, 0.8), grasp_orientation(0.0).as_quat()) for s in np.linspace(0, 0.4, 9)
+    ]
+    swept = np.array(
+        [[x, y, 0.5] for x in np.linspace(1.5, 2.0, 6) for y in np.linspace(-0.3, 0.3, 5)]
+    )
+    cands = place_base(
+        rmap, traj, swept_points_world=swept, config=BasePlacementConfig(max_candidates=3)
+    )
+    assert cands
+    for cand in cands:
+        assert np.min(np.hypot(swept[:, 0] - cand.base.x, swept[:, 1] - cand.base.y)) >= 0.38 - 1e-9
+        X_world_base = cand.base.as_pose()
+        reached = [robot.inverse_kinematics(X_world_base.inverse() @ t) is not None for t in traj]
+        assert sum(reached) >= len(traj) - 1  # voxel rounding may cost one sample at most
+
+
+def test_place_base_none_when_target_is_out_of_reach_of_every_free_spot(
+    rmap: ReachabilityMap,
+) -> None:
+    # the handle sits at 3 m height: nothing reaches it
+    high = Pose((2.0, 0.0, 3.0), grasp_orientation(0.0).as_quat())
+    assert place_base(rmap, [high]) == []
+    with pytest.raises(InvalidInputError):
+        place_base(rmap, [])
+
+
+def test_map_round_trip(tmp_path: Path, rmap: ReachabilityMap) -> None:
+    rmap.save(tmp_path / "m.npz")
+    back = ReachabilityMap.load(tmp_path / "m.npz")
+    assert back.key == rmap.key and np.array_equal(back.scores, rmap.scores)
+    assert back.config == rmap.config
