@@ -1,6 +1,36 @@
 """Perception: from depth images and point clouds to map facts.
 
-The only package that imports open3d (lazily, through ``mapping._o3d``).
+Planes (floor, walls, ceiling, furniture fronts), handles (geometric and specular
+detectors), door candidates and door features for recall, reconstruction of a moving part
+and opening-state estimation. Inputs and outputs are plain values (numpy arrays,
+``articulation.Pose``, frozen dataclasses). The only package that imports open3d (lazily,
+through ``mapping._o3d``); it never imports robot_iface, knowledge, pybullet, zenoh or rerun.
 """
 
-__all__: list[str] = []
+from mapping._cloud import (
+    depth_to_points_camera,
+    depth_to_points_world,
+    estimate_normals,
+    fuse_frames,
+    voxel_filter,
+)
+from mapping._planes import (
+    FrontPlane,
+    SceneLayout,
+    ScenePlane,
+    classify_planes,
+    segment_planes,
+)
+
+__all__ = [
+    "FrontPlane",
+    "SceneLayout",
+    "ScenePlane",
+    "classify_planes",
+    "depth_to_points_camera",
+    "depth_to_points_world",
+    "estimate_normals",
+    "fuse_frames",
+    "segment_planes",
+    "voxel_filter",
+]

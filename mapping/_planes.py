@@ -1,0 +1,392 @@
+"""RANSAC plane segmentation of a (fused) cloud and classification into room planes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal, cast
+
+import numpy as np
+import numpy.typing as npt
+from scipy import ndimage
+from scipy.spatial import ConvexHull, QhullError
+
+from articulation import FloatArray, Pose, readonly
+from articulation.errors import DegenerateDataError, InvalidInputError
+from mapping._cloud import estimate_normals
+from mapping._validate import check_points, check_positive
+
+PlaneKind = Literal["floor", "ceiling", "wall", "front", "surface", "vertical", "unclassified"]
+_UP = np.array([0.0, 0.0, 1.0])
+#: |normal . up| above this: horizontal plane; below ``_VERTICAL_SIN``: vertical plane.
+_HORIZONTAL_COS = float(np.cos(np.deg2rad(10.0)))
+_VERTICAL_SIN = float(np.sin(np.deg2rad(10.0)))
+
+
+def plane_frame(normal: FloatArray, origin: FloatArray) -> Pose:
+    """Frame of a plane: x = normal, z = world up projected into the plane, y = z x x.
+
+    For a horizontal plane (normal along up) z is world x projected instead.
+    """
+    n = normal / np.linalg.norm(normal)
+    ref = _UP if abs(float(n @ _UP)) < 0.9 else np.array([1.0, 0.0, 0.0])
+    z = ref - (ref @ n) * n
+    z /= np.linalg.norm(z)
+    y = np.cross(z, n)
+    R = np.column_stack([n, y, z])
+    M = np.eye(4)
+    M[:3, :3] = R
+    M[:3, 3] = origin
+    return Pose.from_matrix(M)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ScenePlane:
+    """A bounded planar patch of the scene, ``{x : normal . x = offset}``.
+
+    Attributes
+    ----------
+    kind : "floor" | "ceiling" | "wall" | "front" | "surface" (other horizontal, e.g. a
+        counter top) | "vertical" (other vertical) | "unclassified".
+    normal : (3,) unit vector, world frame, pointing to the side the sensor saw.
+    offset : float, metres; the plane holds the points x with ``normal . x = offset``.
+    polygon_world : (M, 3) float64, metres, world frame; convex bounding polygon of the
+        patch's inliers, counter-clockwise seen from the normal side.
+    extent : (2,) float64, metres; (width, height) of the polygon's bounding box along the
+        plane axes y (horizontal) and z (up, in the plane).
+    n_points : number of inlier points supporting the patch.
+    X_world_plane : plane frame (x = normal, z = up in the plane, origin at the centre of
+        the polygon's bounding box).
+    polygon_plane : (M, 2) float64, metres; the polygon in plane coordinates (y, z).
+    """
+
+    kind: PlaneKind
+    normal: FloatArray
+    offset: float
+    polygon_world: FloatArray
+    extent: FloatArray
+    n_points: int
+    X_world_plane: Pose = field(repr=False)
+    polygon_plane: FloatArray = field(repr=False)
+
+    def __post_init__(self) -> None:
+        n = readonly(self.normal, (3,), name="normal")
+        norm = float(np.linalg.norm(n))
+        if abs(norm - 1.0) > 1e-6:
+            raise InvalidInputError(f"normal must be a unit vector (got norm {norm:.6g})")
+        object.__setattr__(self, "normal", n)
+        object.__setattr__(self, "offset", float(self.offset))
+        object.__setattr__(
+            self, "polygon_world", readonly(self.polygon_world, (-1, 3), name="polygon_world")
+        )
+        object.__setattr__(self, "extent", readonly(self.extent, (2,), name="extent"))
+        object.__setattr__(
+            self, "polygon_plane", readonly(self.polygon_plane, (-1, 2), name="polygon_plane")
+        )
+
+    @classmethod
+    def from_polygon(
+        cls, kind: PlaneKind, normal: npt.ArrayLike, polygon_world: npt.ArrayLike, n_points: int
+    ) -> ScenePlane:
+        """Build a patch from its unit normal and (M, 3) polygon vertices (M >= 3)."""
+        n = np.asarray(normal, dtype=np.float64)
+        n = n / np.linalg.norm(n)
+        poly = check_points(polygon_world, "polygon_world", min_count=3)
+        return _patch_from_points(kind, n, poly, n_points)
+
+    def with_kind(self, kind: PlaneKind) -> ScenePlane:
+        """The same patch with another kind (a ``FrontPlane`` when kind is "front")."""
+        ctor = FrontPlane if kind == "front" else ScenePlane
+        return ctor(
+            kind,
+            self.normal,
+            self.offset,
+            self.polygon_world,
+            self.extent,
+            self.n_points,
+            self.X_world_plane,
+            self.polygon_plane,
+        )
+
+    def signed_distance(self, points_world: FloatArray) -> FloatArray:
+        """(N,) metres; positive on the normal side (towards the sensor)."""
+        return np.asarray(points_world, dtype=np.float64) @ self.normal - self.offset
+
+    def to_plane(self, points_world: FloatArray) -> FloatArray:
+        """(N, 3) coordinates (d, y, z) of world points in the plane frame, metres."""
+        X = self.X_world_plane
+        R = X.rotation_matrix()
+        return (np.asarray(points_world, dtype=np.float64) - X.position) @ R
+
+    def from_plane(self, points_plane: FloatArray) -> FloatArray:
+        """(N, 3) world points from plane-frame coordinates (d, y, z)."""
+        X = self.X_world_plane
+        return np.asarray(points_plane, dtype=np.float64) @ X.rotation_matrix().T + X.position
+
+    def contains(self, points_world: FloatArray, *, margin_m: float = 0.0) -> npt.NDArray[np.bool_]:
+        """(N,) bool: the point's projection on the plane lies inside the polygon.
+
+        ``margin_m`` > 0 shrinks the polygon by that distance, < 0 grows it.
+        """
+        yz = self.to_plane(points_world)[:, 1:]
+        return polygon_contains(self.polygon_plane, yz, margin_m=margin_m)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class FrontPlane(ScenePlane):
+    """A furniture front: a vertical patch in front of, and parallel to, a wall.
+
+    Same attributes as :class:`ScenePlane` with ``kind == "front"``.
+    """
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class SceneLayout:
+    """Planes of a room scan by kind.
+
+    Attributes
+    ----------
+    floor, ceiling : the patch, or None when not seen.
+    walls, fronts, surfaces, others : tuples of patches (``others``: vertical planes that are
+        neither walls nor fronts, kind "vertical", and oblique ones, kind "unclassified").
+    """
+
+    floor: ScenePlane | None
+    ceiling: ScenePlane | None
+    walls: tuple[ScenePlane, ...]
+    fronts: tuple[FrontPlane, ...]
+    surfaces: tuple[ScenePlane, ...]
+    others: tuple[ScenePlane, ...]
+
+    @property
+    def planes(self) -> tuple[ScenePlane, ...]:
+        """Every patch, floor and ceiling first."""
+        head = tuple(p for p in (self.floor, self.ceiling) if p is not None)
+        return head + self.walls + self.fronts + self.surfaces + self.others
+
+
+def polygon_contains(
+    polygon: FloatArray, points_2d: FloatArray, *, margin_m: float = 0.0
+) -> npt.NDArray[np.bool_]:
+    """(N,) bool: points (N, 2) inside the convex counter-clockwise polygon (M, 2)."""
+    a = polygon
+    b = np.roll(polygon, -1, axis=0)
+    edge = b - a
+    length = np.linalg.norm(edge, axis=1)
+    keep = length > 1e-12
+    a, edge, length = a[keep], edge[keep], length[keep]
+    # cross(edge, p - a) / |edge| = signed distance to the edge's line (left = inside)
+    rel = points_2d[:, None, :] - a[None, :, :]
+    dist = (edge[None, :, 0] * rel[..., 1] - edge[None, :, 1] * rel[..., 0]) / length[None, :]
+    return np.asarray(np.all(dist >= margin_m, axis=1))
+
+
+def _patch_from_points(
+    kind: PlaneKind, normal: FloatArray, inliers: FloatArray, n_points: int
+) -> ScenePlane:
+    offset = float(np.median(inliers @ normal))
+    centroid = inliers.mean(axis=0)
+    centroid = centroid - (centroid @ normal - offset) * normal
+    X0 = plane_frame(normal, centroid)
+    R = X0.rotation_matrix()
+    yz = ((inliers - X0.position) @ R)[:, 1:]
+    try:
+        hull = ConvexHull(yz)
+    except (QhullError, ValueError) as exc:
+        raise DegenerateDataError(f"plane patch of {len(inliers)} points is degenerate") from exc
+    poly = yz[hull.vertices]  # scipy returns 2D hull vertices counter-clockwise
+    lo, hi = poly.min(axis=0), poly.max(axis=0)
+    centre = (lo + hi) / 2
+    origin = X0.position + R[:, 1] * centre[0] + R[:, 2] * centre[1]
+    X = Pose.from_matrix(np.block([[R, origin[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]]))
+    poly_local = poly - centre
+    polygon_world = origin + poly_local[:, :1] * R[:, 1] + poly_local[:, 1:] * R[:, 2]
+    ctor = FrontPlane if kind == "front" else ScenePlane
+    return ctor(kind, normal, offset, polygon_world, hi - lo, n_points, X, poly_local)
+
+
+def _fit_plane(points: FloatArray) -> tuple[FloatArray, float]:
+    centroid = points.mean(axis=0)
+    _, _, vt = np.linalg.svd(points - centroid, full_matrices=False)
+    n = vt[2]
+    return n, float(n @ centroid)
+
+
+def segment_planes(
+    points_world: npt.ArrayLike,
+    *,
+    viewpoint_world: npt.ArrayLike,
+    voxel_size_m: float = 0.02,
+    distance_m: float | None = None,
+    min_points: int = 200,
+    max_planes: int = 30,
+    iterations: int = 200,
+    rng: np.random.Generator | None = None,
+) -> list[ScenePlane]:
+    """Segment planes by sequential RANSAC with normal agreement, split into connected patches.
+
+    Parameters
+    ----------
+    points_world : (N, 3) float, metres, world frame; voxel-filtered at ``voxel_size_m``.
+    viewpoint_world : (3,) a sensor position; every normal is turned to face it.
+    voxel_size_m : the cloud's resolution; neighbourhood radii are multiples of it.
+    distance_m : inlier distance to the plane (default ``voxel_size_m``). A plane found
+        later within 2.5 x this of a parallel, larger one is its noise shell and is dropped.
+    min_points : smallest accepted plane (and connected patch), in points.
+    max_planes : stop after this many RANSAC planes.
+    iterations : RANSAC hypotheses per plane.
+    rng : generator for the minimal samples (default: seeded with 0, deterministic).
+
+    Returns
+    -------
+    Patches with kind "unclassified", largest first; see :func:`classify_planes`.
+    """
+    pts = check_points(points_world, "points_world")
+    voxel = check_positive(voxel_size_m, "voxel_size_m")
+    vp = readonly(viewpoint_world, (3,), name="viewpoint_world")
+    dist = voxel if distance_m is None else check_positive(distance_m, "distance_m")
+    gen = np.random.default_rng(0) if rng is None else rng
+    if len(pts) < max(3, min_points):
+        return []
+    normals = estimate_normals(pts, radius_m=3 * voxel, viewpoint=vp)
+    cos_normal = np.cos(np.deg2rad(25.0))
+    remaining = np.arange(len(pts))
+    patches: list[ScenePlane] = []
+    found: list[tuple[FloatArray, float]] = []
+    for _ in range(max_planes):
+        if len(remaining) < min_points:
+            break
+        sub = remaining if len(remaining) <= 4000 else gen.choice(remaining, 4000, replace=False)
+        best_score, best_plane = -1, None
+        for _ in range(iterations):
+            i, j, k = gen.choice(len(sub), 3, replace=False)
+            p0, p1, p2 = pts[sub[i]], pts[sub[j]], pts[sub[k]]
+            n = np.cross(p1 - p0, p2 - p0)
+            nn = float(np.linalg.norm(n))
+            if nn < 1e-9:
+                continue
+            n /= nn
+            d = np.abs(pts[sub] @ n - n @ p0)
+            score = int(np.count_nonzero((d < dist) & (np.abs(normals[sub] @ n) > cos_normal)))
+            if score > best_score:
+                best_score, best_plane = score, (n, float(n @ p0))
+        if best_plane is None:
+            break
+        n, off = best_plane
+        for _ in range(2):  # least-squares refinement on the inliers
+            d = np.abs(pts[remaining] @ n - off)
+            inl = remaining[(d < dist) & (np.abs(normals[remaining] @ n) > cos_normal)]
+            if len(inl) < 3:
+                break
+            n, off = _fit_plane(pts[inl])
+        d = np.abs(pts[remaining] @ n - off)
+        mask = (d < dist) & (np.abs(normals[remaining] @ n) > cos_normal)
+        inl = remaining[mask]
+        if len(inl) < min_points:
+            break
+        remaining = remaining[~mask]
+        if float(n @ (vp - pts[inl].mean(axis=0))) < 0:
+            n, off = -n, -off
+        shell = any(float(n @ m) > 0.996 and abs(off - o) < 2.5 * dist for m, o in found)
+        found.append((n, off))
+        if not shell:
+            patches.extend(
+                _split_patches(pts[inl], n, off, cell_m=3 * voxel, min_points=min_points)
+            )
+    patches.sort(key=lambda p: -p.n_points)
+    return patches
+
+
+def _split_patches(
+    inliers: FloatArray, normal: FloatArray, offset: float, *, cell_m: float, min_points: int
+) -> list[ScenePlane]:
+    """Split one plane's inliers into 8-connected patches on a grid of ``cell_m``."""
+    X0 = plane_frame(normal, inliers.mean(axis=0))
+    yz = ((inliers - X0.position) @ X0.rotation_matrix())[:, 1:]
+    cells = np.floor((yz - yz.min(axis=0)) / cell_m).astype(np.int64)
+    grid = np.zeros(tuple(cells.max(axis=0) + 1), dtype=bool)
+    grid[cells[:, 0], cells[:, 1]] = True
+    labels, count = ndimage.label(grid, structure=np.ones((3, 3)))
+    point_labels = labels[cells[:, 0], cells[:, 1]]
+    out: list[ScenePlane] = []
+    for lab in range(1, count + 1):
+        members = inliers[point_labels == lab]
+        if len(members) < min_points:
+            continue
+        projected = members - (members @ normal - offset)[:, None] * normal
+        try:
+            out.append(_patch_from_points("unclassified", normal, projected, len(members)))
+        except DegenerateDataError:
+            continue
+    return out
+
+
+def classify_planes(
+    planes: list[ScenePlane],
+    *,
+    viewpoint_world: npt.ArrayLike,
+    behind_margin_m: float = 0.05,
+    max_front_depth_m: float = 1.2,
+    min_wall_height_m: float = 1.0,
+) -> SceneLayout:
+    """Classify patches into floor, ceiling, walls, furniture fronts and the rest.
+
+    Rules (world z is up):
+
+    - horizontal, facing up: the lowest one below the viewpoint is the floor, others are
+      surfaces; horizontal facing down and above the viewpoint: the highest is the ceiling.
+    - vertical, at least ``min_wall_height_m`` tall, with no parallel patch behind it: a wall
+      (so the scan must see some of the wall, e.g. above or beside the furniture).
+    - vertical, parallel to a wall (within 10 degrees) and between ``behind_margin_m`` and
+      ``max_front_depth_m`` in front of it: a furniture front. Other vertical: "vertical".
+
+    Parameters
+    ----------
+    planes : patches from :func:`segment_planes`.
+    viewpoint_world : (3,) a sensor position used for the scan.
+    """
+    vp = readonly(viewpoint_world, (3,), name="viewpoint_world")
+    horizontal = [p for p in planes if abs(float(p.normal @ _UP)) > _HORIZONTAL_COS]
+    vertical = [p for p in planes if abs(float(p.normal @ _UP)) < _VERTICAL_SIN]
+    rest = [p for p in planes if p not in horizontal and p not in vertical]
+
+    ups = sorted((p for p in horizontal if p.normal[2] > 0), key=lambda p: p.offset)
+    floor = ups[0] if ups and ups[0].offset < vp[2] - 0.3 else None
+    downs = sorted((p for p in horizontal if p.normal[2] < 0), key=lambda p: p.offset)
+    # a down-facing plane has offset = -height: the first is the highest
+    ceiling = downs[0] if downs and -downs[0].offset > vp[2] else None
+    surfaces = [p for p in horizontal if p is not floor and p is not ceiling]
+
+    walls: list[ScenePlane] = []
+    candidates: list[ScenePlane] = []
+    for p in vertical:
+        behind = [
+            q
+            for q in vertical
+            if q is not p
+            and float(p.normal @ q.normal) > _HORIZONTAL_COS
+            and float(q.signed_distance(p.X_world_plane.position[None, :])[0]) > behind_margin_m
+        ]
+        if not behind and p.extent[1] >= min_wall_height_m:
+            walls.append(p.with_kind("wall"))
+        else:
+            candidates.append(p)
+    fronts: list[FrontPlane] = []
+    others: list[ScenePlane] = []
+    for p in candidates:
+        depths = [
+            float(w.signed_distance(p.X_world_plane.position[None, :])[0])
+            for w in walls
+            if float(p.normal @ w.normal) > _HORIZONTAL_COS
+        ]
+        if any(behind_margin_m <= d <= max_front_depth_m for d in depths):
+            fronts.append(cast(FrontPlane, p.with_kind("front")))
+        else:
+            others.append(p.with_kind("vertical"))
+    return SceneLayout(
+        floor=None if floor is None else floor.with_kind("floor"),
+        ceiling=None if ceiling is None else ceiling.with_kind("ceiling"),
+        walls=tuple(walls),
+        fronts=tuple(fronts),
+        surfaces=tuple(p.with_kind("surface") for p in surfaces),
+        others=tuple(others) + tuple(rest),
+    )
