@@ -6,10 +6,8 @@ controller. numpy and scipy only: nothing here imports open3d, pybullet, rdflib,
 rerun.
 """
 
-from articulation._likelihood import OUTLIER_QUANTILE
 from articulation._metrics import axis_angle_error, extrapolate, reprojection_error, size_error
 from articulation._models import (
-    MAX_RADIUS_M,
     ArticulationModel,
     PrismaticModel,
     RevoluteModel,
@@ -22,8 +20,6 @@ from articulation._trajectory import NoiseModel, load_trajectory, validate_traje
 from articulation._types import FloatArray, Trajectory, readonly
 
 __all__ = [
-    "MAX_RADIUS_M",
-    "OUTLIER_QUANTILE",
     "ArticulationModel",
     "EstimatorState",
     "FloatArray",
