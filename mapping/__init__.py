@@ -14,6 +14,14 @@ from mapping._cloud import (
     fuse_frames,
     voxel_filter,
 )
+from mapping._handles import (
+    HandleDetection,
+    classify_handle_kind,
+    closest_to,
+    detect_handles,
+    detect_handles_geometric,
+    detect_handles_specular,
+)
 from mapping._planes import (
     FrontPlane,
     SceneLayout,
@@ -24,11 +32,17 @@ from mapping._planes import (
 
 __all__ = [
     "FrontPlane",
+    "HandleDetection",
     "SceneLayout",
     "ScenePlane",
+    "classify_handle_kind",
     "classify_planes",
+    "closest_to",
     "depth_to_points_camera",
     "depth_to_points_world",
+    "detect_handles",
+    "detect_handles_geometric",
+    "detect_handles_specular",
     "estimate_normals",
     "fuse_frames",
     "segment_planes",

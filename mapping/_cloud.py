@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import lru_cache
 
 import numpy as np
 import numpy.typing as npt
@@ -69,7 +70,13 @@ def transform(X_a_b: Pose, points_b: FloatArray) -> FloatArray:
 
 
 def pixel_rays_camera(K: FloatArray, shape: tuple[int, int]) -> FloatArray:
-    """Unnormalised ray directions (H, W, 3) in the camera frame, z = 1."""
+    """Unnormalised ray directions (H, W, 3) in the camera frame, z = 1 (read-only, cached)."""
+    return _rays(tuple(float(x) for x in np.asarray(K).reshape(-1)), shape)
+
+
+@lru_cache(maxsize=8)
+def _rays(k: tuple[float, ...], shape: tuple[int, int]) -> FloatArray:
+    K = np.array(k).reshape(3, 3)
     h, w = shape
     u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
     return np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], axis=-1)

@@ -168,16 +168,17 @@ def polygon_contains(
     polygon: FloatArray, points_2d: FloatArray, *, margin_m: float = 0.0
 ) -> npt.NDArray[np.bool_]:
     """(N,) bool: points (N, 2) inside the convex counter-clockwise polygon (M, 2)."""
-    a = polygon
-    b = np.roll(polygon, -1, axis=0)
-    edge = b - a
-    length = np.linalg.norm(edge, axis=1)
-    keep = length > 1e-12
-    a, edge, length = a[keep], edge[keep], length[keep]
-    # cross(edge, p - a) / |edge| = signed distance to the edge's line (left = inside)
-    rel = points_2d[:, None, :] - a[None, :, :]
-    dist = (edge[None, :, 0] * rel[..., 1] - edge[None, :, 1] * rel[..., 0]) / length[None, :]
-    return np.asarray(np.all(dist >= margin_m, axis=1))
+    pts = np.asarray(points_2d, dtype=np.float64)
+    inside = np.ones(len(pts), dtype=bool)
+    py, pz = pts[:, 0], pts[:, 1]
+    for a, b in zip(polygon, np.roll(polygon, -1, axis=0), strict=True):
+        ey, ez = float(b[0] - a[0]), float(b[1] - a[1])
+        length = float(np.hypot(ey, ez))
+        if length < 1e-12:
+            continue
+        # cross(edge, p - a) / |edge| = signed distance to the edge's line (left = inside)
+        inside &= (ey * (pz - a[1]) - ez * (py - a[0])) >= margin_m * length
+    return inside
 
 
 def _patch_from_points(

@@ -139,8 +139,8 @@ def add_handle(
         direction = np.array([0.0, 0.0, 1.0])
         length = 0.03
     elif kind == "lever":
-        rose = np.array([0.005, y, z])
-        rh = np.array([0.005, 0.03, 0.03])
+        rose = np.array([0.0075, y, z])
+        rh = np.array([0.0075, 0.03, 0.03])
         scene.boxes.append(_box(X_world_front, rose - rh, rose + rh, c, name, specular))
         grip = np.array([0.035, y + 0.055, z])
         gh = np.array([0.007, 0.065, 0.01])

@@ -1,0 +1,441 @@
+"""Handle detection: a geometric detector on points, a specular one on depth holes."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import ConvexHull, QhullError, cKDTree
+
+from articulation import FloatArray, Pose, readonly
+from articulation.errors import InvalidInputError, NotFoundError
+from mapping._cloud import depth_to_points_world, pixel_rays_camera, transform
+from mapping._image import canny, fit_line_ransac, to_gray
+from mapping._planes import ScenePlane, polygon_contains
+from mapping._validate import check_depth, check_intrinsics, check_points, check_rgb
+
+HandleKind = Literal["bar", "knob", "lever"]
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class HandleDetection:
+    """A detected handle and its grasp pose.
+
+    Attributes
+    ----------
+    X_world_handle : grasp pose, world frame. Origin at the handle centre; x = the front's
+        outward normal (the gripper approaches along -x); z = the handle's line direction
+        (for a knob, up in the front plane), pointing up for mostly vertical handles and
+        along the front's +y axis for mostly horizontal ones; y = z x x.
+    kind : "bar" | "knob" | "lever", from the geometry (see :func:`classify_handle_kind`).
+    length_m : extent along the line, metres.  width_m : extent across it, metres.
+    specular : True if found by the specular (depth-hole) detector; then the origin lies a
+        nominal ``standoff_m`` in front of the front plane, since the handle's true depth is
+        unknown (touch gives it when grasping).
+    score : in [0, 1], support of the detection (higher is better).
+    points_world : (N, 3) float64, metres, world frame; the cluster (geometric) or the ROI
+        points on the front plane inside the hole's convex hull (specular).
+    front : the front plane the handle was found on.
+    """
+
+    X_world_handle: Pose
+    kind: HandleKind
+    length_m: float
+    width_m: float
+    specular: bool
+    score: float
+    points_world: FloatArray = field(repr=False)
+    front: ScenePlane = field(repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "points_world", readonly(self.points_world, (-1, 3), name="points_world")
+        )
+
+    @property
+    def position(self) -> FloatArray:
+        """(3,) handle centre, metres, world frame."""
+        return self.X_world_handle.position
+
+    @property
+    def direction(self) -> FloatArray:
+        """(3,) unit line direction of the handle, world frame (the pose's z axis)."""
+        return self.X_world_handle.rotation_matrix()[:, 2]
+
+
+def classify_handle_kind(
+    along: FloatArray, across: FloatArray, *, knob_max_length_m: float = 0.06
+) -> HandleKind:
+    """Classify a handle from its points in the front plane, in line coordinates.
+
+    Parameters
+    ----------
+    along, across : (N,) metres; coordinates of the handle's points along its line and
+        across it (both in the front plane, centred).
+
+    Rules: short and round (length < ``knob_max_length_m`` and length / width < 1.8) is a
+    knob; otherwise, a width profile much wider at one end than at the other (the rose of a
+    lever, 1.6 x) on a handle shorter than 0.25 m is a lever; else a bar.
+    """
+    lo, hi = np.percentile(along, [2, 98])
+    length = float(hi - lo)
+    w_lo, w_hi = np.percentile(across, [5, 95])
+    width = max(float(w_hi - w_lo), 1e-3)
+    if length < knob_max_length_m and length / width < 1.8:
+        return "knob"
+    if length < 0.25 and len(along) >= 9:
+        edges = np.linspace(lo, hi, 4)
+        widths = []
+        for a, b in ((edges[0], edges[1]), (edges[2], edges[3])):
+            sel = across[(along >= a) & (along <= b)]
+            widths.append(float(np.ptp(sel)) if len(sel) >= 3 else 0.0)
+        small, large = min(widths), max(widths)
+        if large > 1.6 * max(small, 1e-3):
+            return "lever"
+    return "bar"
+
+
+def _handle_pose(front: ScenePlane, centre_world: FloatArray, dir_plane: FloatArray) -> Pose:
+    """Grasp pose from a centre and an in-plane (y, z) line direction."""
+    R_plane = front.X_world_plane.rotation_matrix()
+    x = R_plane[:, 0]
+    dy, dz = float(dir_plane[0]), float(dir_plane[1])
+    if (abs(dz) >= abs(dy) and dz < 0) or (abs(dz) < abs(dy) and dy < 0):
+        dy, dz = -dy, -dz
+    z = R_plane[:, 1] * dy + R_plane[:, 2] * dz
+    z /= np.linalg.norm(z)
+    y = np.cross(z, x)
+    M = np.eye(4)
+    M[:3, :3] = np.column_stack([x, y, z])
+    M[:3, 3] = centre_world
+    return Pose.from_matrix(M)
+
+
+def _line_frame(
+    yz: FloatArray, tolerance: float, rng: np.random.Generator, knob_max_length_m: float
+) -> tuple[FloatArray, float, float, HandleKind]:
+    """(direction (2,), length, width, kind) of a handle's in-plane points."""
+    centre, direction, _ = fit_line_ransac(yz, tolerance=tolerance, rng=rng)
+    rel = yz - centre
+    along = rel @ direction
+    across = rel @ np.array([-direction[1], direction[0]])
+    lo, hi = np.percentile(along, [2, 98])
+    w_lo, w_hi = np.percentile(across, [5, 95])
+    kind = classify_handle_kind(along, across, knob_max_length_m=knob_max_length_m)
+    if kind == "knob":
+        direction = np.array([0.0, 1.0])  # a knob has no line: use up in the plane
+    return direction, float(hi - lo), float(w_hi - w_lo), kind
+
+
+def detect_handles_geometric(
+    points_world: npt.ArrayLike,
+    fronts: Sequence[ScenePlane],
+    *,
+    h_d: float = 0.1,
+    min_offset_m: float = 0.012,
+    cluster_radius_m: float = 0.02,
+    min_points: int = 12,
+    min_length_m: float = 0.015,
+    max_length_m: float = 0.6,
+    max_width_m: float = 0.07,
+    line_tolerance_m: float = 0.008,
+    rng: np.random.Generator | None = None,
+) -> list[HandleDetection]:
+    """Find handles as clusters of points standing out of front planes.
+
+    Points between ``min_offset_m`` and ``h_d`` in front of a front plane whose projection
+    falls inside its polygon are clustered (Euclidean, ``cluster_radius_m``); each cluster
+    gets a RANSAC line in the plane parallel to the front (``line_tolerance_m``). The
+    cluster centroid, the line direction and the plane normal give the grasp pose.
+
+    Parameters
+    ----------
+    points_world : (N, 3) float, metres, world frame (one frame's cloud or a fused one).
+    fronts : the planes to search (usually ``SceneLayout.fronts``).
+    h_d : the ADA bound on handle depth: how far in front of the plane a handle may reach, m.
+    min_offset_m : points closer to the plane than this belong to the front itself, m.
+    min_points : smallest accepted cluster.
+    min_length_m, max_length_m, max_width_m : accepted handle sizes, metres.
+    rng : generator for RANSAC (default seeded with 0).
+
+    Returns
+    -------
+    Detections (``specular=False``), best score first.
+    """
+    pts = check_points(points_world, "points_world")
+    if h_d <= min_offset_m:
+        raise InvalidInputError(f"h_d must exceed min_offset_m={min_offset_m} (got {h_d})")
+    gen = np.random.default_rng(0) if rng is None else rng
+    out: list[HandleDetection] = []
+    for front in fronts:
+        dist = pts @ front.normal - front.offset
+        idx = np.flatnonzero((dist > min_offset_m) & (dist < h_d))
+        if len(idx) < min_points:
+            continue
+        local = front.to_plane(pts[idx])
+        inside = polygon_contains(front.polygon_plane, local[:, 1:])
+        idx, local = idx[inside], local[inside]
+        if len(idx) < min_points:
+            continue
+        cand = local
+        pairs = cKDTree(cand).query_pairs(cluster_radius_m, output_type="ndarray")
+        graph = coo_matrix(
+            (np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(cand), len(cand))
+        )
+        n_comp, comp = connected_components(graph, directed=False)
+        for c in range(n_comp):
+            members = np.flatnonzero(comp == c)
+            if len(members) < min_points:
+                continue
+            yz = cand[members, 1:]
+            direction, length, width, kind = _line_frame(yz, line_tolerance_m, gen, 0.06)
+            if not (min_length_m <= length <= max_length_m and width <= max_width_m):
+                continue
+            cluster_world = pts[idx[members]]
+            pose = _handle_pose(front, cluster_world.mean(axis=0), direction)
+            score = min(1.0, len(members) / 60.0)
+            out.append(
+                HandleDetection(pose, kind, length, width, False, score, cluster_world, front)
+            )
+    out.sort(key=lambda h: -h.score)
+    return out
+
+
+def detect_handles_specular(
+    depth: npt.ArrayLike,
+    rgb: npt.ArrayLike,
+    K: npt.ArrayLike,
+    X_world_camera: Pose,
+    fronts: Sequence[ScenePlane],
+    *,
+    roi_margin_m: float = 0.015,
+    standoff_m: float = 0.03,
+    closing_px: int = 2,
+    min_length_m: float = 0.02,
+    max_length_m: float = 0.6,
+    max_width_m: float = 0.07,
+    min_pixels: int = 8,
+    rng: np.random.Generator | None = None,
+) -> list[HandleDetection]:
+    """Find shiny handles as holes (no depth) inside projected front planes.
+
+    Two masks in the image: invalid depth and the front's projection (the ROI, shrunk by
+    ``roi_margin_m`` so the front's border is ignored). The invalid mask is closed by
+    ``closing_px`` (to fill speckle) and ANDed with the ROI; connected components of handle
+    size are kept. For each, the convex hull in the plane, the ROI points on the front plane
+    inside it and their centroid give the position; Canny edges of the colour image around
+    the hole and a RANSAC line give the orientation.
+
+    Parameters
+    ----------
+    depth : (H, W) float, metres, NaN = no return.
+    rgb : (H, W, 3) uint8.
+    K : (3, 3) pinhole intrinsics.
+    X_world_camera : camera pose (camera frame: x right, y down, z forward).
+    fronts : the planes to search.
+    standoff_m : nominal distance of a handle in front of its front, metres. The hole's
+        pixels are intersected with the plane shifted by it, which removes most of the
+        parallax between the handle and its hole when the front is seen obliquely.
+    min_length_m, max_length_m, max_width_m : accepted sizes of the hole in that plane, m.
+    min_pixels : smallest accepted component.
+    rng : generator for RANSAC (default seeded with 0).
+
+    Returns
+    -------
+    Detections with ``specular=True`` (origin ``standoff_m`` in front of the plane), best first.
+    """
+    d = check_depth(depth)
+    colour = check_rgb(rgb, d.shape)
+    k = check_intrinsics(K)
+    gen = np.random.default_rng(0) if rng is None else rng
+    rays_cam = pixel_rays_camera(k, d.shape)
+    R = X_world_camera.rotation_matrix()
+    origin = X_world_camera.position
+    invalid = ~np.isfinite(d)
+    gray: FloatArray | None = None
+    out: list[HandleDetection] = []
+    for front in fronts:
+        box = _projected_bbox(front, k, X_world_camera, d.shape)
+        if box is None:
+            continue
+        v0, v1, u0, u1 = box
+        rays = rays_cam[v0:v1, u0:u1].reshape(-1, 3) @ R.T
+        denom = rays @ front.normal
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (front.offset - origin @ front.normal) / denom
+        facing = (denom < -1e-6) & (t > 0)
+        t = np.where(facing, t, 0.0)
+        Rp = front.X_world_plane.rotation_matrix()
+        axes = Rp[:, 1:]
+        base = (origin - front.X_world_plane.position) @ axes
+        yz = base + t[:, None] * (rays @ axes)
+        roi = facing & polygon_contains(front.polygon_plane, yz, margin_m=roi_margin_m)
+        # the same rays on the plane standoff_m in front: where the handle itself is
+        t_h = np.where(facing, t + standoff_m / np.where(facing, denom, -1.0), 0.0)
+        yz = base + t_h[:, None] * (rays @ axes)
+        shape = (v1 - v0, u1 - u0)
+        roi_img = roi.reshape(shape)
+        if not np.any(roi_img):
+            continue
+        holes = invalid[v0:v1, u0:u1]
+        if closing_px > 0:
+            st = np.ones((2 * closing_px + 1,) * 2, dtype=bool)
+            holes = ndimage.binary_closing(np.pad(holes, closing_px), structure=st)[
+                closing_px:-closing_px, closing_px:-closing_px
+            ]
+        holes = holes & roi_img
+        labels, count = ndimage.label(holes, structure=np.ones((3, 3)))
+        if count == 0:
+            continue
+        yz_img = yz.reshape(*shape, 2)
+        slices = ndimage.find_objects(labels)
+        for lab, sl in enumerate(slices, start=1):
+            if sl is None:
+                continue
+            comp = labels[sl] == lab
+            if int(np.count_nonzero(comp)) < min_pixels:
+                continue
+            comp_yz = yz_img[sl][comp]
+            try:
+                hull = ConvexHull(comp_yz)
+            except (QhullError, ValueError):
+                continue
+            poly = comp_yz[hull.vertices]
+            sub_roi = roi_img[sl]
+            sub_yz = yz_img[sl][sub_roi]
+            on_hull = sub_yz[polygon_contains(poly, sub_yz, margin_m=-1e-4)]
+            if len(on_hull) < 3:
+                continue
+            centre_yz = on_hull.mean(axis=0)
+            # orientation from colour edges around the hole (the hole's own outline is
+            # only as sharp as the depth sensor; the RGB edge is the handle's silhouette)
+            pad = 3
+            vs = slice(max(0, sl[0].start - pad), min(shape[0], sl[0].stop + pad))
+            us = slice(max(0, sl[1].start - pad), min(shape[1], sl[1].stop + pad))
+            if gray is None:
+                gray = to_gray(colour)
+            near = ndimage.binary_dilation(labels[vs, us] == lab, iterations=2)
+            edges = canny(gray[v0:v1, u0:u1][vs, us], mask=near)
+            edge_yz = yz_img[vs, us][edges & roi_img[vs, us]]
+            pts_2d = edge_yz if len(edge_yz) >= 6 else on_hull
+            direction, length, width, kind = _line_frame(pts_2d, 0.006, gen, 0.06)
+            # size from the hull (edges may lie on the handle's outline only)
+            rel = on_hull - centre_yz
+            along = rel @ direction
+            across = rel @ np.array([-direction[1], direction[0]])
+            length = float(np.ptp(along))
+            width = float(np.ptp(across))
+            if kind == "knob" or length < width:
+                kind = classify_handle_kind(along, across)
+            if not (min_length_m <= length <= max_length_m and width <= max_width_m):
+                continue
+            touches_border = (sl[0].start == 0 or sl[1].start == 0 or sl[0].stop == shape[0]) or sl[
+                1
+            ].stop == shape[1]
+            if touches_border:
+                continue
+            points_plane = np.column_stack([np.full(len(on_hull), standoff_m), on_hull])
+            points_w = front.from_plane(points_plane)
+            centre_w = front.from_plane(np.array([[standoff_m, *centre_yz]]))[0]
+            pose = _handle_pose(front, centre_w, direction)
+            score = min(1.0, len(on_hull) / 60.0)
+            out.append(HandleDetection(pose, kind, length, width, True, score, points_w, front))
+    out.sort(key=lambda h: -h.score)
+    return out
+
+
+def _projected_bbox(
+    front: ScenePlane, K: FloatArray, X_world_camera: Pose, shape: tuple[int, int]
+) -> tuple[int, int, int, int] | None:
+    """Pixel box (v0, v1, u0, u1) covering the front's polygon, or None if not in view."""
+    corners_cam = transform(X_world_camera.inverse(), front.polygon_world)
+    z = corners_cam[:, 2]
+    h, w = shape
+    if np.all(z <= 0.05):
+        return None
+    if np.any(z <= 0.05):  # straddles the image plane: search the whole image
+        return 0, h, 0, w
+    u = K[0, 0] * corners_cam[:, 0] / z + K[0, 2]
+    v = K[1, 1] * corners_cam[:, 1] / z + K[1, 2]
+    u0, u1 = max(0, int(np.floor(u.min()))), min(w, int(np.ceil(u.max())) + 1)
+    v0, v1 = max(0, int(np.floor(v.min()))), min(h, int(np.ceil(v.max())) + 1)
+    if u0 >= u1 or v0 >= v1:
+        return None
+    return v0, v1, u0, u1
+
+
+def detect_handles(
+    depth: npt.ArrayLike,
+    rgb: npt.ArrayLike,
+    K: npt.ArrayLike,
+    X_world_camera: Pose,
+    fronts: Sequence[ScenePlane],
+    *,
+    h_d: float = 0.1,
+    merge_radius_m: float = 0.05,
+    rng: np.random.Generator | None = None,
+) -> list[HandleDetection]:
+    """Run both detectors on one RGB-D frame and merge them.
+
+    A specular detection within ``merge_radius_m`` (in the front plane) of a geometric one
+    is the geometric handle's own depth shadow and is dropped: the geometric one has depth.
+
+    Parameters
+    ----------
+    depth, rgb, K, X_world_camera : one RGB-D frame (see :func:`detect_handles_specular`).
+    fronts : planes to search.  h_d : ADA handle depth bound, metres.
+
+    Returns
+    -------
+    Detections, best score first.
+    """
+    gen = np.random.default_rng(0) if rng is None else rng
+    points = depth_to_points_world(depth, K, X_world_camera)
+    geometric = detect_handles_geometric(points, fronts, h_d=h_d, rng=gen)
+    specular = detect_handles_specular(depth, rgb, K, X_world_camera, fronts, rng=gen)
+    merged = list(geometric)
+    for s in specular:
+        duplicates = [
+            g
+            for g in geometric
+            if np.linalg.norm(
+                s.front.to_plane(g.position[None])[0, 1:]
+                - s.front.to_plane(s.position[None])[0, 1:]
+            )
+            < merge_radius_m
+        ]
+        if not duplicates:
+            merged.append(s)
+    merged.sort(key=lambda h: -h.score)
+    return merged
+
+
+def closest_to(
+    detections: Sequence[HandleDetection],
+    X_world_stored: Pose,
+    *,
+    max_distance_m: float = 0.15,
+) -> HandleDetection:
+    """The detection nearest to a stored (remembered) handle pose: verification of the map.
+
+    Raises
+    ------
+    NotFoundError
+        If no detection lies within ``max_distance_m`` of the stored position.
+    """
+    if not detections:
+        raise NotFoundError("no handle detected to verify the stored handle against")
+    dist = [float(np.linalg.norm(h.position - X_world_stored.position)) for h in detections]
+    best = int(np.argmin(dist))
+    if dist[best] > max_distance_m:
+        raise NotFoundError(
+            f"no detected handle within {max_distance_m} m of the stored one "
+            f"(nearest at {dist[best]:.3f} m)"
+        )
+    return detections[best]

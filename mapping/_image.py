@@ -1,0 +1,123 @@
+"""Small image-processing and 2-D fitting helpers (scipy.ndimage based).
+
+Canny edges, an axis-restricted Hough search and a 2-D RANSAC line fit; kept here so the
+detectors need no image library beyond scipy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+from scipy import ndimage
+
+from articulation import FloatArray
+
+BoolArray = npt.NDArray[np.bool_]
+
+
+def to_gray(rgb: npt.NDArray[np.uint8]) -> FloatArray:
+    """Luma (H, W) float64 in [0, 255] of an (H, W, 3) uint8 image (ITU-R BT.601)."""
+    gray: FloatArray = np.asarray(rgb[..., :3], dtype=np.float64) @ np.array([0.299, 0.587, 0.114])
+    return gray
+
+
+def canny(
+    gray: FloatArray,
+    *,
+    sigma: float = 1.0,
+    low: float = 3.0,
+    high: float = 8.0,
+    mask: BoolArray | None = None,
+) -> BoolArray:
+    """Canny edges of a grey image.
+
+    Parameters
+    ----------
+    gray : (H, W) float, grey levels (0..255).
+    sigma : Gaussian smoothing, pixels.
+    low, high : hysteresis thresholds on the gradient magnitude, grey levels per pixel.
+    mask : (H, W) bool; edges are kept only inside it.
+
+    Returns
+    -------
+    (H, W) bool edge map (one pixel wide after non-maximum suppression).
+    """
+    g = ndimage.gaussian_filter(np.asarray(gray, dtype=np.float64), sigma)
+    # Sobel weights sum to 8 per unit gradient: divide so thresholds read in levels/pixel
+    gx = ndimage.sobel(g, axis=1) / 8.0
+    gy = ndimage.sobel(g, axis=0) / 8.0
+    mag = np.hypot(gx, gy)
+    angle = (np.rad2deg(np.arctan2(gy, gx)) + 180.0) % 180.0
+    sector = np.round(angle / 45.0).astype(np.int64) % 4
+    pad = np.pad(mag, 1)
+    h, w = mag.shape
+    offsets = {0: (0, 1), 1: (1, 1), 2: (1, 0), 3: (1, -1)}
+    nms = np.zeros_like(mag, dtype=bool)
+    for s, (dv, du) in offsets.items():
+        a = pad[1 + dv : 1 + dv + h, 1 + du : 1 + du + w]
+        b = pad[1 - dv : 1 - dv + h, 1 - du : 1 - du + w]
+        sel = sector == s
+        nms |= sel & (mag >= a) & (mag >= b)
+    weak = nms & (mag >= low)
+    if mask is not None:
+        weak &= mask
+    strong = weak & (mag >= high)
+    labels, count = ndimage.label(weak, structure=np.ones((3, 3)))
+    if count == 0:
+        return np.asarray(weak, dtype=bool)
+    keep = np.zeros(count + 1, dtype=bool)
+    keep[np.unique(labels[strong])] = True
+    keep[0] = False
+    return np.asarray(keep[labels])
+
+
+def fit_line_ransac(
+    points_2d: FloatArray,
+    *,
+    tolerance: float,
+    rng: np.random.Generator,
+    iterations: int = 100,
+) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """RANSAC line through 2-D points, refined by PCA of the inliers.
+
+    Parameters
+    ----------
+    points_2d : (N, 2) float, N >= 2.
+    tolerance : inlier distance to the line, same unit as the points.
+    rng : generator for the minimal samples.
+
+    Returns
+    -------
+    centre : (2,) mean of the inliers;  direction : (2,) unit vector;
+    inliers : (N,) bool.
+    """
+    pts = np.asarray(points_2d, dtype=np.float64)
+    n = len(pts)
+    best = np.ones(n, dtype=bool)
+    best_count = -1
+    if n > 2:
+        for _ in range(iterations):
+            i, j = rng.choice(n, 2, replace=False)
+            d = pts[j] - pts[i]
+            length = float(np.hypot(*d))
+            if length < 1e-9:
+                continue
+            normal = np.array([-d[1], d[0]]) / length
+            inl = np.abs((pts - pts[i]) @ normal) < tolerance
+            count = int(np.count_nonzero(inl))
+            if count > best_count:
+                best, best_count = inl, count
+    centre = pts[best].mean(axis=0)
+    _, _, vt = np.linalg.svd(pts[best] - centre, full_matrices=False)
+    return centre, vt[0], best
+
+
+def runs_1d(line: BoolArray, *, max_gap: int, min_length: int) -> list[tuple[int, int]]:
+    """Runs ``[start, end)`` of True in a 1-D mask, bridging gaps up to ``max_gap``."""
+    idx = np.flatnonzero(line)
+    if len(idx) == 0:
+        return []
+    breaks = np.flatnonzero(np.diff(idx) > max_gap + 1)
+    starts = np.concatenate([[idx[0]], idx[breaks + 1]])
+    ends = np.concatenate([idx[breaks], [idx[-1]]]) + 1
+    return [(int(s), int(e)) for s, e in zip(starts, ends, strict=True) if e - s >= min_length]

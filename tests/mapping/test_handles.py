@@ -1,0 +1,187 @@
+"""Handle detection: geometric and specular detectors, merging, verification, kinds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from articulation import Pose
+from articulation.errors import InvalidInputError, NotFoundError
+from mapping import (
+    HandleDetection,
+    classify_handle_kind,
+    closest_to,
+    depth_to_points_world,
+    detect_handles,
+    detect_handles_geometric,
+    detect_handles_specular,
+)
+from tests.mapping.conftest import Scan
+from tests.mapping.synthetic import (
+    DEFAULT_FURNITURE,
+    Scene,
+    _box,
+    add_handle,
+    kitchen,
+    look_at,
+    render,
+)
+
+VIEW = look_at((1.1, -0.2, 1.3), (2.4, -0.2, 0.5))
+
+
+def _match(scene: Scene, dets: list[HandleDetection], tol_m: float) -> dict[str, HandleDetection]:
+    out = {}
+    for h in scene.handles:
+        near = [d for d in dets if np.linalg.norm(d.position - h.position_world) < tol_m]
+        if near:
+            out[h.name] = near[0]
+    return out
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(min(1.0, abs(float(a @ b))))))
+
+
+@pytest.mark.parametrize("eye", [(1.1, -0.2, 1.3), (1.3, 0.3, 1.1)])
+def test_geometric_detector_finds_every_handle(kitchen_scan: Scan, eye) -> None:
+    scene = kitchen()
+    f = render(scene, look_at(eye, (2.4, -0.2, 0.5)), rng=np.random.default_rng(11))
+    points = depth_to_points_world(f.depth, f.K, f.X_world_camera)
+    dets = detect_handles_geometric(points, kitchen_scan.layout.fronts)
+    found = _match(scene, dets, 0.015)
+    assert sorted(found) == sorted(h.name for h in scene.handles)
+    assert len(dets) == len(scene.handles)  # nothing else stands out of the fronts
+    for h in scene.handles:
+        d = found[h.name]
+        assert d.kind == h.kind and not d.specular
+        assert _angle_deg(d.X_world_handle.rotation_matrix()[:, 0], np.array([-1.0, 0, 0])) < 2
+        if h.kind != "knob":
+            assert _angle_deg(d.direction, h.direction_world) < 5
+            assert d.length_m == pytest.approx(h.length_m, abs=0.02)
+
+
+def test_specular_handles_are_found_through_depth_holes(kitchen_scan: Scan) -> None:
+    scene = kitchen(specular=True)
+    f = render(scene, VIEW, rng=np.random.default_rng(12))
+    fronts = kitchen_scan.layout.fronts
+    points = depth_to_points_world(f.depth, f.K, f.X_world_camera)
+    assert detect_handles_geometric(points, fronts) == []  # no depth on shiny handles
+    dets = detect_handles_specular(f.depth, f.rgb, f.K, f.X_world_camera, fronts)
+    found = _match(scene, dets, 0.02)
+    assert sorted(found) == sorted(h.name for h in scene.handles)
+    assert len(dets) == len(scene.handles)
+    for h in scene.handles:
+        d = found[h.name]
+        assert d.specular and d.kind == h.kind
+        if h.kind != "knob":
+            assert _angle_deg(d.direction, h.direction_world) < 8
+
+
+def test_combined_detector_merges_and_verifies(kitchen_scan: Scan) -> None:
+    scene = kitchen()
+    # make only the left door's handle shiny: one specular and four geometric detections
+    for b in scene.boxes:
+        b.specular = b.label == "door_left" and b.colour != (200, 175, 135)
+    f = render(scene, VIEW, rng=np.random.default_rng(13))
+    dets = detect_handles(f.depth, f.rgb, f.K, f.X_world_camera, kitchen_scan.layout.fronts)
+    found = _match(scene, dets, 0.02)
+    assert len(dets) == 5 and len(found) == 5
+    assert [d.name for d in scene.handles if found[d.name].specular] == ["door_left"]
+    stored = next(h for h in scene.handles if h.name == "drawer_1")
+    X_stored = Pose(stored.position_world + np.array([0.0, 0.03, -0.02]))  # the map is a bit off
+    assert closest_to(dets, X_stored) is found["drawer_1"]
+    with pytest.raises(NotFoundError, match=r"within 0\.15 m"):
+        closest_to(dets, Pose((0.0, 0.0, 0.0)))
+    with pytest.raises(NotFoundError):
+        closest_to([], X_stored)
+
+
+def _grid_eyes() -> list[np.ndarray]:
+    """The seed's 3 x 3 grid of 0.7 m x 0.5 m (lateral x distance) in front of the unit."""
+    return [
+        np.array([2.4 - dist, lateral, 1.25])
+        for dist in (0.95, 1.2, 1.45)
+        for lateral in (-0.5, -0.15, 0.2)
+    ]
+
+
+@pytest.mark.parametrize("specular", [True, False])
+def test_handle_detection_grid(kitchen_scan: Scan, specular: bool) -> None:
+    """The seed paper's grid test (one measurement per vertex here, 3 in benchmarks)."""
+    scene = kitchen(specular=specular)
+    targets = [h for h in scene.handles if h.name in ("door_left", "drawer_1")]
+    hits, errors = 0, []
+    gen = np.random.default_rng(21)
+    for eye in _grid_eyes():
+        f = render(scene, look_at(eye, (2.4, -0.45, 0.5)), rng=gen)
+        dets = detect_handles(f.depth, f.rgb, f.K, f.X_world_camera, kitchen_scan.layout.fronts)
+        for h in targets:
+            near = [d for d in dets if np.linalg.norm(d.position - h.position_world) < 0.03]
+            if near and near[0].specular == specular:
+                hits += 1
+                errors.append(np.linalg.norm(near[0].position - h.position_world))
+    assert hits / (2 * len(_grid_eyes())) >= 0.98
+    assert float(np.mean(errors)) < 0.012
+
+
+def test_non_handles_are_rejected(kitchen_scan: Scan) -> None:
+    scene = kitchen(specular=False)
+    scene.handles = []
+    scene.boxes = [
+        b
+        for b in scene.boxes
+        if b.colour in ((200, 175, 135),) or ("door" not in b.label and "drawer" not in b.label)
+    ]
+    F = DEFAULT_FURNITURE
+    # a big flat box on the left door (too wide), a shiny sticker (too big), a speck
+    scene.boxes.append(_box(F, [0.0, -0.5, 0.3], [0.04, -0.2, 0.55], (90, 120, 90), "parcel"))
+    scene.boxes.append(
+        _box(F, [0.0, 0.65, 0.4], [0.002, 1.05, 0.58], (240, 240, 240), "sticker", specular=True)
+    )
+    scene.boxes.append(_box(F, [0.0, 0.2, 0.4], [0.003, 0.207, 0.407], (240,) * 3, "speck", True))
+    f = render(scene, VIEW, rng=np.random.default_rng(14))
+    dets = detect_handles(f.depth, f.rgb, f.K, f.X_world_camera, kitchen_scan.layout.fronts)
+    assert dets == []
+
+
+@pytest.mark.parametrize("specular", [False, True])
+def test_a_lever_is_classified_as_lever(kitchen_scan: Scan, specular: bool) -> None:
+    scene = kitchen()
+    scene.boxes = [
+        b for b in scene.boxes if not (b.label == "door_left" and b.colour != (200, 175, 135))
+    ]
+    scene.handles = [h for h in scene.handles if h.name != "door_left"]
+    add_handle(scene, DEFAULT_FURNITURE, "lever", "lever", -0.45, 0.6, specular=specular)
+    f = render(scene, VIEW, rng=np.random.default_rng(15))
+    dets = detect_handles(f.depth, f.rgb, f.K, f.X_world_camera, kitchen_scan.layout.fronts)
+    lever = next(h for h in scene.handles if h.name == "lever")
+    found = _match(scene, dets, 0.03)
+    assert found["lever"].kind == "lever"
+    assert found["lever"].specular == specular
+    assert _angle_deg(found["lever"].direction, lever.direction_world) < 8
+    assert {found[n].kind for n in found if n != "lever"} == {"bar", "knob"}
+
+
+def test_kind_rules_on_plain_points(rng: np.random.Generator) -> None:
+    bar_along = rng.uniform(-0.08, 0.08, 400)
+    assert classify_handle_kind(bar_along, rng.uniform(-0.006, 0.006, 400)) == "bar"
+    assert (
+        classify_handle_kind(rng.uniform(-0.015, 0.015, 200), rng.uniform(-0.015, 0.015, 200))
+        == "knob"
+    )
+    rose = np.column_stack([rng.uniform(-0.065, -0.005, 300), rng.uniform(-0.03, 0.03, 300)])
+    grip = np.column_stack([rng.uniform(-0.065, 0.065, 300), rng.uniform(-0.01, 0.01, 300)])
+    pts = np.vstack([rose[rose[:, 0] < -0.035], grip])
+    assert classify_handle_kind(pts[:, 0], pts[:, 1]) == "lever"
+
+
+def test_detectors_validate_their_inputs(kitchen_scan: Scan) -> None:
+    fronts = kitchen_scan.layout.fronts
+    with pytest.raises(InvalidInputError, match="h_d"):
+        detect_handles_geometric(np.zeros((10, 3)), fronts, h_d=0.005)
+    depth = np.ones((48, 64), np.float32)
+    with pytest.raises(InvalidInputError, match="rgb"):
+        detect_handles_specular(
+            depth, np.zeros((48, 64), np.uint8), np.eye(3), Pose.identity(), fronts
+        )
