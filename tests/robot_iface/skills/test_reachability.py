@@ -21,13 +21,12 @@ from robot_iface.skills import (
     load_or_build_reachability_map,
     place_base,
     robot_fingerprint,
+    verified_base_poses,
 )
 from robot_iface.skills import _reachability as reach_mod
 from tests.robot_iface.fakes import KinematicRobot
 
-SMALL = ReachabilityConfig(
-    x_range_m=(-0.2, 1.2), y_range_m=(-1.0, 1.0), z_range_m=(0.4, 1.4), resolution_m=0.2, yaw_bins=8
-)
+SMALL = ReachabilityConfig(r_max_m=1.2, z_range_m=(0.0, 2.0), resolution_m=0.05, samples=20000)
 
 
 @pytest.fixture(scope="module")
@@ -35,28 +34,25 @@ def rmap() -> ReachabilityMap:
     return build_reachability_map(KinematicRobot(), SMALL)
 
 
-def test_map_scores_match_ik(rmap: ReachabilityMap) -> None:
+def test_map_scores_agree_with_ik(rmap: ReachabilityMap) -> None:
     robot = KinematicRobot()
-    assert 0.05 < rmap.reachable_fraction() < 0.95
-    xs, _ys, zs = SMALL.axes()
-    checked = 0
-    for i in range(0, len(xs), 2):
-        for k in range(len(zs)):
-            target = Pose((xs[i], 0.0, zs[k]), grasp_orientation(0.0).as_quat())
-            q = robot.inverse_kinematics(target)
-            ok = q is not None
-            assert (rmap.score_poses([target])[0] > 0) == ok
-            checked += 1
-    assert checked > 5
-    # beyond the arm's reach
-    assert rmap.score_poses([Pose((1.2, 0.0, 0.8), grasp_orientation(0.0).as_quat())])[0] == 0
-    # outside the grid
+    assert np.allclose(rmap.axis_xy, [0.0, 0.0], atol=1e-6)
+    assert 0.02 < rmap.reachable_fraction() < 0.95
+    gen = np.random.default_rng(3)
+    agree = 0
+    for _ in range(200):
+        pos = np.array([gen.uniform(0.0, 1.2), gen.uniform(-0.8, 0.8), gen.uniform(0.2, 1.6)])
+        target = Pose(pos, grasp_orientation(gen.uniform(-1.5, 1.5)).as_quat())
+        agree += (rmap.score_poses([target])[0] > 0.2) == (
+            robot.inverse_kinematics(target) is not None
+        )
+    assert agree >= 170  # sampled map vs exact IK: boundary cells may disagree
+    # beyond the arm's reach and outside the grid
+    assert rmap.score_poses([Pose((1.15, 0.0, 0.8), grasp_orientation(0.0).as_quat())])[0] == 0
     assert rmap.score_poses([Pose((3.0, 0.0, 0.8))])[0] == 0
 
 
-TINY = ReachabilityConfig(
-    x_range_m=(0.0, 1.0), y_range_m=(-0.8, 0.8), z_range_m=(0.4, 1.2), resolution_m=0.4, yaw_bins=4
-)
+TINY = ReachabilityConfig(resolution_m=0.2, yaw_bins=4, samples=500)
 
 
 def test_cache_hit_and_key_change(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -73,7 +69,7 @@ def test_cache_hit_and_key_change(tmp_path: Path, monkeypatch: pytest.MonkeyPatc
     b = load_or_build_reachability_map(robot, TINY, cache_dir=tmp_path)
     assert builds["n"] == 1 and np.array_equal(a.scores, b.scores) and a.key == b.key
     assert len(list(tmp_path.glob("reach-*.npz"))) == 1
-    cfg4 = ReachabilityConfig(TINY.x_range_m, TINY.y_range_m, TINY.z_range_m, 0.4, 2)
+    cfg4 = ReachabilityConfig(resolution_m=0.2, yaw_bins=4, samples=400)
     c = load_or_build_reachability_map(robot, cfg4, cache_dir=tmp_path)
     assert builds["n"] == 2 and c.key != a.key
     # a corrupt cache file is rebuilt, not trusted
@@ -100,13 +96,17 @@ def test_place_base_reaches_a_handle_and_avoids_the_cabinet(rmap: ReachabilityMa
     # a cabinet front facing -x at x = 2.0; handle in front of it, approached along +x
     cabinet = Box(Pose((2.3, 0.0, 0.5)), (0.3, 0.4, 0.5), name="cabinet")
     handle = Pose((1.97, 0.1, 0.8), grasp_orientation(0.0).as_quat())
-    cands = place_base(rmap, [handle], world=CollisionWorld([cabinet]))
+    cands = place_base(
+        rmap, [handle], world=CollisionWorld([cabinet]), config=BasePlacementConfig(min_score=0.3)
+    )
     assert cands
-    best = cands[0]
-    assert cabinet.distance([[best.base.x, best.base.y, 0.2]])[0] >= 0.33
-    X_base_handle = best.base.as_pose().inverse() @ handle
-    q = robot.inverse_kinematics(X_base_handle)
-    assert q is not None
+    for cand in cands:
+        assert cabinet.distance([[cand.base.x, cand.base.y, 0.2]])[0] >= 0.33
+    verified = verified_base_poses(robot, cands, [handle], max_checks=10)
+    assert verified, "no candidate is reachable by IK"
+    best, path = verified[0]
+    assert robot.inverse_kinematics(best.base.as_pose().inverse() @ handle) is not None
+    assert path.shape == (1, 6)
     # scores are sorted best first
     assert all(a.score >= b.score for a, b in itertools.pairwise(cands))
 
@@ -126,9 +126,9 @@ def test_place_base_for_a_whole_trajectory_and_swept_volume(rmap: ReachabilityMa
     assert cands
     for cand in cands:
         assert np.min(np.hypot(swept[:, 0] - cand.base.x, swept[:, 1] - cand.base.y)) >= 0.38 - 1e-9
-        X_world_base = cand.base.as_pose()
-        reached = [robot.inverse_kinematics(X_world_base.inverse() @ t) is not None for t in traj]
-        assert sum(reached) >= len(traj) - 1  # voxel rounding may cost one sample at most
+    verified = verified_base_poses(robot, cands, traj)
+    assert verified
+    assert verified[0][1].shape == (len(traj), 6)
 
 
 def test_place_base_none_when_target_is_out_of_reach_of_every_free_spot(
