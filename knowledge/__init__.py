@@ -1,5 +1,82 @@
-"""The semantic map: a typed API over an RDF graph, SHACL-checked on every write."""
+"""The semantic map: a typed API over an RDF store, SHACL-checked on every write.
 
+Open a map with ``SemanticMap.open(store)`` where ``store`` is a directory (the embedded
+Oxigraph store, default ``./artimap-data``), ``"memory:"`` or a remote SPARQL 1.1 endpoint
+``"sparql+http://HOST:PORT/query"``. See ``docs/knowledge.md``.
+"""
+
+from knowledge._map import SemanticMap
+from knowledge._queries import NAMED_QUERIES
+from knowledge._records import (
+    ACTIONS,
+    FAILURE_MODES,
+    HANDLE_KINDS,
+    MODEL_KINDS,
+    MODEL_SOURCES,
+    OBJECT_KINDS,
+    OUTCOMES,
+    Action,
+    ArticulatedObjectRecord,
+    DoorFeaturesRecord,
+    EpisodeRecord,
+    FailureMode,
+    FitQuality,
+    HandleKind,
+    HandleRecord,
+    KitchenRecord,
+    LastFailure,
+    ModelKind,
+    ModelRecord,
+    ModelSource,
+    NearestObject,
+    ObjectKind,
+    Outcome,
+    PartRecord,
+    PrismaticParameters,
+    Record,
+    RevoluteParameters,
+    RigidParameters,
+)
+from knowledge._shacl import ShapeResult
+from knowledge._store import DEFAULT_STORE
 from knowledge.namespaces import ARTIMAP, DATA, GRAPH, KNOWROB, SOMA
 
-__all__ = ["ARTIMAP", "DATA", "GRAPH", "KNOWROB", "SOMA"]
+__all__ = [
+    "ACTIONS",
+    "ARTIMAP",
+    "DATA",
+    "DEFAULT_STORE",
+    "FAILURE_MODES",
+    "GRAPH",
+    "HANDLE_KINDS",
+    "KNOWROB",
+    "MODEL_KINDS",
+    "MODEL_SOURCES",
+    "NAMED_QUERIES",
+    "OBJECT_KINDS",
+    "OUTCOMES",
+    "SOMA",
+    "Action",
+    "ArticulatedObjectRecord",
+    "DoorFeaturesRecord",
+    "EpisodeRecord",
+    "FailureMode",
+    "FitQuality",
+    "HandleKind",
+    "HandleRecord",
+    "KitchenRecord",
+    "LastFailure",
+    "ModelKind",
+    "ModelRecord",
+    "ModelSource",
+    "NearestObject",
+    "ObjectKind",
+    "Outcome",
+    "PartRecord",
+    "PrismaticParameters",
+    "Record",
+    "RevoluteParameters",
+    "RigidParameters",
+    "SemanticMap",
+    "ShapeResult",
+]

@@ -48,6 +48,7 @@ class ARTIMAP(DefinedNamespace):
     Kitchen: URIRef
     KnobHandle: URIRef
     Learned: URIRef
+    LegacyResource: URIRef
     LeverHandle: URIRef
     Locked: URIRef
     MapImport: URIRef

@@ -1,0 +1,920 @@
+"""``SemanticMap``: the typed API over the map store."""
+
+from __future__ import annotations
+
+import uuid
+from collections.abc import Iterable, Mapping, Sequence
+from datetime import UTC, datetime
+from types import TracebackType
+from typing import Any, cast
+
+import numpy as np
+import numpy.typing as npt
+import pyoxigraph as ox
+from rdflib import RDF, XSD, BNode, Graph, Literal, URIRef
+from rdflib.namespace import PROV
+from rdflib.term import Node
+
+from articulation import FloatArray, readonly
+from articulation.errors import (
+    InvalidInputError,
+    NotFoundError,
+    ShapeViolationError,
+    StoreError,
+)
+from knowledge import _queries as Q  # noqa: N812
+from knowledge._rdf import (
+    HANDLE_CLASS,
+    KIND_OF_HANDLE_CLASS,
+    OBJECT_CLASS,
+    TRACKED_CLASSES,
+    Props,
+    as_float,
+    dbl,
+    door_features_iri,
+    dt_literal,
+    parse_datetime,
+    plan_record,
+    read_door_features,
+    read_episode,
+    read_handle,
+    read_model,
+    read_object,
+    read_part,
+    robot_iri,
+)
+from knowledge._records import (
+    ArticulatedObjectRecord,
+    DoorFeaturesRecord,
+    EpisodeRecord,
+    FailureMode,
+    HandleRecord,
+    KitchenRecord,
+    LastFailure,
+    ModelRecord,
+    NearestObject,
+    ObjectKind,
+    PartRecord,
+    Record,
+)
+from knowledge._shacl import ShapeResult, validate_graph
+from knowledge._store import (
+    DEFAULT_STORE,
+    Backend,
+    OxigraphBackend,
+    Quad,
+    check_iri,
+    json_to_node,
+    open_backend,
+)
+from knowledge.namespaces import ARTIMAP as AM
+from knowledge.namespaces import DATA, GRAPH
+from ontologies import path_of
+
+__all__ = ["SKOLEM_BASE", "SemanticMap"]
+
+Triple = tuple[Node, Node, Node]
+
+#: Blank nodes become IRIs under this base before they reach any store.
+SKOLEM_BASE = "https://w3id.org/artimap/.well-known/genid/"
+
+#: The named graph holding the artimap ontology (written by ``init``).
+ONTOLOGY_GRAPH = GRAPH["ontology"]
+
+#: Incoming links that the shapes check (``sh:inversePath``) or that own a node.
+_OWNER_LINKS = (AM.hasHandle, AM.hasPart, AM.hasDoorFeatures)
+
+_FAILED = AM.Failed
+
+
+def _now() -> datetime:
+    return datetime.now(UTC)
+
+
+def _lit_value(term: Mapping[str, str] | None) -> str | None:
+    return None if term is None else term["value"]
+
+
+class _SpatialIndex:
+    """Object positions in memory, for nearest-object queries on a single-process store."""
+
+    def __init__(self) -> None:
+        self.entries: dict[str, tuple[str, float, float, float]] = {}
+        self._arrays: dict[str, tuple[list[str], FloatArray]] | None = None
+
+    def set(self, iri: str, frame: str, xyz: Sequence[float]) -> None:
+        self.entries[iri] = (frame, float(xyz[0]), float(xyz[1]), float(xyz[2]))
+        self._arrays = None
+
+    def discard(self, iri: str) -> None:
+        if self.entries.pop(iri, None) is not None:
+            self._arrays = None
+
+    def nearest(self, point: FloatArray, frame: str) -> tuple[str, float] | None:
+        if self._arrays is None:
+            by_frame: dict[str, tuple[list[str], list[tuple[float, float, float]]]] = {}
+            for iri in sorted(self.entries):
+                f, x, y, z = self.entries[iri]
+                names, rows = by_frame.setdefault(f, ([], []))
+                names.append(iri)
+                rows.append((x, y, z))
+            self._arrays = {
+                f: (names, np.array(rows, dtype=np.float64).reshape(-1, 3))
+                for f, (names, rows) in by_frame.items()
+            }
+        got = self._arrays.get(frame)
+        if got is None or not got[0]:
+            return None
+        names, xyz = got
+        d2 = np.einsum("ij,ij->i", xyz - point, xyz - point)
+        i = int(np.argmin(d2))
+        return names[i], float(np.sqrt(d2[i]))
+
+
+class SemanticMap:
+    """The semantic map of one or more kitchens, in a store chosen by a URL-like string.
+
+    Open with ``SemanticMap.open(store)`` (``"./artimap-data"``, ``"memory:"`` or
+    ``"sparql+http://HOST:PORT/query"``); use as a context manager. Records go in and come
+    out as frozen dataclasses (``knowledge.ArticulatedObjectRecord``, ...). Every write is
+    one transaction, SHACL-validated before it commits: a rejected write raises
+    ``ShapeViolationError`` and leaves the map unchanged. Every write records its
+    provenance: a ``am:MapWrite`` activity with its agent (robot or importer) and time.
+
+    Parameters
+    ----------
+    backend : an opened store (see ``knowledge._store``).
+    agent : id of the agent of writes that name no robot, e.g. ``"artimap-cli"``.
+    """
+
+    def __init__(self, backend: Backend, *, agent: str = "artimap") -> None:
+        self._backend = backend
+        self._agent = agent
+        self._index: _SpatialIndex | None = None
+        self._index_loaded = False
+
+    # lifecycle ------------------------------------------------------------------------------
+    @classmethod
+    def open(
+        cls,
+        store: str = DEFAULT_STORE,
+        *,
+        create: bool = True,
+        read_only: bool = False,
+        agent: str = "artimap",
+    ) -> SemanticMap:
+        """Open (and with ``create=True`` initialise if empty) the map in ``store``.
+
+        Raises
+        ------
+        NotFoundError
+            ``create=False`` and there is no initialised map in ``store``.
+        InvalidInputError
+            ``store`` is not a known store form.
+        StoreError
+            The store cannot be opened (e.g. locked by another process).
+        """
+        backend = open_backend(store, create=create, read_only=read_only)
+        smap = cls(backend, agent=agent)
+        try:
+            if not smap.initialized():
+                if not create or read_only:
+                    raise NotFoundError(
+                        f"no artimap map in {store!r} (create one with `artimap map init --map {store}`)"
+                    )
+                smap.init()
+        except BaseException:
+            backend.close()
+            raise
+        return smap
+
+    @property
+    def store(self) -> str:
+        """The store this map lives in (URL-like string)."""
+        return self._backend.url
+
+    def close(self) -> None:
+        """Flush and release the store (the embedded store's lock)."""
+        self._backend.close()
+
+    def __enter__(self) -> SemanticMap:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def initialized(self) -> bool:
+        """Whether the store holds an artimap map (the ontology graph is present)."""
+        return self._backend.ask(
+            "ASK { GRAPH <"
+            + str(ONTOLOGY_GRAPH)
+            + "> { ?o a <http://www.w3.org/2002/07/owl#Ontology> } }"
+        )
+
+    def init(self) -> None:
+        """Write the artimap ontology into its named graph (idempotent)."""
+        onto = Graph().parse(path_of("artimap.ttl"), format="turtle")
+        onto = _skolemize_graph(onto)
+        self._backend.apply([], [(s, p, o, ONTOLOGY_GRAPH) for s, p, o in onto])
+
+    # writes ---------------------------------------------------------------------------------
+    def add(self, *records: Record, robot: str | None = None) -> None:
+        """Add new records in one transaction.
+
+        Raises
+        ------
+        InvalidInputError
+            A record's IRI already exists in the map.
+        ShapeViolationError
+            The result would violate the SHACL shapes; nothing is written.
+        """
+        self._write(records, mode="add", robot=robot)
+
+    def update(self, *records: Record, robot: str | None = None) -> None:
+        """Replace existing records in one transaction (``NotFoundError`` if one is missing)."""
+        self._write(records, mode="update", robot=robot)
+
+    def put(self, *records: Record, robot: str | None = None) -> None:
+        """Add or replace records in one transaction (the skills' usual write).
+
+        Writing a ``ModelRecord`` makes it the object's current model (``am:hasModel``);
+        earlier models stay in the map (``am:modelOf``) as history.
+        """
+        self._write(records, mode="put", robot=robot)
+
+    def _write(self, records: Sequence[Record], *, mode: str, robot: str | None) -> None:
+        if not records:
+            return
+        plans = [plan_record(r) for r in records]
+        nodes = [p.node for p in plans]
+        if len(set(nodes)) != len(nodes):
+            raise InvalidInputError("a write names the same IRI twice")
+        lookup: set[Node] = set(nodes)
+        for p in plans:
+            lookup.update(p.subnodes)
+            lookup.update(s for s, _ in p.unique)
+            lookup.update(p.context)
+        current = self._backend.triples_of(lookup)
+        by_subject: dict[Node, list[Triple]] = {}
+        for t in current:
+            by_subject.setdefault(t[0], []).append(t)
+        # kitchens named by objects are created with them
+        kitchens_written = {p.node for p in plans if p.cls == AM.Kitchen}
+        for r in records:
+            if isinstance(r, ArticulatedObjectRecord) and r.kitchen is not None:
+                k = URIRef(r.kitchen)
+                if k not in kitchens_written and (k, RDF.type, AM.Kitchen) not in set(
+                    by_subject.get(k, [])
+                ):
+                    plans.append(plan_record(KitchenRecord(r.kitchen)))
+                    kitchens_written.add(k)
+        delete: list[Triple] = []
+        insert: list[Triple] = []
+        for p in plans:
+            existing = by_subject.get(p.node, [])
+            exists = any(t[1] == RDF.type and t[2] == p.cls for t in existing)
+            if mode == "add" and exists:
+                raise InvalidInputError(f"<{p.node}> is already in the map (use update or put)")
+            if mode == "update" and not exists and p.node not in kitchens_written - set(nodes):
+                raise NotFoundError(f"<{p.node}> is not in the map (use add or put)")
+            record_types = {p.cls, *OBJECT_CLASS.values(), *HANDLE_CLASS.values()}
+            record_types |= {AM.RigidModel, AM.PrismaticModel, AM.RevoluteModel}
+            for t in existing:
+                if t[1] in p.predicates or (t[1] == RDF.type and t[2] in record_types):
+                    delete.append(t)
+            for s in p.subnodes:
+                delete.extend(by_subject.get(s, []))
+            for s, pred in p.unique:
+                delete.extend(t for t in by_subject.get(s, []) if t[1] == pred)
+            for pred, obj in p.inverse:
+                delete.extend(self._backend.triples_to([obj], pred))
+            insert.extend(p.triples)
+        self._commit(
+            [(s, p_, o, None) for s, p_, o in delete],
+            [(s, p_, o, None) for s, p_, o in insert],
+            robot=robot,
+        )
+
+    def _agent_triples(self, robot: str | None, activity: URIRef) -> list[Triple]:
+        if robot is not None:
+            agent = robot_iri(robot)
+            triples: list[Triple] = [
+                (agent, RDF.type, AM.Robot),
+                (agent, RDF.type, PROV.SoftwareAgent),
+                (agent, AM.robotId, Literal(robot)),
+            ]
+        else:
+            agent = robot_iri(self._agent).replace("/robot/", "/agent/")  # type: ignore[assignment]
+            agent = URIRef(agent)
+            triples = [(agent, RDF.type, AM.Importer), (agent, RDF.type, PROV.SoftwareAgent)]
+        triples.append((activity, PROV.wasAssociatedWith, agent))
+        return triples
+
+    def _commit(
+        self,
+        delete: Sequence[Quad],
+        insert: Sequence[Quad],
+        *,
+        robot: str | None,
+        activity_class: URIRef = AM.MapWrite,
+        activity_extra: Sequence[Triple] = (),
+    ) -> None:
+        """Validate and apply one transaction (delete, then insert); raise if it is invalid."""
+        insert = _skolemize_quads(insert)
+        d_del = {(s, p, o) for s, p, o, g in delete if g is None}
+        d_ins = {(s, p, o) for s, p, o, g in insert if g is None}
+        n_del = {q for q in delete if q[3] is not None}
+        n_ins = {q for q in insert if q[3] is not None}
+        changed = {t[0] for t in d_del | d_ins}
+        current = set(self._backend.triples_of(changed))
+        both = d_del & d_ins
+        d_del = (d_del - both) & current
+        d_ins = d_ins - current
+        post = (current - d_del) | d_ins
+        post_types: dict[Node, set[Node]] = {}
+        for s, p, o in post:
+            if p == RDF.type:
+                post_types.setdefault(s, set()).add(o)
+        # provenance: every tracked resource the write touches points to this write
+        activity = DATA[f"write/{uuid.uuid4().hex}"]
+        post_subjects = _subjects(post)
+        tracked = sorted(
+            (
+                s
+                for s in changed
+                if post_types.get(s, set()) & TRACKED_CLASSES and s in post_subjects
+            ),
+            key=str,
+        )
+        if d_del or d_ins or n_del or n_ins:
+            old_gen = {t for t in post if t[1] == PROV.wasGeneratedBy}
+            tracked_set = set(tracked)
+            old = {t for t in old_gen if t[0] in tracked_set}
+            d_del |= old & current
+            d_ins -= old
+            post -= old
+            for s in tracked:
+                gen = (s, PROV.wasGeneratedBy, activity)
+                d_ins.add(gen)
+                post.add(gen)
+            prov_triples = [
+                (activity, RDF.type, activity_class),
+                (activity, RDF.type, AM.MapWrite),
+                (activity, RDF.type, PROV.Activity),
+                (activity, PROV.endedAtTime, dt_literal(_now())),
+                *self._agent_triples(robot, activity),
+                *activity_extra,
+            ]
+            d_ins.update(prov_triples)
+            post.update(prov_triples)
+        else:
+            return
+        focus: set[Node] = {t[0] for t in d_del | d_ins}
+        # nodes left without triples may leave dangling links behind: check who points at them
+        post_subjects = _subjects(post)
+        gone = {s for s in changed if s not in post_subjects}
+        extra_context: list[Triple] = []
+        if gone:
+            incoming = self._backend.triples_to(gone)
+            referrers = {t[0] for t in incoming} - focus
+            if referrers:
+                focus |= referrers
+                post |= set(self._backend.triples_of(referrers)) - d_del
+        # context: types of the nodes the focus points to, owners of handles/parts/features
+        data = Graph()
+        focus_triples = [t for t in post if t[0] in focus]
+        for t in focus_triples:
+            data.add(t)
+        pointed = {o for _, _, o in focus_triples if isinstance(o, URIRef) and o not in focus}
+        extra_context.extend(t for t in self._backend.triples_of(pointed) if t[1] == RDF.type)
+        owned = [
+            s
+            for s in focus
+            if post_types.get(s, set()) & {AM.Handle, AM.ReconstructedPart, AM.DoorFeatures}
+        ]
+        if owned:
+            for pred in _OWNER_LINKS:
+                for t in self._backend.triples_to(owned, pred):
+                    if t not in d_del:
+                        extra_context.append(t)
+                        if t[0] not in focus:
+                            extra_context.extend(
+                                u for u in self._backend.triples_of([t[0]]) if u[1] == RDF.type
+                            )
+        for t in extra_context:
+            data.add(t)
+        violations = validate_graph(data, focus)
+        if violations:
+            raise ShapeViolationError(_violation_message(violations))
+        self._backend.apply(
+            [(s, p, o, None) for s, p, o in sorted(d_del)] + sorted(n_del, key=str),
+            [(s, p, o, None) for s, p, o in sorted(d_ins)] + sorted(n_ins, key=str),
+        )
+        self._after_write(changed)
+
+    def _after_write(self, changed: set[Node]) -> None:
+        """Keep the spatial index in step: re-read the positions of touched objects."""
+        if self._index is None or not self._index_loaded:
+            return
+        objects = set(changed)
+        objects |= {t[0] for t in self._backend.triples_to(changed, AM.hasPose)}
+        for obj in objects:
+            props = self._props(obj)
+            if AM.ArticulatedObject not in props.types():
+                self._index.discard(str(obj))
+                continue
+            pose = props.one(AM.hasPose)
+            if pose is None:
+                self._index.discard(str(obj))
+                continue
+            pp = self._props(pose)
+            xyz = [pp.float(k) for k in (AM.x, AM.y, AM.z)]
+            frame = pp.one(AM.frame)
+            if any(v is None for v in xyz) or frame is None:
+                self._index.discard(str(obj))
+            else:
+                self._index.set(str(obj), str(frame), cast(list[float], xyz))
+
+    # raw SPARQL -----------------------------------------------------------------------------
+    def query(
+        self, sparql: str, bindings: Mapping[str, Any] | None = None
+    ) -> dict[str, Any] | Graph:
+        """Run a SPARQL 1.1 query on the store's engine.
+
+        Parameters
+        ----------
+        sparql : a SELECT, ASK, CONSTRUCT or DESCRIBE query; it sees the map (the default
+            graph) and, through ``GRAPH``, the named graphs (ontology, imported originals).
+        bindings : variable name -> value (str IRIs must be passed as ``rdflib.URIRef``;
+            floats, ints, bools and other strings become literals). Bound by the store,
+            never formatted into the query text.
+
+        Returns
+        -------
+        SPARQL 1.1 Query Results JSON (a dict) for SELECT and ASK; an ``rdflib.Graph`` for
+        CONSTRUCT and DESCRIBE.
+
+        Raises
+        ------
+        InvalidInputError
+            The query is malformed (the map is unchanged: updates are refused here).
+        """
+        if bindings:
+            nodes = {k: _to_node(v) for k, v in bindings.items()}
+            try:
+                return self._backend.select(sparql, nodes).as_json()
+            except InvalidInputError as exc:
+                if "expected a SELECT" not in str(exc):
+                    raise
+                return {"head": {}, "boolean": self._backend.ask(sparql, nodes)}
+        return self._backend.query(sparql)
+
+    def sparql_update(self, sparql: str, *, robot: str | None = None) -> None:
+        """Run a SPARQL 1.1 Update as one SHACL-checked transaction.
+
+        ``INSERT DATA`` / ``DELETE DATA`` updates are validated on the affected subgraph
+        only. Other updates (``DELETE/INSERT ... WHERE``) are first run on an in-memory
+        copy of the store to learn what they change, which costs time in proportion to the
+        map's size. Blank nodes the update creates are skolemized.
+
+        Raises
+        ------
+        InvalidInputError
+            The update is malformed.
+        ShapeViolationError
+            The result would violate the shapes; the map is unchanged.
+        """
+        scratch = ox.Store()
+        try:
+            scratch.update(sparql)  # syntax check on an empty store, nothing else
+        except SyntaxError as exc:
+            raise InvalidInputError(f"malformed SPARQL update: {exc}") from exc
+        except OSError as exc:
+            raise StoreError(f"update failed: {exc}") from exc
+        ground = _ground_data_update(sparql)
+        if ground is not None:
+            delete, insert = ground
+        else:
+            before = set(self._backend.quads())
+            stage = OxigraphBackend(None)
+            stage.apply([], list(before))
+            stage.update(sparql)
+            after = set(stage.quads())
+            stage.close()
+            delete = sorted(before - after, key=str)
+            insert = sorted(after - before, key=str)
+        self._commit(delete, insert, robot=robot)
+        self._index_loaded = False
+
+    # reads ----------------------------------------------------------------------------------
+    def _props(self, node: Node) -> Props:
+        return Props(node, self._backend.triples_of([node]))
+
+    def _fetch(self, nodes: Iterable[Node]) -> list[Triple]:
+        return self._backend.triples_of(list(nodes))
+
+    def _require(self, iri: str, cls: URIRef, what: str) -> Props:
+        props = self._props(URIRef(iri))
+        if cls not in props.types():
+            raise NotFoundError(f"no {what} <{iri}> in the map")
+        return props
+
+    def get_kitchen(self, iri: str) -> KitchenRecord:
+        """The kitchen ``iri`` (``NotFoundError`` if absent)."""
+        props = self._require(iri, AM.Kitchen, "kitchen")
+        label = props.one(URIRef("http://www.w3.org/2000/01/rdf-schema#label"))
+        return KitchenRecord(iri, None if label is None else str(label))
+
+    def list_kitchens(self) -> list[KitchenRecord]:
+        """All kitchens, sorted by IRI."""
+        rows = self._backend.select(
+            "SELECT ?k WHERE { ?k a <https://w3id.org/artimap#Kitchen> } ORDER BY ?k"
+        ).rows
+        return [self.get_kitchen(r["k"]["value"]) for r in rows]
+
+    def get_object(self, iri: str) -> ArticulatedObjectRecord:
+        """The articulated object ``iri`` (``NotFoundError`` if absent)."""
+        props = self._require(iri, AM.ArticulatedObject, "articulated object")
+        return read_object(URIRef(iri), props, self._fetch)
+
+    def list_objects(
+        self, *, kind: ObjectKind | None = None, kitchen: str | None = None
+    ) -> list[ArticulatedObjectRecord]:
+        """Articulated objects (optionally of one kind and/or in one kitchen), by IRI."""
+        return [self.get_object(iri) for iri in self.objects_by_kind(kind, kitchen=kitchen)]
+
+    def get_handle(self, iri: str) -> HandleRecord:
+        """The handle ``iri`` (``NotFoundError`` if absent)."""
+        props = self._require(iri, AM.Handle, "handle")
+        owners = self._backend.triples_to([URIRef(iri)], AM.hasHandle)
+        owner = owners[0][0] if owners else URIRef("urn:artimap:unknown")
+        return read_handle(URIRef(iri), owner, props, self._fetch)
+
+    def handles_of(self, obj: str) -> list[HandleRecord]:
+        """All handles of object ``obj``, by IRI (named query ``handle_of``)."""
+        self._check_iri(obj)
+        res = self._backend.select(Q.HANDLE_OF, {"object": URIRef(obj)})
+        out = []
+        seen: set[str] = set()
+        for row in res.rows:
+            h = row["handle"]["value"]
+            if h in seen:
+                continue
+            seen.add(h)
+            out.append(_handle_from_row(obj, row))
+        return out
+
+    def handle_of(self, obj: str) -> HandleRecord:
+        """The handle (pose, kind) of object ``obj``; the first by IRI if it has several.
+
+        Raises
+        ------
+        NotFoundError
+            The object has no handle in the map.
+        """
+        handles = self.handles_of(obj)
+        if not handles:
+            raise NotFoundError(f"object <{obj}> has no handle in the map")
+        return handles[0]
+
+    def get_model(self, iri: str) -> ModelRecord:
+        """The articulation model ``iri`` (``NotFoundError`` if absent)."""
+        props = self._require(iri, AM.ArticulationModel, "articulation model")
+        return read_model(URIRef(iri), props, self._fetch)
+
+    def current_model(self, obj: str) -> ModelRecord | None:
+        """The current model of ``obj`` with its range, or ``None`` if it has none."""
+        self._check_iri(obj)
+        rows = self._backend.select(Q.CURRENT_MODEL, {"object": URIRef(obj)}).rows
+        if not rows:
+            return None
+        return self.get_model(rows[0]["model"]["value"])
+
+    def models_of(self, obj: str) -> list[ModelRecord]:
+        """Every model ever written for ``obj`` (current and history), by IRI."""
+        refs = self._backend.triples_to([URIRef(obj)], AM.modelOf)
+        return [self.get_model(str(s)) for s in sorted({t[0] for t in refs}, key=str)]
+
+    def parts_of(self, obj: str) -> list[PartRecord]:
+        """The reconstructed parts of ``obj``, by IRI."""
+        props = self._props(URIRef(obj))
+        out = []
+        for part in sorted(props.all(AM.hasPart), key=str):
+            out.append(read_part(cast(URIRef, part), URIRef(obj), self._props(part), self._fetch))
+        return out
+
+    def door_features(self, obj: str) -> DoorFeaturesRecord | None:
+        """The door features of ``obj``, or ``None`` if it has none."""
+        node = door_features_iri(obj)
+        props = self._props(node)
+        if not props:
+            return None
+        return read_door_features(URIRef(obj), props)
+
+    def all_door_features(self) -> list[DoorFeaturesRecord]:
+        """Door features of every object that has them (for recall), by object IRI."""
+        rows = self._backend.select(
+            "SELECT ?o WHERE { ?o <https://w3id.org/artimap#hasDoorFeatures> ?f } ORDER BY ?o"
+        ).rows
+        out = []
+        for r in rows:
+            got = self.door_features(r["o"]["value"])
+            if got is not None:
+                out.append(got)
+        return out
+
+    def get_episode(self, iri: str) -> EpisodeRecord:
+        """The episode ``iri`` (``NotFoundError`` if absent)."""
+        props = self._require(iri, AM.Episode, "episode")
+        robot = props.one(AM.robot)
+        robot_id = None
+        if robot is not None:
+            rid = self._props(robot).one(AM.robotId)
+            robot_id = None if rid is None else str(rid)
+        return read_episode(URIRef(iri), props, robot_id)
+
+    def episodes(self, obj: str | None = None) -> list[EpisodeRecord]:
+        """Episodes (of one object or handle, or all), oldest first."""
+        if obj is None:
+            rows = self._backend.select(
+                Q.PREFIX + "SELECT ?e WHERE { ?e a am:Episode ; am:startTime ?t } ORDER BY ?t ?e"
+            ).rows
+        else:
+            self._check_iri(obj)
+            rows = self._backend.select(
+                Q.PREFIX
+                + "SELECT ?e ?object WHERE { #BINDINGS\n ?e am:actedOn ?object ; am:startTime ?t } "
+                "ORDER BY ?t ?e",
+                {"object": URIRef(obj)},
+            ).rows
+        return [self.get_episode(r["e"]["value"]) for r in rows]
+
+    # named queries --------------------------------------------------------------------------
+    def nearest_object(self, point: npt.ArrayLike, *, frame: str = "map") -> NearestObject | None:
+        """The articulated object whose pose is nearest to ``point``.
+
+        Parameters
+        ----------
+        point : (3,) float64, metres, in ``frame`` (a coarse designation, e.g. a click).
+        frame : only objects whose pose is in this frame are considered.
+
+        Returns
+        -------
+        The object and its distance (metres), or ``None`` if no object has a pose there.
+        On the embedded and in-memory stores an in-memory spatial index answers (built
+        on first use, refreshed after writes); on a remote store, SPARQL does.
+        """
+        p = readonly(point, (3,), name="point")
+        if not self._backend.remote:
+            index = self._spatial_index()
+            got = index.nearest(np.array(p), frame)
+            return None if got is None else NearestObject(got[0], got[1])
+        rows = self._backend.select(
+            Q.NEAREST_OBJECT,
+            {"px": dbl(p[0]), "py": dbl(p[1]), "pz": dbl(p[2]), "frame": Literal(frame)},
+        ).rows
+        if not rows:
+            return None
+        d2 = as_float(json_to_node(rows[0]["d2"]))
+        return NearestObject(rows[0]["object"]["value"], float(np.sqrt(max(d2, 0.0))))
+
+    def _spatial_index(self) -> _SpatialIndex:
+        if self._index is None or not self._index_loaded:
+            index = _SpatialIndex()
+            for r in self._backend.select(Q.OBJECT_POSITIONS).rows:
+                index.set(
+                    r["object"]["value"],
+                    r["frame"]["value"],
+                    (float(r["x"]["value"]), float(r["y"]["value"]), float(r["z"]["value"])),
+                )
+            self._index = index
+            self._index_loaded = True
+        return self._index
+
+    def objects_never_opened(self, *, kitchen: str | None = None) -> list[str]:
+        """Objects no explore/open/teach/traverse episode has succeeded on, by IRI."""
+        if kitchen is None:
+            rows = self._backend.select(Q.NEVER_OPENED).rows
+        else:
+            self._check_iri(kitchen)
+            rows = self._backend.select(
+                Q.NEVER_OPENED_IN_KITCHEN, {"kitchen": URIRef(kitchen)}
+            ).rows
+        return [r["object"]["value"] for r in rows]
+
+    def objects_last_failed(self, *, kitchen: str | None = None) -> list[LastFailure]:
+        """Objects whose latest attempt (by start time) failed, with why, by object IRI."""
+        if kitchen is None:
+            rows = self._backend.select(Q.LAST_ATTEMPT_FAILED).rows
+        else:
+            self._check_iri(kitchen)
+            rows = self._backend.select(
+                Q.LAST_ATTEMPT_FAILED_IN_KITCHEN, {"kitchen": URIRef(kitchen)}
+            ).rows
+        from knowledge._rdf import FAILURE_NAME
+
+        out = []
+        for r in rows:
+            mode = r.get("mode")
+            out.append(
+                LastFailure(
+                    object=r["object"]["value"],
+                    episode=r["episode"]["value"],
+                    failure_mode=cast(
+                        FailureMode | None,
+                        None if mode is None else FAILURE_NAME.get(URIRef(mode["value"])),
+                    ),
+                    end=parse_datetime(json_to_node(r["end"])),
+                )
+            )
+        return out
+
+    def objects_by_kind(
+        self, kind: ObjectKind | None = None, *, kitchen: str | None = None
+    ) -> list[str]:
+        """IRIs of the objects of ``kind`` (all kinds if ``None``), optionally in ``kitchen``."""
+        if kind is not None and kind not in OBJECT_CLASS:
+            raise InvalidInputError(
+                f"object kind must be one of {', '.join(OBJECT_CLASS)} (got {kind!r})"
+            )
+        cls = AM.ArticulatedObject if kind is None else OBJECT_CLASS[kind]
+        if kitchen is None:
+            rows = self._backend.select(Q.OBJECTS_BY_KIND, {"class": cls}).rows
+        else:
+            self._check_iri(kitchen)
+            rows = self._backend.select(
+                Q.OBJECTS_BY_KIND_IN_KITCHEN, {"class": cls, "kitchen": URIRef(kitchen)}
+            ).rows
+        return [r["object"]["value"] for r in rows]
+
+    # whole-map operations --------------------------------------------------------------------
+    def validate(self) -> list[ShapeResult]:
+        """Validate the whole map (the default graph) against the shapes; [] if it conforms."""
+        data = Graph()
+        for s, p, o, g in self._backend.quads():
+            if g is None:
+                data.add((s, p, o))
+        return validate_graph(data, None)
+
+    def stats(self) -> dict[str, Any]:
+        """Counts: triples, objects by kind, handles, models by kind and source, parts,
+        episodes by outcome, named graphs."""
+
+        def count(q: str) -> dict[str, int]:
+            rows = self._backend.select(Q.PREFIX + q).rows
+            return {
+                r["k"]["value"].rsplit("#", 1)[-1]: int(r["n"]["value"]) for r in rows if "k" in r
+            }
+
+        def total(q: str) -> int:
+            rows = self._backend.select(Q.PREFIX + q).rows
+            return int(rows[0]["n"]["value"]) if rows else 0
+
+        return {
+            "store": self.store,
+            "triples": total("SELECT (COUNT(*) AS ?n) WHERE { ?s ?p ?o }"),
+            "objects": total("SELECT (COUNT(?o) AS ?n) WHERE { ?o a am:ArticulatedObject }"),
+            "objects_by_kind": count(
+                "SELECT ?k (COUNT(?o) AS ?n) WHERE { ?o a am:ArticulatedObject , ?k . "
+                "VALUES ?k { am:Drawer am:CabinetDoor am:Refrigerator am:Dishwasher am:Oven "
+                "am:RoomDoor } } GROUP BY ?k ORDER BY ?k"
+            ),
+            "kitchens": total("SELECT (COUNT(?k) AS ?n) WHERE { ?k a am:Kitchen }"),
+            "handles": total("SELECT (COUNT(?h) AS ?n) WHERE { ?h a am:Handle }"),
+            "models": total("SELECT (COUNT(?m) AS ?n) WHERE { ?m a am:ArticulationModel }"),
+            "models_by_kind": count(
+                "SELECT ?k (COUNT(?m) AS ?n) WHERE { ?m a ?k . VALUES ?k { am:RigidModel "
+                "am:PrismaticModel am:RevoluteModel } } GROUP BY ?k ORDER BY ?k"
+            ),
+            "models_by_source": count(
+                "SELECT ?k (COUNT(?m) AS ?n) WHERE { ?m am:modelSource ?k } GROUP BY ?k ORDER BY ?k"
+            ),
+            "parts": total("SELECT (COUNT(?p) AS ?n) WHERE { ?p a am:ReconstructedPart }"),
+            "episodes": total("SELECT (COUNT(?e) AS ?n) WHERE { ?e a am:Episode }"),
+            "episodes_by_outcome": count(
+                "SELECT ?k (COUNT(?e) AS ?n) WHERE { ?e a am:Episode ; am:outcome ?k } "
+                "GROUP BY ?k ORDER BY ?k"
+            ),
+            "named_graphs": sorted(str(g) for g in self._backend.named_graphs()),
+        }
+
+    def _check_iri(self, iri: str) -> None:
+        if not isinstance(iri, str):
+            raise InvalidInputError(f"expected an absolute IRI string (got {iri!r})")
+        check_iri(iri)
+
+
+def _subjects(triples: Iterable[Triple]) -> set[Node]:
+    return {t[0] for t in triples}
+
+
+def _violation_message(violations: Sequence[ShapeResult]) -> str:
+    first = violations[0]
+    more = (
+        f" (and {len(violations) - 1} more: "
+        + "; ".join(str(v) for v in violations[1:4])
+        + (" ..." if len(violations) > 4 else "")
+        + ")"
+        if len(violations) > 1
+        else ""
+    )
+    return f"write rejected by SHACL, map unchanged: {first}{more}"
+
+
+def _to_node(value: Any) -> Node:
+    if isinstance(value, URIRef | Literal):
+        return value
+    if isinstance(value, bool):
+        return Literal(value)
+    if isinstance(value, int):
+        return Literal(value, datatype=XSD.integer)
+    if isinstance(value, float):
+        return dbl(value)
+    if isinstance(value, str):
+        return Literal(value)
+    raise InvalidInputError(f"cannot bind a {type(value).__name__} in SPARQL: {value!r}")
+
+
+def _handle_from_row(obj: str, row: Mapping[str, Mapping[str, str]]) -> HandleRecord:
+    from articulation import Pose
+
+    kind_t = row.get("kind")
+    pose = None
+    frame = "map"
+    if "qw" in row:
+        vals = [float(row[k]["value"]) for k in ("x", "y", "z", "qx", "qy", "qz", "qw")]
+        pose = Pose(np.array(vals[:3]), np.array(vals[3:]))
+        frame = row["frame"]["value"]
+    spec = _lit_value(row.get("specular"))
+    length = _lit_value(row.get("length"))
+    return HandleRecord(
+        iri=row["handle"]["value"],
+        object=obj,
+        kind=cast(
+            Any, None if kind_t is None else KIND_OF_HANDLE_CLASS.get(URIRef(kind_t["value"]))
+        ),
+        pose=pose,
+        specular=None if spec is None else spec.lower() in ("true", "1"),
+        length=None if length is None else float(length),
+        frame=frame,
+    )
+
+
+def _skolem(b: BNode, table: dict[BNode, URIRef]) -> URIRef:
+    got = table.get(b)
+    if got is None:
+        got = URIRef(SKOLEM_BASE + uuid.uuid4().hex)
+        table[b] = got
+    return got
+
+
+def _skolemize_quads(quads: Sequence[Quad]) -> list[Quad]:
+    table: dict[BNode, URIRef] = {}
+    out: list[Quad] = []
+    for s, p, o, g in quads:
+        if isinstance(s, BNode):
+            s = _skolem(s, table)
+        if isinstance(o, BNode):
+            o = _skolem(o, table)
+        out.append((s, p, o, g))
+    return out
+
+
+def _skolemize_graph(g: Graph) -> Graph:
+    table: dict[BNode, URIRef] = {}
+    out = Graph()
+    for s, p, o in g:
+        if isinstance(s, BNode):
+            s = _skolem(s, table)
+        if isinstance(o, BNode):
+            o = _skolem(o, table)
+        out.add((s, p, o))
+    return out
+
+
+def _ground_data_update(sparql: str) -> tuple[list[Quad], list[Quad]] | None:
+    """(delete, insert) if ``sparql`` is only INSERT DATA / DELETE DATA; else None."""
+    from rdflib.plugins.sparql.algebra import translateUpdate
+    from rdflib.plugins.sparql.parser import parseUpdate
+
+    try:
+        algebra = translateUpdate(parseUpdate(sparql))
+    except Exception:  # rdflib's parser lags behind Oxigraph's: fall back to staging
+        return None
+    delete: list[Quad] = []
+    insert: list[Quad] = []
+    for op in algebra.algebra:
+        if op.name not in ("InsertData", "DeleteData"):
+            return None
+        target = insert if op.name == "InsertData" else delete
+        for t in op.triples or []:
+            target.append((t[0], t[1], t[2], None))
+        for g, triples in (op.quads or {}).items():
+            for t in triples:
+                target.append((t[0], t[1], t[2], URIRef(str(g))))
+    return delete, insert

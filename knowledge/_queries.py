@@ -1,0 +1,152 @@
+"""The named queries, as SPARQL with parameter variables (never formatted into the text).
+
+Each query names its parameters and projects them (Oxigraph substitutes only projected
+variables); ``SemanticMap`` binds them through the store: Oxigraph
+substitutes them (SEP-0007), a remote store gets them as a VALUES block at the
+``#BINDINGS`` marker. Planners may run these texts themselves with the same bindings.
+"""
+
+from __future__ import annotations
+
+__all__ = ["NAMED_QUERIES"]
+
+PREFIX = "PREFIX am: <https://w3id.org/artimap#>\n"
+
+#: Parameter ``?px ?py ?pz`` (xsd:double, metres) and ``?frame`` (string).
+NEAREST_OBJECT = (
+    PREFIX
+    + """SELECT ?object ?d2 ?px ?py ?pz ?frame WHERE {
+  #BINDINGS
+  ?object a am:ArticulatedObject ; am:hasPose ?pose .
+  ?pose am:frame ?frame ; am:x ?x ; am:y ?y ; am:z ?z .
+  BIND ((?x - ?px) * (?x - ?px) + (?y - ?py) * (?y - ?py) + (?z - ?pz) * (?z - ?pz) AS ?d2)
+} ORDER BY ?d2 ?object LIMIT 1"""
+)
+
+#: Parameter ``?object`` (IRI).
+HANDLE_OF = (
+    PREFIX
+    + """SELECT ?object ?handle ?kind ?specular ?length ?frame ?x ?y ?z ?qx ?qy ?qz ?qw WHERE {
+  #BINDINGS
+  ?object am:hasHandle ?handle .
+  OPTIONAL { ?handle a ?kind . VALUES ?kind { am:BarHandle am:KnobHandle am:LeverHandle } }
+  OPTIONAL { ?handle am:specular ?specular }
+  OPTIONAL { ?handle am:handleLength ?length }
+  OPTIONAL {
+    ?handle am:hasPose ?pose .
+    ?pose am:frame ?frame ; am:x ?x ; am:y ?y ; am:z ?z ;
+          am:qx ?qx ; am:qy ?qy ; am:qz ?qz ; am:qw ?qw .
+  }
+} ORDER BY ?handle"""
+)
+
+#: Parameter ``?object`` (IRI).
+CURRENT_MODEL = (
+    PREFIX
+    + """SELECT ?object ?model ?kind ?source ?min ?max WHERE {
+  #BINDINGS
+  ?object am:hasModel ?model .
+  ?model a ?kind ; am:modelSource ?source .
+  VALUES ?kind { am:RigidModel am:PrismaticModel am:RevoluteModel }
+  OPTIONAL { ?model am:hasConfigurationRange ?r . ?r am:configurationMin ?min ; am:configurationMax ?max }
+}"""
+)
+
+_OPENED = """FILTER NOT EXISTS {
+    ?episode am:actedOn ?object ; am:outcome am:Succeeded ; am:action ?action .
+    VALUES ?action { am:Explore am:Open am:Teach am:Traverse }
+  }"""
+
+#: No parameters. An object counts as opened once an explore, open, teach or traverse
+#: episode on it succeeded.
+NEVER_OPENED = (
+    PREFIX
+    + """SELECT ?object WHERE {
+  ?object a am:ArticulatedObject .
+  """
+    + _OPENED
+    + """
+} ORDER BY ?object"""
+)
+
+#: Parameter ``?kitchen`` (IRI).
+NEVER_OPENED_IN_KITCHEN = (
+    PREFIX
+    + """SELECT ?object ?kitchen WHERE {
+  #BINDINGS
+  ?object a am:ArticulatedObject ; am:inKitchen ?kitchen .
+  """
+    + _OPENED
+    + """
+} ORDER BY ?object"""
+)
+
+_LAST_FAILED = """?episode am:actedOn ?object ; am:startTime ?start ; am:endTime ?end ;
+           am:outcome am:Failed .
+  OPTIONAL { ?episode am:failureMode ?mode }
+  FILTER NOT EXISTS {
+    ?later am:actedOn ?object ; am:startTime ?later_start .
+    FILTER (?later_start > ?start || (?later_start = ?start && STR(?later) > STR(?episode)))
+  }"""
+
+#: No parameters: objects whose latest episode (by start time) failed, with the mode.
+LAST_ATTEMPT_FAILED = (
+    PREFIX
+    + """SELECT ?object ?episode ?mode ?end WHERE {
+  """
+    + _LAST_FAILED
+    + """
+} ORDER BY ?object"""
+)
+
+#: Parameter ``?kitchen`` (IRI).
+LAST_ATTEMPT_FAILED_IN_KITCHEN = (
+    PREFIX
+    + """SELECT ?object ?episode ?mode ?end ?kitchen WHERE {
+  #BINDINGS
+  ?object am:inKitchen ?kitchen .
+  """
+    + _LAST_FAILED
+    + """
+} ORDER BY ?object"""
+)
+
+#: Parameter ``?class`` (the kind's class IRI, e.g. am:Drawer).
+OBJECTS_BY_KIND = (
+    PREFIX
+    + """SELECT ?object ?class WHERE {
+  #BINDINGS
+  ?object a ?class .
+} ORDER BY ?object"""
+)
+
+#: Parameters ``?class`` and ``?kitchen`` (IRIs).
+OBJECTS_BY_KIND_IN_KITCHEN = (
+    PREFIX
+    + """SELECT ?object ?class ?kitchen WHERE {
+  #BINDINGS
+  ?object a ?class ; am:inKitchen ?kitchen .
+} ORDER BY ?object"""
+)
+
+#: All object positions (for the in-memory spatial index).
+OBJECT_POSITIONS = (
+    PREFIX
+    + """SELECT ?object ?frame ?x ?y ?z WHERE {
+  ?object a am:ArticulatedObject ; am:hasPose ?pose .
+  ?pose am:frame ?frame ; am:x ?x ; am:y ?y ; am:z ?z .
+}"""
+)
+
+#: The named queries by name: (SPARQL text, parameter names).
+NAMED_QUERIES: dict[str, tuple[str, tuple[str, ...]]] = {
+    "nearest_object": (NEAREST_OBJECT, ("px", "py", "pz", "frame")),
+    "handle_of": (HANDLE_OF, ("object",)),
+    "current_model": (CURRENT_MODEL, ("object",)),
+    "never_opened": (NEVER_OPENED, ()),
+    "never_opened_in_kitchen": (NEVER_OPENED_IN_KITCHEN, ("kitchen",)),
+    "last_attempt_failed": (LAST_ATTEMPT_FAILED, ()),
+    "last_attempt_failed_in_kitchen": (LAST_ATTEMPT_FAILED_IN_KITCHEN, ("kitchen",)),
+    "objects_by_kind": (OBJECTS_BY_KIND, ("class",)),
+    "objects_by_kind_in_kitchen": (OBJECTS_BY_KIND_IN_KITCHEN, ("class", "kitchen")),
+}
