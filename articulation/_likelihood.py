@@ -87,10 +87,31 @@ def log_norm(noise: NoiseModel, dim: int) -> float:
     return out
 
 
-def latent_correction(sigma_q: float, dq: float) -> float:
-    """Log of the integral over the latent configuration (see the module docstring)."""
+#: Bins of the histogram prior over the latent configuration.
+PRIOR_BINS = 32
+
+
+def latent_prior(q: FloatArray, inliers: BoolArray, sigma_q: float) -> tuple[FloatArray, int]:
+    """Per-pose log of the integral over the latent configuration, and the prior's size.
+
+    The prior over q is a histogram of at most ``PRIOR_BINS`` bins over the inliers' range,
+    each bin at least ``sqrt(2 pi) * sigma_q`` wide (a robot dwells before and after it
+    pulls, so the configurations are far from uniform). Its free weights count as
+    parameters in the BIC. With one bin it is the uniform prior, ``ln(w / (dq + w))``.
+    """
+    qi = q[inliers] if inliers.any() else q
+    lo = float(qi.min())
+    dq = float(qi.max()) - lo
     width = SQRT_2PI * sigma_q
-    return math.log(width / (max(dq, 0.0) + width))
+    k = max(1, min(PRIOR_BINS, int(dq // width)))
+    if k == 1:
+        return np.full(len(q), math.log(width / (dq + width))), 0
+    b = dq / k
+    idx = np.clip(((q - lo) / b).astype(np.intp), 0, k - 1)
+    counts = np.bincount(idx[inliers] if inliers.any() else idx, minlength=k)
+    # Half a pose per bin keeps empty bins finite.
+    dens = (counts + 0.5) / ((len(qi) + 0.5 * k) * b)
+    return np.log(np.minimum(width * dens[idx], 1.0)), k - 1
 
 
 @dataclass(frozen=True, slots=True)
@@ -103,11 +124,12 @@ class Evaluation:
     q: FloatArray  # (N,) configurations
     e: FloatArray  # (N,) normalised squared residuals
     inliers: BoolArray  # (N,) bool, inside the chi-square bound
+    prior_parameters: int = 0  # free weights of the configuration prior
 
 
 def mixture(
     e: FloatArray,
-    correction: float,
+    correction: FloatArray | float,
     noise: NoiseModel,
     dim: int,
     *,

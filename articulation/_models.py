@@ -23,7 +23,7 @@ from articulation._likelihood import (
     Evaluation,
     IndexArray,
     chi2_bound,
-    latent_correction,
+    latent_prior,
     make_data,
     mixture,
 )
@@ -49,9 +49,9 @@ from articulation.errors import InvalidInputError
 Kind = Literal["rigid", "prismatic", "revolute"]
 
 #: Revolute joints wider than this are, for opening furniture, drawers: the widest room door
-#: turns its handle on a radius of about 1 m. Bounding the radius keeps a slightly curved
+#: turns its handle on a radius of about 0.85 m. Bounding the radius keeps a slightly curved
 #: drawer track (a robot's calibration error) from being called a 4 m door.
-MAX_RADIUS_M = 1.5
+MAX_RADIUS_M = 1.0
 #: MLESAC scores hypotheses on at most this many poses (evenly spread over the trajectory).
 SCORE_SUBSAMPLE = 200
 #: EM / refinement rounds after MLESAC.
@@ -90,6 +90,31 @@ def _subsample(n: int, limit: int) -> IndexArray:
     if n <= limit:
         return np.arange(n)
     return np.unique(np.linspace(0, n - 1, limit).round().astype(int))
+
+
+def _spread_samples(
+    pos: FloatArray, k: int, count: int, noise: NoiseModel, rng: np.random.Generator
+) -> Iterator[IndexArray]:
+    """Minimal samples of ``k`` poses, each pair apart by a fifth of the data's extent.
+
+    Uniform samples land mostly in the still parts of a track (a robot waits before and
+    after pulling); spread samples span the motion, which is what a minimal fit needs.
+    """
+    n = len(pos)
+    extent = float(np.linalg.norm(np.ptp(pos, axis=0)))
+    thr = max(3.0 * noise.sigma_position_m, 0.2 * extent)
+    for _ in range(count):
+        idx = [int(rng.integers(n))]
+        for _ in range(k - 1):
+            d = np.min(np.linalg.norm(pos[:, None, :] - pos[idx][None, :, :], axis=2), axis=1)
+            cand = np.flatnonzero(d >= thr)
+            if len(cand) == 0:
+                cand = np.flatnonzero(d > 0)
+            if len(cand) == 0:
+                break
+            idx.append(int(cand[rng.integers(len(cand))]))
+        if len(idx) == k:
+            yield np.sort(np.asarray(idx, dtype=np.intp))
 
 
 class _ModelBase:
@@ -132,13 +157,12 @@ class _ModelBase:
         dof = data.dim if self._sigma_q(data.dim) is None else data.dim - 1
         inliers = e <= chi2_bound(dof)
         sigma_q = self._sigma_q(data.dim)
-        if sigma_q is None:
-            corr = 0.0
-        else:
-            dq = float(np.ptp(q[inliers])) if inliers.any() else 0.0
-            corr = latent_correction(sigma_q, dq)
+        corr: FloatArray | float = 0.0
+        extra = 0
+        if sigma_q is not None:
+            corr, extra = latent_prior(q, inliers, sigma_q)
         ll, g, w = mixture(e, corr, self.noise, data.dim, gamma=gamma)
-        return Evaluation(ll, g, w, q, e, inliers)
+        return Evaluation(ll, g, w, q, e, inliers, extra)
 
     def log_likelihood(self, trajectory: npt.ArrayLike) -> float:
         """Log-likelihood (natural log) of a trajectory under this model and its noise model.
@@ -237,14 +261,22 @@ class _ModelBase:
                     best, best_ll = hyp, ll
         if best is None:
             best = next(iter(cls._hypotheses(data, noise, rng, **kw)))
-        model = best
-        ev = model._evaluate(data)
-        for _ in range(rounds):
-            cand = model._refine(data, ev.weights, **kw)
-            cand_ev = cand._evaluate(data)
-            if cand_ev.log_likelihood + 1e-9 < ev.log_likelihood:
-                break
-            model, ev = cand, cand_ev
+        # Refine the best hypothesis and, when it differs, the warm start too: a refined
+        # warm start always beats a raw hypothesis, so comparing raw scores alone would
+        # never let a better basin take over.
+        starts = [best] if warm is None or best is warm else [best, warm]
+        model, ev = starts[0], starts[0]._evaluate(data)
+        first = True
+        for start in starts:
+            m, m_ev = start, start._evaluate(data)
+            for _ in range(rounds):
+                cand = m._refine(data, m_ev.weights, **kw)
+                cand_ev = cand._evaluate(data)
+                if cand_ev.log_likelihood + 1e-9 < m_ev.log_likelihood:
+                    break
+                m, m_ev = cand, cand_ev
+            if first or m_ev.log_likelihood > ev.log_likelihood:
+                model, ev, first = m, m_ev, False
         model = model._canonical(data, ev.inliers)
         ev = model._evaluate(data)
         return model._with_gamma(ev.gamma)
@@ -359,7 +391,8 @@ class RigidModel(_ModelBase):
             0.0,
             ori,
         )
-        for i in rng.integers(0, data.n, size=min(30, data.n)):
+        count = max(1, round(30 * float(kw.get("hyp_scale", 1.0))))
+        for i in rng.integers(0, data.n, size=min(count, data.n)):
             quat = data.quaternions[i] if data.quaternions is not None else IDENTITY
             yield cls(data.positions[i], quat, noise, 0.0, ori)
 
@@ -479,8 +512,8 @@ class PrismaticModel(_ModelBase):
         centred = pos - pos.mean(axis=0)
         _, _, vt = np.linalg.svd(centred, full_matrices=False)
         yield cls(pos.mean(axis=0), vt[0], mean_q, noise, 0.0, ori)
-        for _ in range(60):
-            i, j = rng.choice(data.n, size=2, replace=False)
+        count = max(1, round(60 * float(kw.get("hyp_scale", 1.0))))
+        for i, j in _spread_samples(pos, 2, count, noise, rng):
             d = pos[j] - pos[i]
             if np.linalg.norm(d) < 1e-9:
                 continue
@@ -673,10 +706,9 @@ class RevoluteModel(_ModelBase):
         if res_r.shape[1]:
             e = e + np.sum(res_r**2, axis=1) / self.noise.sigma_orientation_rad**2
         inliers = e <= chi2_bound(data.dim - 1)
-        dq = float(np.ptp(q[inliers])) if inliers.any() else 0.0
-        corr = latent_correction(self._sigma_q(data.dim), dq)
+        corr, extra = latent_prior(q, inliers, self._sigma_q(data.dim))
         ll, g, w = mixture(e, corr, self.noise, data.dim, gamma=gamma)
-        return Evaluation(ll, g, w, q, e, inliers)
+        return Evaluation(ll, g, w, q, e, inliers, extra)
 
     def _sigma_q(self, dim: int) -> float:
         info = self.radius**2 / self.noise.sigma_position_m**2
@@ -757,7 +789,6 @@ class RevoluteModel(_ModelBase):
         r_max = float(kw.get("max_radius_m", MAX_RADIUS_M))
         ori = data.quaternions is not None
         pos = data.positions
-        n = data.n
         # The widest allowed circles tangent to the principal line, bending either way.
         mean = pos.mean(axis=0)
         _, _, vt = np.linalg.svd(pos - mean, full_matrices=False)
@@ -767,8 +798,8 @@ class RevoluteModel(_ModelBase):
         for s in (1.0, -1.0):
             centre = mean + s * r_max * side
             yield cls._from_circle(centre, np.cross(d, side), r_max, data, ends, noise, ori)
-        for _ in range(100):
-            sample = np.sort(rng.choice(n, size=3, replace=False))
+        scale = float(kw.get("hyp_scale", 1.0))
+        for sample in _spread_samples(pos, 3, max(1, round(100 * scale)), noise, rng):
             circ = _circle_through(pos[sample[0]], pos[sample[1]], pos[sample[2]])
             if circ is None:
                 continue
@@ -785,8 +816,7 @@ class RevoluteModel(_ModelBase):
         if data.quaternions is None:
             return
         quats = data.quaternions
-        for _ in range(50):
-            i, j = np.sort(rng.choice(n, size=2, replace=False))
+        for i, j in _spread_samples(pos, 2, max(1, round(50 * scale)), noise, rng):
             rel = qlog(qmul(quats[j], qconj(quats[i])))
             angle = float(np.linalg.norm(rel))
             if angle < 3.0 * noise.sigma_orientation_rad:
@@ -835,7 +865,8 @@ class RevoluteModel(_ModelBase):
             return np.concatenate(parts, axis=1).ravel()
 
         r_lo = 1e-3
-        r_init = min(max(self.radius, r_lo * 1.01), r_max * (1 - 1e-9))
+        # Start inside the bound: trf barely moves a variable that starts on its bound.
+        r_init = min(max(self.radius, r_lo * 1.01), r_max * 0.95)
         n_par = 9 if ori else 6
         p0 = np.zeros(n_par)
         p0[5] = r_init

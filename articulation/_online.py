@@ -63,6 +63,7 @@ class OnlineEstimator:
         at the previous one.
     refine_subsample : most poses the per-cycle refinement looks at.
     max_radius_m : largest revolute radius considered (metres).
+    sample_every : every this many updates a few fresh minimal samples are tried.
     """
 
     def __init__(
@@ -72,9 +73,10 @@ class OnlineEstimator:
         rng: np.random.Generator,
         min_poses: int = 10,
         stop_window: int = 20,
-        growth: float = 1.5,
+        growth: float = 1.25,
         refine_subsample: int = 120,
         max_radius_m: float = MAX_RADIUS_M,
+        sample_every: int = 5,
     ) -> None:
         if min_poses < MIN_POSES:
             raise InvalidInputError(f"min_poses must be >= {MIN_POSES} (got {min_poses})")
@@ -89,6 +91,7 @@ class OnlineEstimator:
         self.growth = float(growth)
         self.refine_subsample = int(refine_subsample)
         self.max_radius_m = float(max_radius_m)
+        self.sample_every = int(sample_every)
         self._buf = np.zeros((64, 7))
         self._n = 0
         self._width = 0
@@ -149,19 +152,14 @@ class OnlineEstimator:
             return self._state
         data = make_data(self._buf[: self._n, :width], self.noise)
         if self._models is None or self._n >= self._next_full:
-            self._models = fit_all(
-                data,
-                noise=self.noise,
-                rng=self.rng,
-                warm=self._models,
-                mlesac=True,
-                max_radius_m=self.max_radius_m,
-                rounds=2,
-                max_nfev=20,
-            )
+            self._models = self._refine(data, hyp_scale=1.0, rounds=3, max_nfev=30)
             self._next_full = max(self._n + 1, math.ceil(self._n * self.growth))
+        elif self._n % self.sample_every == 0:
+            # A few fresh minimal samples now and then let the posterior switch as soon as
+            # the data allow, even when the warm start sits in a poor local optimum.
+            self._models = self._refine(data, hyp_scale=0.05, rounds=1, max_nfev=4)
         else:
-            self._models = self._refine(data)
+            self._models = self._refine(data, hyp_scale=0.0, rounds=1, max_nfev=2)
         sel = compare(self._models, data)
         best = sel.best
         q_now = float(best._configurations(data.subset(slice(self._n - 1, self._n)))[0])
@@ -177,8 +175,9 @@ class OnlineEstimator:
         )
         return self._state
 
-    def _refine(self, data: Data) -> dict[str, ArticulationModel]:
-        assert self._models is not None
+    def _refine(
+        self, data: Data, *, hyp_scale: float, rounds: int, max_nfev: int
+    ) -> dict[str, ArticulationModel]:
         n = data.n
         # The newest poses matter most for a controller; keep them all, thin the rest.
         recent = np.arange(max(0, n - 20), n)
@@ -190,10 +189,11 @@ class OnlineEstimator:
             noise=self.noise,
             rng=self.rng,
             warm=self._models,
-            mlesac=False,
+            mlesac=hyp_scale > 0,
             max_radius_m=self.max_radius_m,
-            rounds=1,
-            max_nfev=4,
+            rounds=rounds,
+            max_nfev=max_nfev,
+            hyp_scale=hyp_scale,
         )
 
     def _moving(self) -> bool:

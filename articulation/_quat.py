@@ -15,8 +15,10 @@ IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 
 def qmul(a: FloatArray, b: FloatArray) -> FloatArray:
     """Hamilton product ``a * b`` of (..., 4) quaternions (broadcasting)."""
-    ax, ay, az, aw = np.moveaxis(np.asarray(a), -1, 0)
-    bx, by, bz, bw = np.moveaxis(np.asarray(b), -1, 0)
+    a = np.asarray(a)
+    b = np.asarray(b)
+    ax, ay, az, aw = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bx, by, bz, bw = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
     return np.stack(
         [
             aw * bx + ax * bw + ay * bz - az * by,
@@ -38,10 +40,21 @@ def qconj(q: FloatArray) -> FloatArray:
 def qrotate(q: FloatArray, v: FloatArray) -> FloatArray:
     """Rotate (..., 3) vectors ``v`` by (..., 4) unit quaternions ``q`` (broadcasting)."""
     q = np.asarray(q)
-    u = q[..., :3]
-    w = q[..., 3:4]
-    t = 2.0 * np.cross(u, v)
-    return np.asarray(v + w * t + np.cross(u, t), dtype=np.float64)
+    v = np.asarray(v)
+    ux, uy, uz, w = q[..., 0:1], q[..., 1:2], q[..., 2:3], q[..., 3:4]
+    vx, vy, vz = v[..., 0:1], v[..., 1:2], v[..., 2:3]
+    # t = 2 u x v; out = v + w t + u x t (np.cross is slow on small arrays)
+    tx = 2.0 * (uy * vz - uz * vy)
+    ty = 2.0 * (uz * vx - ux * vz)
+    tz = 2.0 * (ux * vy - uy * vx)
+    return np.concatenate(
+        [
+            vx + w * tx + (uy * tz - uz * ty),
+            vy + w * ty + (uz * tx - ux * tz),
+            vz + w * tz + (ux * ty - uy * tx),
+        ],
+        axis=-1,
+    ).astype(np.float64, copy=False)
 
 
 def qangle(a: FloatArray, b: FloatArray) -> FloatArray:

@@ -86,7 +86,8 @@ def compare(models: dict[str, ArticulationModel], data: Data) -> ModelSelection:
         ev = model._evaluate(data)
         evals[kind] = ev
         lls[kind] = ev.log_likelihood
-        bic[kind] = -2.0 * ev.log_likelihood + model.n_parameters * math.log(n)
+        k = model.n_parameters + ev.prior_parameters
+        bic[kind] = -2.0 * ev.log_likelihood + k * math.log(n)
     posterior = posterior_from_bic(bic)
     best_kind = max(posterior, key=lambda k: (posterior[k], -KINDS.index(k)))
     ev = evals[best_kind]
@@ -113,6 +114,7 @@ def fit_all(
     max_radius_m: float = MAX_RADIUS_M,
     rounds: int = 3,
     max_nfev: int = 60,
+    hyp_scale: float = 1.0,
 ) -> dict[str, ArticulationModel]:
     """Fit every model kind to ``data`` (warm-started from ``warm`` when given)."""
     warm = warm or {}
@@ -127,6 +129,7 @@ def fit_all(
         mlesac=mlesac,
         rounds=rounds,
         has_orientation=ori,
+        hyp_scale=hyp_scale,
     )
     pris = warm.get("prismatic")
     models["prismatic"] = PrismaticModel._fit_data(
@@ -137,6 +140,7 @@ def fit_all(
         mlesac=mlesac,
         rounds=rounds,
         has_orientation=ori,
+        hyp_scale=hyp_scale,
     )
     rev = warm.get("revolute")
     models["revolute"] = RevoluteModel._fit_data(
@@ -149,6 +153,7 @@ def fit_all(
         has_orientation=ori,
         max_radius_m=max_radius_m,
         max_nfev=max_nfev,
+        hyp_scale=hyp_scale,
     )
     return models
 
