@@ -385,7 +385,7 @@ class OxigraphBackend:
         store = getattr(self, "_store", None)
         if store is not None:
             # read-only and in-memory stores have nothing to flush
-            with contextlib.suppress(OSError):
+            with contextlib.suppress(OSError, RuntimeError):
                 store.flush()
             del self._store
 
