@@ -1,11 +1,15 @@
 """Reachability map of the arm and its inverse: where to put the base to reach targets.
 
-The map voxelises gripper poses in the base frame: positions on a regular grid, orientations
-as horizontal approach directions (``yaw_bins`` headings of the gripper's z axis) times two
-finger rolls (fingers closing horizontally, for vertical handles, or vertically). Each cell
-holds 0 (no IK solution) or a score in (0, 1] that grows with the manipulability of the IK
-solution. It is computed once per robot and cached on disk, keyed by a hash of its version,
-its configuration and a fingerprint of the robot's kinematics.
+The map scores gripper poses with a horizontal approach (the way handles on fronts are
+grasped) in the base frame. It is built by sampling the arm's forward kinematics (IK is far
+too slow to query cell by cell, especially where it fails) and uses the symmetry of the
+arm about its first, vertical joint: a pose's reachability depends only on its distance
+``r`` from that axis, its height ``z`` and the approach heading relative to the azimuth,
+``phi``. The axis is found through the protocol (forward kinematics while turning the first
+joint). Each cell holds a score in [0, 1]: 0 if never reached, else the
+reachability index of its (r, z) (the fraction of approach headings reached there). The map is computed once per robot and cached on disk, keyed by
+a hash of its version, its configuration and a fingerprint of the robot's kinematics.
+Callers verify the chosen base pose with real IK.
 """
 
 from __future__ import annotations
@@ -18,10 +22,11 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from articulation import FloatArray, Pose
-from articulation.errors import InvalidInputError
+from articulation.errors import DegenerateDataError, InvalidInputError
 from robot_iface.robot import BasePose, Robot
 from robot_iface.skills._geometry import CollisionWorld
 
@@ -36,52 +41,51 @@ __all__ = [
     "load_or_build_reachability_map",
     "place_base",
     "robot_fingerprint",
+    "verified_base_poses",
 ]
 
 #: Bump when the meaning of the stored scores changes: old caches are then ignored.
-REACHABILITY_VERSION = 1
+REACHABILITY_VERSION = 2
 
 
 @dataclass(frozen=True, slots=True)
 class ReachabilityConfig:
-    """Extent and resolution of the reachability map (base frame, metres, radians).
+    """Extent, resolution and sampling of the reachability map.
 
     Attributes
     ----------
-    x_range_m, y_range_m, z_range_m : the voxelised box in the base frame.
-    resolution_m : voxel edge.
-    yaw_bins : number of horizontal approach headings over a full turn.
-    position_tolerance_m, orientation_tolerance_rad : an IK solution counts only if its
-        forward kinematics lands this close to the target.
+    r_max_m : largest distance from the first joint's axis, metres.
+    z_range_m : heights covered (base frame), metres.
+    resolution_m : cell edge in r and z.
+    yaw_bins : bins of the approach heading relative to the azimuth, over a full turn.
+    samples : forward-kinematics samples of random joint positions.
+    horizontal_tolerance_rad : a sample counts if its approach axis is within this of
+        horizontal.
+    seed : the sampling generator's seed (the map is deterministic).
     """
 
-    x_range_m: tuple[float, float] = (-0.1, 1.1)
-    y_range_m: tuple[float, float] = (-0.9, 0.9)
-    z_range_m: tuple[float, float] = (0.2, 1.6)
+    r_max_m: float = 1.2
+    z_range_m: tuple[float, float] = (0.0, 2.0)
     resolution_m: float = 0.1
-    yaw_bins: int = 8
-    position_tolerance_m: float = 0.01
-    orientation_tolerance_rad: float = 0.05
+    yaw_bins: int = 12
+    samples: int = 60000
+    horizontal_tolerance_rad: float = 0.3
+    seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("x_range_m", "y_range_m", "z_range_m"):
-            lo, hi = getattr(self, name)
-            if not lo < hi:
-                raise InvalidInputError(
-                    f"{name} must be (low, high) with low < high (got {lo, hi})"
-                )
-        if self.resolution_m <= 0 or self.yaw_bins < 1:
-            raise InvalidInputError("resolution_m must be > 0 and yaw_bins >= 1")
+        lo, hi = self.z_range_m
+        if not lo < hi:
+            raise InvalidInputError(f"z_range_m must be (low, high) with low < high (got {lo, hi})")
+        if self.r_max_m <= 0 or self.resolution_m <= 0 or self.yaw_bins < 1 or self.samples < 1:
+            raise InvalidInputError(
+                "r_max_m and resolution_m must be > 0, yaw_bins and samples >= 1"
+            )
 
-    def axes(self) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """The voxel centre coordinates along x, y, z."""
-        r = self.resolution_m
-
-        def axis(lo: float, hi: float) -> FloatArray:
-            n = int(np.floor((hi - lo) / r + 1e-9)) + 1
-            return np.asarray(lo + r * np.arange(n), dtype=np.float64)
-
-        return axis(*self.x_range_m), axis(*self.y_range_m), axis(*self.z_range_m)
+    def shape(self) -> tuple[int, int, int]:
+        """(n_r, n_z, yaw_bins)."""
+        n_r = int(np.ceil(self.r_max_m / self.resolution_m))
+        n_z = int(np.ceil((self.z_range_m[1] - self.z_range_m[0]) / self.resolution_m))
+        return n_r, n_z, self.yaw_bins
 
 
 def grasp_orientation(approach_yaw: float, *, fingers_vertical: bool = False) -> Rotation:
@@ -120,66 +124,97 @@ def default_cache_dir() -> Path:
     return (Path(xdg) if xdg else Path.home() / ".cache") / "artimap"
 
 
+def first_axis(robot: Robot) -> FloatArray:
+    """(2,) x y (base frame, metres) of the arm's first joint axis, which must be vertical.
+
+    Found by turning the first joint at fixed other joints and fitting the circle the
+    gripper draws.
+
+    Raises
+    ------
+    DegenerateDataError
+        If the first joint's axis is not vertical (the map's symmetry does not hold).
+    """
+    lower, upper = (np.asarray(a, dtype=np.float64) for a in robot.arm_joint_limits())
+    q = (lower + upper) / 2
+    pts = []
+    for a in np.linspace(lower[0] * 0.8, upper[0] * 0.8, 5):
+        q2 = q.copy()
+        q2[0] = a
+        pts.append(robot.forward_kinematics(q2).position)
+    p = np.array(pts)
+    if float(np.ptp(p[:, 2])) > 1e-4:
+        raise DegenerateDataError("the arm's first joint axis is not vertical")
+    # algebraic circle fit in x y
+    A = np.column_stack([2 * p[:, 0], 2 * p[:, 1], np.ones(len(p))])
+    b = p[:, 0] ** 2 + p[:, 1] ** 2
+    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
+    return np.asarray(sol[:2], dtype=np.float64)
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class ReachabilityMap:
-    """Scores of gripper poses in the base frame.
+    """Scores of horizontal-approach gripper poses in the base frame.
 
     Attributes
     ----------
     config : the grid.
-    scores : (nx, ny, nz, yaw_bins, 2) float32 in [0, 1]; 0 = unreachable. The last axis is
-        the finger roll (0: fingers close horizontally, 1: vertically).
+    scores : (n_r, n_z, yaw_bins) float32 in [0, 1]; 0 = not reachable.
+    axis_xy : (2,) x y of the first joint's vertical axis, base frame, metres.
     key : the cache key it was built for.
     """
 
     config: ReachabilityConfig
     scores: np.ndarray
+    axis_xy: FloatArray
     key: str
 
     def __post_init__(self) -> None:
-        xs, ys, zs = self.config.axes()
-        want = (len(xs), len(ys), len(zs), self.config.yaw_bins, 2)
+        want = self.config.shape()
         if self.scores.shape != want:
             raise InvalidInputError(f"scores must have shape {want} (got {self.scores.shape})")
         arr = np.array(self.scores, dtype=np.float32)
         arr.setflags(write=False)
         object.__setattr__(self, "scores", arr)
+        axis = np.array(self.axis_xy, dtype=np.float64).reshape(2)
+        axis.setflags(write=False)
+        object.__setattr__(self, "axis_xy", axis)
 
     def reachable_fraction(self) -> float:
-        """Fraction of cells with an IK solution."""
+        """Fraction of cells reached at all."""
         return float(np.mean(self.scores > 0))
 
-    def lookup(
-        self, positions_base: FloatArray, approach_yaw: FloatArray, roll: FloatArray
-    ) -> FloatArray:
-        """Vectorised scores of (N, 3) positions with (N,) approach headings and (N,) roll bins.
-
-        Positions outside the grid score 0.
-        """
+    def lookup(self, positions_base: FloatArray, approach_yaw: FloatArray) -> FloatArray:
+        """Vectorised scores of (N, 3) positions (base frame) with (N,) approach headings."""
         cfg = self.config
         p = np.asarray(positions_base, dtype=np.float64).reshape(-1, 3)
-        lo = np.array([cfg.x_range_m[0], cfg.y_range_m[0], cfg.z_range_m[0]])
-        idx = np.rint((p - lo) / cfg.resolution_m).astype(np.int64)
-        shape = np.array(self.scores.shape[:3])
-        inside = np.all((idx >= 0) & (idx < shape), axis=1)
-        idx = np.clip(idx, 0, shape - 1)
-        yb = np.rint(np.mod(np.asarray(approach_yaw), 2 * np.pi) / (2 * np.pi / cfg.yaw_bins))
-        yb = np.mod(yb.astype(np.int64), cfg.yaw_bins)
-        rb = np.asarray(roll, dtype=np.int64)
-        out = self.scores[idx[:, 0], idx[:, 1], idx[:, 2], yb, rb].astype(np.float64)
-        return np.where(inside, out, 0.0)
+        d = p[:, :2] - self.axis_xy
+        r = np.hypot(d[:, 0], d[:, 1])
+        az = np.arctan2(d[:, 1], d[:, 0])
+        phi = np.mod(np.asarray(approach_yaw, dtype=np.float64) - az, 2 * np.pi)
+        n_r, n_z, n_y = self.scores.shape
+        ir = np.floor(r / cfg.resolution_m).astype(np.int64)
+        iz = np.floor((p[:, 2] - cfg.z_range_m[0]) / cfg.resolution_m).astype(np.int64)
+        iy = np.mod(np.floor(phi / (2 * np.pi / n_y) + 0.5).astype(np.int64), n_y)
+        inside = (ir >= 0) & (ir < n_r) & (iz >= 0) & (iz < n_z)
+        out = self.scores[np.clip(ir, 0, n_r - 1), np.clip(iz, 0, n_z - 1), iy]
+        return np.where(inside, out.astype(np.float64), 0.0)
 
     def score_poses(self, X_base_gripper: Sequence[Pose]) -> FloatArray:
-        """(N,) scores of gripper poses in the base frame."""
-        pos, yaw, roll = _pose_features(X_base_gripper)
-        return self.lookup(pos, yaw, roll)
+        """(N,) scores of gripper poses in the base frame (their approach heading is used)."""
+        pos, yaw, _ = _pose_features(X_base_gripper)
+        return self.lookup(pos, yaw)
 
     def save(self, path: Path) -> None:
         """Write to ``path`` (.npz)."""
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp.npz")
+        tmp = path.with_name(path.name + ".tmp.npz")
         np.savez_compressed(
-            tmp, scores=self.scores, key=self.key, config=json.dumps(asdict(self.config))
+            tmp,
+            scores=self.scores,
+            axis_xy=self.axis_xy,
+            key=self.key,
+            config=json.dumps(asdict(self.config)),
         )
         os.replace(tmp, path)
 
@@ -189,15 +224,15 @@ class ReachabilityMap:
         with np.load(path, allow_pickle=False) as data:
             raw = json.loads(str(data["config"]))
             cfg = ReachabilityConfig(
-                x_range_m=(float(raw["x_range_m"][0]), float(raw["x_range_m"][1])),
-                y_range_m=(float(raw["y_range_m"][0]), float(raw["y_range_m"][1])),
+                r_max_m=float(raw["r_max_m"]),
                 z_range_m=(float(raw["z_range_m"][0]), float(raw["z_range_m"][1])),
                 resolution_m=float(raw["resolution_m"]),
                 yaw_bins=int(raw["yaw_bins"]),
-                position_tolerance_m=float(raw["position_tolerance_m"]),
-                orientation_tolerance_rad=float(raw["orientation_tolerance_rad"]),
+                samples=int(raw["samples"]),
+                horizontal_tolerance_rad=float(raw["horizontal_tolerance_rad"]),
+                seed=int(raw["seed"]),
             )
-            return cls(cfg, np.array(data["scores"]), str(data["key"]))
+            return cls(cfg, np.array(data["scores"]), np.array(data["axis_xy"]), str(data["key"]))
 
 
 def _pose_features(poses: Sequence[Pose]) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -212,56 +247,51 @@ def _pose_features(poses: Sequence[Pose]) -> tuple[FloatArray, FloatArray, Float
     return pos, yaw, roll
 
 
-def _manipulability(robot: Robot, q: FloatArray, eps: float = 1e-4) -> float:
-    x0 = robot.forward_kinematics(q)
-    cols = []
-    for j in range(len(q)):
-        dq = np.array(q, dtype=np.float64)
-        dq[j] += eps
-        x1 = robot.forward_kinematics(dq)
-        dpos = (x1.position - x0.position) / eps
-        drot = (x1.rotation * x0.rotation.inv()).as_rotvec() / eps
-        cols.append(np.concatenate([dpos, drot]))
-    jac = np.array(cols).T
-    return float(np.sqrt(max(np.linalg.det(jac @ jac.T), 0.0)))
-
-
 def build_reachability_map(
     robot: Robot, config: ReachabilityConfig | None = None
 ) -> ReachabilityMap:
-    """Compute the map by solving IK at every cell (slow: minutes for the default grid)."""
+    """Compute the map from forward-kinematics samples (about 0.2 ms each)."""
     cfg = config or ReachabilityConfig()
-    xs, ys, zs = cfg.axes()
-    manip = np.zeros((len(xs), len(ys), len(zs), cfg.yaw_bins, 2), dtype=np.float32)
-    lower, upper = robot.arm_joint_limits()
-    q_mid = (np.asarray(lower) + np.asarray(upper)) / 2
-    rots = [
-        [grasp_orientation(2 * np.pi * b / cfg.yaw_bins, fingers_vertical=bool(r)) for r in (0, 1)]
-        for b in range(cfg.yaw_bins)
-    ]
-    for i, x in enumerate(xs):
-        for j, y in enumerate(ys):
-            seed: FloatArray | None = np.asarray(robot.arm_state().positions)
-            for k, z in enumerate(zs):
-                for b in range(cfg.yaw_bins):
-                    for r in (0, 1):
-                        target = Pose(np.array([x, y, z]), rots[b][r].as_quat())
-                        q = robot.inverse_kinematics(
-                            target, q_seed=seed if seed is not None else q_mid
-                        )
-                        if q is None:
-                            continue
-                        got = robot.forward_kinematics(q)
-                        if not got.isclose(
-                            target,
-                            atol_m=cfg.position_tolerance_m,
-                            atol_rad=cfg.orientation_tolerance_rad,
-                        ):
-                            continue
-                        manip[i, j, k, b, r] = max(_manipulability(robot, np.asarray(q)), 1e-6)
-    top = float(manip.max()) if manip.max() > 0 else 1.0
-    scores = np.where(manip > 0, 0.25 + 0.75 * manip / top, 0.0).astype(np.float32)
-    return ReachabilityMap(cfg, scores, _cache_key(robot, cfg))
+    axis = first_axis(robot)
+    lower, upper = (np.asarray(a, dtype=np.float64) for a in robot.arm_joint_limits())
+    rng = np.random.default_rng(cfg.seed)
+    counts = np.zeros(cfg.shape(), dtype=np.float64)
+    n_r, n_z, n_y = cfg.shape()
+    sin_tol = np.sin(cfg.horizontal_tolerance_rad)
+    for _ in range(cfg.samples):
+        q = rng.uniform(lower, upper)
+        X = robot.forward_kinematics(q)
+        z_axis = X.rotation_matrix()[:, 2]
+        if abs(z_axis[2]) > sin_tol:
+            continue
+        d = X.position[:2] - axis
+        r = float(np.hypot(d[0], d[1]))
+        phi = (np.arctan2(z_axis[1], z_axis[0]) - np.arctan2(d[1], d[0])) % (2 * np.pi)
+        ir = int(r / cfg.resolution_m)
+        iz = int(np.floor((X.position[2] - cfg.z_range_m[0]) / cfg.resolution_m))
+        if 0 <= ir < n_r and 0 <= iz < n_z:
+            counts[ir, iz, int(np.floor(phi / (2 * np.pi / n_y) + 0.5)) % n_y] += 1
+    # a cell counts as reached if sampled, or if it is a hole between reached neighbours
+    # (in r, z or heading); reach never spreads beyond the sampled boundary
+    hit = counts > 0
+    hole = np.zeros_like(hit)
+    for axis_ in range(3):
+        lo_n = np.roll(hit, 1, axis=axis_)
+        hi_n = np.roll(hit, -1, axis=axis_)
+        if axis_ < 2:  # no wrap-around in r and z
+            idx_lo = [slice(None)] * 3
+            idx_lo[axis_] = slice(0, 1)
+            lo_n[tuple(idx_lo)] = False
+            idx_hi = [slice(None)] * 3
+            idx_hi[axis_] = slice(-1, None)
+            hi_n[tuple(idx_hi)] = False
+        hole |= lo_n & hi_n
+    reached = hit | hole
+    # the score is Zacharias' reachability index: the fraction of approach headings reached
+    # at that (r, z); low at the edge of the workspace, where only one heading is possible
+    index = reached.mean(axis=2, keepdims=True)
+    scores = np.where(reached, 0.1 + 0.9 * index, 0.0).astype(np.float32)
+    return ReachabilityMap(cfg, scores, axis, _cache_key(robot, cfg))
 
 
 def _cache_key(robot: Robot, cfg: ReachabilityConfig) -> str:
@@ -317,7 +347,7 @@ class BasePlacementConfig:
     footprint_radius_m: float = 0.33
     footprint_height_m: float = 0.4
     clearance_m: float = 0.05
-    min_score: float = 0.01
+    min_score: float = 0.3
     max_candidates: int = 10
 
 
@@ -356,7 +386,7 @@ def place_base(
     cfg = config or BasePlacementConfig()
     if not targets_world:
         raise InvalidInputError("targets_world must hold at least one pose")
-    pos_w, yaw_w, roll = _pose_features(targets_world)
+    pos_w, yaw_w, _ = _pose_features(targets_world)
     centre = pos_w.mean(axis=0)
     r = cfg.max_distance_m
     gx = np.arange(centre[0] - r, centre[0] + r + 1e-9, cfg.step_m)
@@ -381,11 +411,8 @@ def place_base(
         lz = np.broadcast_to(pos_w[None, :, 2], lx.shape)
         lyaw = yaw_w[None, :] - yaw_b[:, None]
         n_c, n_t = lx.shape
-        sc = rmap.lookup(
-            np.stack([lx, ly, lz], axis=-1).reshape(-1, 3),
-            lyaw.ravel(),
-            np.broadcast_to(roll[None, :], (n_c, n_t)).ravel(),
-        ).reshape(n_c, n_t)
+        sc = rmap.lookup(np.stack([lx, ly, lz], axis=-1).reshape(-1, 3), lyaw.ravel())
+        sc = sc.reshape(n_c, n_t)
         worst = sc.min(axis=1)
         mean = sc.mean(axis=1)
         for k in np.nonzero(worst >= cfg.min_score)[0]:
@@ -421,13 +448,42 @@ def _free_footprints(
             if world.points_world.shape[0]:
                 low = world.points_world[world.points_world[:, 2] <= cfg.footprint_height_m + 0.05]
                 if len(low):
-                    from scipy.spatial import cKDTree
-
                     d, _ = cKDTree(low[:, :2]).query(cand)
                     keep &= np.asarray(d) >= need
     if swept is not None and len(swept):
-        from scipy.spatial import cKDTree
-
         d, _ = cKDTree(np.asarray(swept)[:, :2]).query(cand)
         keep &= np.asarray(d) >= need
     return cand[keep]
+
+
+def verified_base_poses(
+    robot: Robot,
+    candidates: Sequence[BaseCandidate],
+    targets_world: Sequence[Pose],
+    *,
+    max_checks: int = 6,
+    max_joint_jump_rad: float = 0.6,
+) -> list[tuple[BaseCandidate, FloatArray]]:
+    """The candidates (in order) from which IK reaches every target, with the joint path.
+
+    IK is solved along the targets in order, each seeded by the previous solution, so the
+    returned (T, n) joint path has no branch flips larger than ``max_joint_jump_rad``.
+    At most ``max_checks`` candidates are tried (IK failures are slow).
+    """
+    out: list[tuple[BaseCandidate, FloatArray]] = []
+    for cand in list(candidates)[:max_checks]:
+        X_base_world = cand.base.as_pose().inverse()
+        seed: FloatArray | None = None
+        path = []
+        for target in targets_world:
+            q = robot.inverse_kinematics(X_base_world @ target, q_seed=seed)
+            if q is None:
+                break
+            q = np.asarray(q, dtype=np.float64)
+            if seed is not None and float(np.max(np.abs(q - seed))) > max_joint_jump_rad:
+                break
+            path.append(q)
+            seed = q
+        if len(path) == len(targets_world):
+            out.append((cand, np.array(path)))
+    return out

@@ -63,8 +63,8 @@ class KinematicRobot:
         return tuple(f"j{i}" for i in range(6))
 
     def arm_joint_limits(self) -> tuple[FloatArray, FloatArray]:
-        lo = np.array([-2.9, -1.5, 0.05, -2.9, 0.05, -2.9])
-        hi = np.array([2.9, 1.5, 2.8, 2.9, 3.0, 2.9])
+        lo = np.array([-2.9, -1.5, 0.05, -3.1416, 0.0, -3.1416])
+        hi = np.array([2.9, 1.5, 2.8, 3.1416, 3.1416, 3.1416])
         return lo, hi
 
     def arm_state(self) -> JointState:

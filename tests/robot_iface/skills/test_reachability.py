@@ -26,7 +26,7 @@ from robot_iface.skills import (
 from robot_iface.skills import _reachability as reach_mod
 from tests.robot_iface.fakes import KinematicRobot
 
-SMALL = ReachabilityConfig(r_max_m=1.2, z_range_m=(0.0, 2.0), resolution_m=0.05, samples=20000)
+SMALL = ReachabilityConfig(samples=20000)
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +43,7 @@ def test_map_scores_agree_with_ik(rmap: ReachabilityMap) -> None:
     for _ in range(200):
         pos = np.array([gen.uniform(0.0, 1.2), gen.uniform(-0.8, 0.8), gen.uniform(0.2, 1.6)])
         target = Pose(pos, grasp_orientation(gen.uniform(-1.5, 1.5)).as_quat())
-        agree += (rmap.score_poses([target])[0] > 0.2) == (
+        agree += (rmap.score_poses([target])[0] > 0) == (
             robot.inverse_kinematics(target) is not None
         )
     assert agree >= 170  # sampled map vs exact IK: boundary cells may disagree

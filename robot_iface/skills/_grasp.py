@@ -1,0 +1,169 @@
+"""Grasp a handle: pre-grasp, approach along the front normal, contact by force, close, verify."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from articulation import FloatArray, Pose
+from robot_iface.skills._failure import FailureMode
+from robot_iface.skills._motion import Motion
+
+__all__ = ["GraspConfig", "GraspResult", "grasp_handle", "gripper_pose_for_handle"]
+
+# Columns: the gripper's x, y, z axes in the handle frame (handle x out of the front, y along
+# the bar): approach z against the front normal, fingers (y) closing across the bar.
+_R_HANDLE_GRIPPER = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+
+
+def gripper_pose_for_handle(X_world_handle: Pose, *, flip: bool = False) -> Pose:
+    """The grasp pose ``X_world_gripper`` for a handle pose.
+
+    The handle frame has ``x`` out of the front and ``y`` along the bar (the convention of
+    the map's handle poses). The gripper's z (approach) points into the front, its y
+    (fingers) across the bar; ``flip`` turns the hand by 180 degrees about its approach axis
+    (the same grasp for a parallel gripper, another arm configuration).
+    """
+    rot = Rotation.from_matrix(_R_HANDLE_GRIPPER)
+    if flip:
+        rot = rot * Rotation.from_euler("z", np.pi)
+    return X_world_handle @ Pose(np.zeros(3), rot.as_quat())
+
+
+@dataclass(frozen=True, slots=True)
+class GraspConfig:
+    """Thresholds of the grasp skill.
+
+    Attributes
+    ----------
+    pregrasp_distance_m : the pre-grasp pose lies this far in front of the handle.
+    approach_speed_m_s : speed of the approach along the front normal.
+    search_depth_m : how far beyond the expected handle the approach may go looking for
+        contact (the map's handle pose is off by a few centimetres).
+    contact_force_n : a force along the approach axis above this (after removing the
+        free-space reading) is contact.
+    backoffs_m : after the fingertips touch the front, the gripper backs off by each of
+        these in turn and closes, until it holds something (the bar stands off the front by
+        an unknown few centimetres).
+    grip_force_n : grip force when closing.
+    min_aperture_m, max_aperture_m : a closed gripper outside this range holds no handle.
+    """
+
+    pregrasp_distance_m: float = 0.12
+    approach_speed_m_s: float = 0.05
+    search_depth_m: float = 0.08
+    contact_force_n: float = 5.0
+    backoffs_m: tuple[float, ...] = (0.02, 0.035, 0.05)
+    grip_force_n: float = 60.0
+    min_aperture_m: float = 0.004
+    max_aperture_m: float = 0.07
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class GraspResult:
+    """Outcome of a grasp attempt.
+
+    Attributes
+    ----------
+    failure : None on success.
+    X_world_grasp : the gripper pose when the grasp closed (the handle pose as grasped).
+    aperture_m : fingertip distance after closing.
+    contact_depth_m : how far beyond the map's handle pose contact was made (+ = deeper).
+    detail : a short human-readable explanation.
+    """
+
+    failure: FailureMode | None
+    X_world_grasp: Pose | None
+    aperture_m: float
+    contact_depth_m: float
+    detail: str
+
+
+def _solve(motion: Motion, X_world: Pose, seed: FloatArray | None = None) -> FloatArray | None:
+    q = motion.robot.inverse_kinematics(motion.to_base(X_world), q_seed=seed)
+    if q is None:
+        return None
+    got = motion.robot.base_pose().as_pose() @ motion.robot.forward_kinematics(np.asarray(q))
+    return np.asarray(q) if got.isclose(X_world, atol_m=0.01, atol_rad=0.05) else None
+
+
+def grasp_handle(
+    motion: Motion, X_world_handle: Pose, config: GraspConfig | None = None
+) -> GraspResult:
+    """Grasp the handle at ``X_world_handle`` (map estimate). Leaves the gripper closed on it.
+
+    On failure the arm is left where it stopped; the caller brings it to the safe state.
+    """
+    cfg = config or GraspConfig()
+    robot = motion.robot
+    robot.open_gripper()
+    best: tuple[Pose, FloatArray] | None = None
+    for flip in (False, True):
+        X_grasp = gripper_pose_for_handle(X_world_handle, flip=flip)
+        X_pre = X_grasp @ Pose(np.array([0.0, 0.0, -cfg.pregrasp_distance_m]))
+        q_pre = _solve(motion, X_pre)
+        if q_pre is None:
+            continue
+        q_in = _solve(motion, X_grasp, q_pre)
+        if q_in is None:
+            continue
+        if best is None or float(np.max(np.abs(q_in - q_pre))) < float(
+            np.max(np.abs(best[1] - q_pre))
+        ):
+            best = (X_grasp, q_pre)
+    if best is None:
+        return GraspResult(
+            FailureMode.IK_FAILURE,
+            None,
+            robot.gripper_width(),
+            0.0,
+            "no IK solution for the pre-grasp and grasp poses",
+        )
+    X_grasp, q_pre = best
+    if not motion.move_joints(q_pre):
+        return GraspResult(
+            FailureMode.IK_FAILURE,
+            None,
+            robot.gripper_width(),
+            0.0,
+            "no collision-free path to the pre-grasp pose",
+        )
+    motion.hold(motion.config.settle_s)
+    f0 = np.asarray(robot.wrist_wrench().force).copy()
+
+    def contact() -> bool:
+        f = np.asarray(robot.wrist_wrench().force) - f0
+        # the environment pushes the gripper back along its -z when it touches something
+        return bool(-f[2] > cfg.contact_force_n or np.linalg.norm(f) > 2 * cfg.contact_force_n)
+
+    X_deep = X_grasp @ Pose(np.array([0.0, 0.0, cfg.search_depth_m]))
+    _, touched = motion.move_straight(X_deep, speed_m_s=cfg.approach_speed_m_s, stop=contact)
+    if not touched:
+        return GraspResult(
+            FailureMode.HANDLE_NOT_FOUND,
+            None,
+            robot.gripper_width(),
+            0.0,
+            f"no contact within {cfg.search_depth_m} m beyond the expected handle",
+        )
+    X_touch = motion.X_world_gripper()
+    depth = float((X_grasp.inverse() @ X_touch).position[2])
+    width = robot.gripper_width()
+    for backoff in cfg.backoffs_m:
+        robot.open_gripper()
+        motion.move_straight(X_touch @ Pose(np.array([0.0, 0.0, -backoff])), speed_m_s=0.05)
+        robot.close_gripper(force_n=cfg.grip_force_n)
+        width = robot.gripper_width()
+        if cfg.min_aperture_m <= width <= cfg.max_aperture_m:
+            motion.controller.reset()
+            return GraspResult(None, motion.X_world_gripper(), width, depth - backoff, "grasped")
+    return GraspResult(
+        FailureMode.GRASP_FAILED,
+        None,
+        width,
+        depth,
+        f"aperture {width:.4f} m outside [{cfg.min_aperture_m}, {cfg.max_aperture_m}] "
+        f"at every backoff {list(cfg.backoffs_m)}",
+    )

@@ -1,0 +1,446 @@
+"""Open an unknown object while learning its model; close it along a model.
+
+The opening controller is a Cartesian equilibrium-point controller: the equilibrium point
+advances along the direction the online articulation estimator predicts (at first, straight
+out along the front normal), at most ``speed`` per second, and only while the pulling force
+stays below the current force target. The target starts gentle and ramps up to the robot's
+limit only when the object does not move. The force that the mechanism exerts across the
+direction of motion shifts the equilibrium point towards where the mechanism pushes (a
+compliant correction that keeps the force moderate while the model is still poor).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from articulation import (
+    ArticulationModel,
+    EstimatorState,
+    FloatArray,
+    OnlineEstimator,
+    Pose,
+)
+from robot_iface.skills._failure import FailureMode
+from robot_iface.skills._motion import Motion
+
+__all__ = [
+    "CloseConfig",
+    "CloseResult",
+    "OpenConfig",
+    "OpenResult",
+    "close_along_model",
+    "open_while_learning",
+    "opening_direction",
+]
+
+
+@dataclass(frozen=True, slots=True)
+class OpenConfig:
+    """Thresholds of the open-while-learning controller.
+
+    Attributes
+    ----------
+    dt_s : control cycle, seconds.
+    speed_m_s : largest speed of the equilibrium point along the predicted path.
+    lookahead_m : the predicted continuation is taken this far ahead on the model.
+    max_lead_m : largest distance of the equilibrium point ahead of the gripper.
+    force_start_n : initial pulling-force target (gentle).
+    force_max_n : the force target never exceeds this (the robot's documented pull).
+    force_ramp_n_s : how fast the target rises while the object does not move.
+    lateral_compliance_m_n : equilibrium shift per newton of force across the motion ...
+    max_lateral_shift_m : ... at most this far.
+    follow_confidence : posterior of the best model above which its prediction is followed.
+    stall_speed_m_s : below this handle speed the object counts as not moving.
+    stall_time_s : not moving this long at the force limit ends the opening.
+    speed_window_s : the handle speed is measured over this window.
+    min_motion_m : less opening than this at a stall is "too heavy at start".
+    end_force_ratio : at a stall after motion, the range has ended (success) if the mean
+        pulling force while moving was below this fraction of ``force_max_n``; otherwise the
+        object got too heavy during motion.
+    slip_aperture_m : a gripper closing below this has lost the handle.
+    slip_force_drop_n : a sudden drop of the pulling force by more than this ...
+    slip_drop_window_s : ... within this time is a slip.
+    max_opening_m, max_opening_rad : stop (success) once opened this far.
+    timeout_s : the whole opening may take at most this long.
+    settle_s : hold still this long after the grasp, then tare the wrist force.
+    force_filter : smoothing factor (0..1] of the first-order filter on the pulling force.
+    """
+
+    dt_s: float = 0.01
+    speed_m_s: float = 0.08
+    lookahead_m: float = 0.05
+    max_lead_m: float = 0.08
+    force_start_n: float = 15.0
+    force_max_n: float = 45.0
+    force_ramp_n_s: float = 25.0
+    lateral_compliance_m_n: float = 0.001
+    max_lateral_shift_m: float = 0.015
+    follow_confidence: float = 0.8
+    stall_speed_m_s: float = 0.004
+    stall_time_s: float = 0.6
+    speed_window_s: float = 0.3
+    min_motion_m: float = 0.01
+    end_force_ratio: float = 0.7
+    slip_aperture_m: float = 0.003
+    slip_force_drop_n: float = 12.0
+    slip_drop_window_s: float = 0.1
+    max_opening_m: float = 0.45
+    max_opening_rad: float = float(np.deg2rad(95.0))
+    timeout_s: float = 60.0
+    settle_s: float = 0.3
+    force_filter: float = 0.2
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class OpenResult:
+    """What the opening did.
+
+    Attributes
+    ----------
+    failure : None if the object opened to the end of its range or to the requested opening.
+    trajectory : (N, 7) gripper poses, world frame, metres, from forward kinematics.
+    opening : how far it opened (metres along a prismatic path, radians for a revolute one;
+        metres of straight displacement while no model was confident).
+    opening_kind : ``"prismatic"``, ``"revolute"`` or ``"displacement"``.
+    max_force_n : largest pulling force measured.
+    forces_n : (N,) pulling force at each pose.
+    stamps_s : (N,) robot time at each pose.
+    detail : a short explanation.
+    """
+
+    failure: FailureMode | None
+    trajectory: FloatArray
+    opening: float
+    opening_kind: str
+    max_force_n: float
+    forces_n: FloatArray
+    stamps_s: FloatArray
+    detail: str
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def opening_direction(model: ArticulationModel, trajectory: FloatArray) -> tuple[float, float]:
+    """(q at the first pose, +1 or -1): the sign of q's change from the first to the last pose."""
+    q0 = float(model.inverse(trajectory[0]))
+    q1 = float(model.inverse(trajectory[-1]))
+    return q0, (1.0 if q1 >= q0 else -1.0)
+
+
+def _unit(v: FloatArray) -> FloatArray | None:
+    n = float(np.linalg.norm(v))
+    return None if n < 1e-9 else v / n
+
+
+def open_while_learning(
+    motion: Motion,
+    estimator: OnlineEstimator,
+    *,
+    pull_direction_world: FloatArray,
+    config: OpenConfig | None = None,
+    opening_offset: float = 0.0,
+) -> OpenResult:
+    """Pull the grasped handle open while the online estimator learns the mechanism.
+
+    Parameters
+    ----------
+    motion : the robot's motions (the gripper must hold the handle).
+    estimator : an ``articulation.OnlineEstimator``; it keeps the trajectory across calls,
+        so a call after re-placing the base continues the same learning.
+    pull_direction_world : (3,) the initial pull direction (out of the front), world frame.
+    opening_offset : opening already reached before this call (after a base re-placement).
+
+    Returns
+    -------
+    OpenResult; on failure the gripper still holds (or has lost) the handle and the caller
+    brings the robot to its safe state.
+    """
+    cfg = config or OpenConfig()
+    robot = motion.robot
+    ctrl = motion.controller
+    ctrl.reset()
+    pull = _unit(np.asarray(pull_direction_world, dtype=np.float64))
+    if pull is None:
+        raise ValueError("pull_direction_world must be a non-zero vector")
+    # let the grasp settle, then tare the wrist: the grip's squeeze is not a pull
+    motion.hold(cfg.settle_s)
+    X_tare = motion.X_world_gripper()
+    f_tare_world = X_tare.rotation.apply(np.array(robot.wrist_wrench().force))
+    f_filtered = 0.0
+    f_lat_filtered = np.zeros(3)
+    t0 = robot.now()
+    X0 = motion.X_world_gripper()
+    p_start = X0.position.copy()
+    poses: list[FloatArray] = []
+    forces: list[float] = []
+    stamps: list[float] = []
+    window: deque[tuple[float, FloatArray]] = deque()
+    force_hist: deque[tuple[float, float]] = deque()
+    moving_forces: list[float] = []
+    f_target = cfg.force_start_n
+    lead = 0.0
+    stalled_since: float | None = None
+    opening, kind = 0.0, "displacement"
+    max_force = 0.0
+    state: EstimatorState | None = None
+
+    def result(failure: FailureMode | None, detail: str) -> OpenResult:
+        ctrl.reset()
+        ctrl.hold()
+        return OpenResult(
+            failure,
+            np.array(poses).reshape(-1, 7),
+            opening_offset + opening if kind == "displacement" else opening,
+            kind,
+            max_force,
+            np.array(forces),
+            np.array(stamps),
+            detail,
+            {"estimator_state": state},
+        )
+
+    while True:
+        now = robot.now()
+        X = motion.X_world_gripper()
+        row = X.as_array()
+        poses.append(row)
+        stamps.append(now)
+        state = estimator.update(X)
+        wrench = robot.wrist_wrench()
+        f_world = X.rotation.apply(np.array(wrench.force)) - f_tare_world
+
+        # direction and orientation of the next equilibrium point
+        direction = pull
+        target_rot = X.quaternion
+        model = state.model
+        if (
+            model is not None
+            and model.kind != "rigid"
+            and state.confidence >= cfg.follow_confidence
+            and len(poses) >= 10
+        ):
+            traj = np.asarray(estimator.trajectory())
+            q_first, sign = opening_direction(model, traj)
+            q_now = float(model.inverse(row))
+            speed_per_q = float(np.linalg.norm(np.asarray(model.tangent(q_now))[:3]))
+            step_q = cfg.lookahead_m / max(speed_per_q, 1e-6)
+            X_ahead = model.forward(q_now + sign * step_q)
+            d = _unit(X_ahead.position - X.position)
+            if d is not None:
+                direction = d
+                target_rot = X_ahead.quaternion
+            kind = str(model.kind)
+            opening = abs(q_now - q_first)
+        else:
+            opening = float(np.linalg.norm(X.position - p_start))
+            kind = "displacement"
+
+        f_raw = -float(np.dot(f_world, direction))
+        f_filtered += cfg.force_filter * (f_raw - f_filtered)
+        f_pull = f_filtered
+        f_lat_filtered += cfg.force_filter * (f_world + f_raw * direction - f_lat_filtered)
+        shift = cfg.lateral_compliance_m_n * f_lat_filtered
+        shift_norm = float(np.linalg.norm(shift))
+        if shift_norm > cfg.max_lateral_shift_m:
+            shift *= cfg.max_lateral_shift_m / shift_norm
+        max_force = max(max_force, f_pull)
+        forces.append(f_pull)
+
+        # handle speed over a short window
+        window.append((now, X.position.copy()))
+        while window and now - window[0][0] > cfg.speed_window_s:
+            window.popleft()
+        span = now - window[0][0]
+        speed = float(np.linalg.norm(X.position - window[0][1])) / span if span > 0 else 0.0
+        moving = span >= 0.5 * cfg.speed_window_s and speed > cfg.stall_speed_m_s
+        if moving:
+            stalled_since = None
+            moving_forces.append(f_pull)
+        elif span >= 0.5 * cfg.speed_window_s:
+            if stalled_since is None:
+                stalled_since = now
+            f_target = min(cfg.force_max_n, f_target + cfg.force_ramp_n_s * cfg.dt_s)
+
+        # stop conditions -------------------------------------------------------------------
+        total = opening_offset + opening if kind == "displacement" else opening
+        limit = cfg.max_opening_rad if kind == "revolute" else cfg.max_opening_m
+        if total >= limit:
+            return result(None, f"opened to the requested {total:.3f} ({kind})")
+        if robot.gripper_width() < cfg.slip_aperture_m:
+            mode = (
+                FailureMode.SLIPPED_AT_START
+                if total < cfg.min_motion_m
+                else FailureMode.SLIPPED_DURING_MOTION
+            )
+            return result(mode, f"gripper closed to {robot.gripper_width():.4f} m: handle lost")
+        force_hist.append((now, f_pull))
+        while force_hist and now - force_hist[0][0] > cfg.slip_drop_window_s:
+            force_hist.popleft()
+        peak = max(f for _, f in force_hist)
+        if peak - f_pull > cfg.slip_force_drop_n and f_pull < 0.25 * peak:
+            mode = (
+                FailureMode.SLIPPED_AT_START
+                if total < cfg.min_motion_m
+                else FailureMode.SLIPPED_DURING_MOTION
+            )
+            return result(mode, f"pulling force dropped from {peak:.1f} N to {f_pull:.1f} N")
+        if (
+            stalled_since is not None
+            and f_target >= cfg.force_max_n
+            and now - stalled_since
+            >= cfg.stall_time_s + (cfg.force_max_n - cfg.force_start_n) / cfg.force_ramp_n_s
+        ):
+            if total < cfg.min_motion_m:
+                return result(
+                    FailureMode.TOO_HEAVY_AT_START,
+                    f"no motion at the force limit ({max_force:.1f} N)",
+                )
+            mean_moving = float(np.mean(moving_forces)) if moving_forces else cfg.force_max_n
+            if mean_moving < cfg.end_force_ratio * cfg.force_max_n:
+                return result(None, f"end of range after {total:.3f} ({kind})")
+            return result(
+                FailureMode.TOO_HEAVY_DURING_MOTION,
+                f"stopped at {total:.3f} ({kind}) pulling {mean_moving:.1f} N on average",
+            )
+        if now - t0 > cfg.timeout_s:
+            return result(FailureMode.TIMEOUT, f"still opening after {cfg.timeout_s} s")
+
+        # next equilibrium point -------------------------------------------------------------
+        # the lead grows while the force is below target and the handle slower than allowed
+        gate = min(
+            float(np.clip((f_target - f_pull) / 5.0, -1.0, 1.0)),
+            float(np.clip((cfg.speed_m_s - speed) / (0.5 * cfg.speed_m_s), -1.0, 1.0)),
+        )
+        lead = float(np.clip(lead + gate * cfg.speed_m_s * cfg.dt_s, 0.0, cfg.max_lead_m))
+        p_eq = X.position + lead * direction + shift
+        X_base_eq = motion.to_base(Pose(p_eq, target_rot))
+        if not ctrl.command(X_base_eq):
+            return result(
+                FailureMode.WORKSPACE_LIMIT,
+                f"no IK solution for the next equilibrium point after {total:.3f} ({kind})",
+            )
+        robot.step(cfg.dt_s)
+
+
+@dataclass(frozen=True, slots=True)
+class CloseConfig:
+    """Thresholds of closing along a model.
+
+    Attributes
+    ----------
+    dt_s : control cycle.
+    speed_m_s : speed of the equilibrium point along the model (revolute: at the handle).
+    max_lead_m : largest distance of the equilibrium point ahead of the gripper.
+    force_max_n : pushing-force limit.
+    overshoot_m : the target lies this far beyond the closed configuration (pushes it shut).
+    closed_tolerance_m : closer than this (at the handle) to the closed configuration is closed.
+    stall_speed_m_s, stall_time_s : not moving for this long ends the closing.
+    timeout_s : the closing may take at most this long.
+    """
+
+    dt_s: float = 0.01
+    speed_m_s: float = 0.1
+    max_lead_m: float = 0.05
+    force_max_n: float = 40.0
+    overshoot_m: float = 0.01
+    closed_tolerance_m: float = 0.02
+    stall_speed_m_s: float = 0.004
+    stall_time_s: float = 0.8
+    timeout_s: float = 40.0
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class CloseResult:
+    """Outcome of a closing: failure (None = closed), configuration reached, trajectory."""
+
+    failure: FailureMode | None
+    q_reached: float
+    trajectory: FloatArray
+    detail: str
+
+
+def close_along_model(
+    motion: Motion,
+    model: ArticulationModel,
+    *,
+    q_closed: float,
+    config: CloseConfig | None = None,
+) -> CloseResult:
+    """Push the grasped handle along ``model`` back to ``q_closed``.
+
+    The equilibrium point moves along the model at ``speed`` (gated by the pushing force),
+    keeping the grasp orientation the model predicts, corrected by the offset between the
+    current grasp and the model pose.
+    """
+    cfg = config or CloseConfig()
+    robot = motion.robot
+    ctrl = motion.controller
+    ctrl.reset()
+    X = motion.X_world_gripper()
+    q_now = float(model.inverse(X.as_array()))
+    X_offset = model.forward(q_now).inverse() @ X
+    sign = 1.0 if q_closed >= q_now else -1.0
+    speed_per_q = max(float(np.linalg.norm(np.asarray(model.tangent(q_now))[:3])), 1e-6)
+    q_goal = q_closed + sign * cfg.overshoot_m / speed_per_q
+    tol_q = cfg.closed_tolerance_m / speed_per_q
+    dq_step = cfg.speed_m_s * cfg.dt_s / speed_per_q
+    max_lead_q = cfg.max_lead_m / speed_per_q
+    q_cmd = q_now
+    t0 = robot.now()
+    poses: list[FloatArray] = []
+    window: deque[tuple[float, float]] = deque()
+    stalled_since: float | None = None
+    while True:
+        now = robot.now()
+        X = motion.X_world_gripper()
+        poses.append(X.as_array())
+        q_now = float(model.inverse(X.as_array()))
+        remaining = (q_closed - q_now) * sign
+        if remaining <= tol_q * 0.5:
+            ctrl.hold()
+            return CloseResult(None, q_now, np.array(poses), "closed")
+        window.append((now, q_now))
+        while window and now - window[0][0] > 0.3:
+            window.popleft()
+        span = now - window[0][0]
+        speed = abs(q_now - window[0][1]) * speed_per_q / span if span > 0 else 0.0
+        if span >= 0.15 and speed < cfg.stall_speed_m_s:
+            stalled_since = now if stalled_since is None else stalled_since
+            if now - stalled_since >= cfg.stall_time_s:
+                ctrl.hold()
+                if remaining <= tol_q:
+                    return CloseResult(None, q_now, np.array(poses), "closed (against the stop)")
+                return CloseResult(
+                    FailureMode.BLOCKED,
+                    q_now,
+                    np.array(poses),
+                    f"stopped {remaining * speed_per_q:.3f} m before closed",
+                )
+        else:
+            stalled_since = None
+        if now - t0 > cfg.timeout_s:
+            ctrl.hold()
+            return CloseResult(FailureMode.TIMEOUT, q_now, np.array(poses), "closing timed out")
+        f_world = X.rotation.apply(np.array(robot.wrist_wrench().force))
+        tangent = np.asarray(model.tangent(q_now))[:3] * sign
+        d = tangent / max(float(np.linalg.norm(tangent)), 1e-9)
+        f_push = -float(np.dot(f_world, d))
+        if f_push < cfg.force_max_n:
+            q_cmd = q_cmd + sign * dq_step
+        # never more than max_lead ahead of the handle, never past the goal
+        q_cmd = q_now + sign * float(np.clip((q_cmd - q_now) * sign, 0.0, max_lead_q))
+        if (q_cmd - q_goal) * sign > 0:
+            q_cmd = q_goal
+        X_eq = model.forward(q_cmd) @ X_offset
+        if not ctrl.command(motion.to_base(X_eq)):
+            ctrl.hold()
+            return CloseResult(
+                FailureMode.WORKSPACE_LIMIT,
+                q_now,
+                np.array(poses),
+                "no IK solution along the closing path",
+            )
+        robot.step(cfg.dt_s)
