@@ -1,0 +1,341 @@
+"""The SPARQL engine behind the HTTP endpoint and the zenoh queryables.
+
+One ``SparqlEngine`` serves a ``SemanticMap``: queries run on the store's own engine with a
+time limit, a result-size limit and a bound on concurrent evaluations; updates go through
+``SemanticMap.sparql_update`` (one SHACL-checked transaction) one at a time.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import TimeoutError as FutureTimeout
+from dataclasses import dataclass
+from typing import Any
+
+import pyoxigraph as ox
+from rdflib import Graph
+
+from articulation.errors import ArtimapError, InvalidInputError, ShapeViolationError, StoreError
+from knowledge import SemanticMap
+from robot_iface.service._config import Limits
+from robot_iface.service._results import (
+    GRAPH_FORMATS,
+    RESULT_FORMATS,
+    JsonTerm,
+    QueryAnswer,
+    negotiate,
+    serialize_answer,
+    term_from_ox,
+)
+
+__all__ = ["Reply", "ServiceError", "SparqlEngine", "looks_like_update"]
+
+
+class ServiceError(ArtimapError):
+    """A request the service refuses: a machine-readable ``code``, an HTTP ``status``.
+
+    Codes: ``malformed_query``, ``update_not_allowed``, ``unauthorised``, ``forbidden``,
+    ``timeout``, ``too_many_results``, ``busy``, ``not_acceptable``,
+    ``unsupported_media_type``, ``shape_violation``, ``bad_request``, ``invalid_json``,
+    ``unknown_action``, ``unknown_object``, ``unknown_task``, ``store_error``, ``internal``.
+    """
+
+    def __init__(self, code: str, message: str, *, status: int = 400) -> None:
+        super().__init__(message)
+        self.code = code
+        self.status = status
+        self.message = message
+
+    def as_json(self) -> dict[str, str]:
+        """The error reply body: ``{"error": CODE, "message": ...}``."""
+        return {"error": self.code, "message": self.message}
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Reply:
+    """A serialized answer: its media type and body."""
+
+    content_type: str
+    body: bytes
+
+
+def looks_like_update(text: str) -> bool:
+    """Whether ``text`` parses as a SPARQL 1.1 Update (used to explain a refused query)."""
+    if len(text) > 200_000:
+        return False
+    from rdflib.plugins.sparql.parser import parseUpdate
+
+    try:
+        parseUpdate(text)
+    except Exception:
+        return False
+    return True
+
+
+def _oxigraph_store(smap: SemanticMap) -> ox.Store | None:
+    """The in-process Oxigraph store behind ``smap``, or None for a remote store.
+
+    Adapter: ``SemanticMap.query`` materialises every solution before returning, so the
+    service evaluates queries on the store itself to stop at the time and size limits.
+    """
+    backend = getattr(smap, "_backend", None)
+    store = getattr(backend, "_store", None)
+    return store if isinstance(store, ox.Store) else None
+
+
+class _CancelledError(Exception):
+    pass
+
+
+class SparqlEngine:
+    """Query and update a ``SemanticMap`` within ``limits``; thread-safe.
+
+    Parameters
+    ----------
+    smap : the map served (held open by the caller).
+    limits : time, size and concurrency bounds for queries.
+    on_update : called after each committed update with the update text (events).
+    """
+
+    def __init__(
+        self,
+        smap: SemanticMap,
+        *,
+        limits: Limits | None = None,
+        on_update: Callable[[str], None] | None = None,
+    ) -> None:
+        self.map = smap
+        self.limits = limits or Limits()
+        self._on_update = on_update
+        self._store = _oxigraph_store(smap)
+        self._slots = threading.BoundedSemaphore(self.limits.max_concurrent_queries)
+        self._pool = ThreadPoolExecutor(
+            max_workers=self.limits.max_concurrent_queries, thread_name_prefix="sparql"
+        )
+        self._update_lock = threading.Lock()
+        self.queries_served = 0
+
+    def close(self) -> None:
+        """Stop the worker threads (running evaluations are abandoned)."""
+        self._pool.shutdown(wait=False, cancel_futures=True)
+
+    # queries --------------------------------------------------------------------------------
+    def run(self, text: str) -> QueryAnswer:
+        """Evaluate a query within the limits.
+
+        Raises
+        ------
+        ServiceError
+            ``malformed_query``, ``update_not_allowed``, ``timeout``, ``too_many_results``,
+            ``busy`` or ``store_error``.
+        """
+        if len(text.encode("utf-8")) > self.limits.max_request_bytes:
+            raise ServiceError(
+                "bad_request",
+                f"a query must be at most {self.limits.max_request_bytes} bytes "
+                f"(got {len(text.encode('utf-8'))})",
+                status=413,
+            )
+        timeout = self.limits.query_timeout_s
+        t0 = time.monotonic()
+        if not self._slots.acquire(timeout=timeout):
+            raise ServiceError(
+                "busy",
+                f"{self.limits.max_concurrent_queries} queries are running; try again later",
+                status=503,
+            )
+        cancel = threading.Event()
+        deadline = t0 + timeout
+        try:
+            future: Future[QueryAnswer] = self._pool.submit(self._evaluate, text, deadline, cancel)
+        except RuntimeError as exc:
+            self._slots.release()
+            raise ServiceError("internal", "the service is shutting down", status=503) from exc
+        future.add_done_callback(lambda _f: self._slots.release())
+        try:
+            answer = future.result(timeout=max(0.0, deadline - time.monotonic()) + 0.05)
+        except FutureTimeout:
+            cancel.set()
+            raise ServiceError(
+                "timeout",
+                f"the query ran longer than the limit of {timeout:g} s; narrow it down "
+                "(add LIMIT, more specific patterns)",
+                status=503,
+            ) from None
+        except _CancelledError:
+            raise ServiceError(
+                "timeout", f"the query ran longer than the limit of {timeout:g} s", status=503
+            ) from None
+        self.queries_served += 1
+        return answer
+
+    def _too_many(self) -> ServiceError:
+        return ServiceError(
+            "too_many_results",
+            f"the result has more than {self.limits.max_results} solutions or triples "
+            "(the service's limit); add LIMIT or narrow the query",
+            status=413,
+        )
+
+    def _evaluate(self, text: str, deadline: float, cancel: threading.Event) -> QueryAnswer:
+        if self._store is None:
+            return self._evaluate_remote(text)
+        # pyoxigraph result iterators must be dropped on the thread that made them: the
+        # evaluation returns its error as a value so no traceback carries them elsewhere
+        outcome = self._evaluate_local(self._store, text, deadline, cancel)
+        if isinstance(outcome, QueryAnswer):
+            return outcome
+        if outcome is None:
+            raise _CancelledError
+        raise outcome
+
+    def _evaluate_local(
+        self, store: ox.Store, text: str, deadline: float, cancel: threading.Event
+    ) -> QueryAnswer | ServiceError | None:
+        try:
+            return self._evaluate_raw(store, text, deadline, cancel)
+        except ServiceError as exc:
+            return ServiceError(exc.code, exc.message, status=exc.status)
+        except _CancelledError:
+            return None
+
+    def _evaluate_raw(
+        self, store: ox.Store, text: str, deadline: float, cancel: threading.Event
+    ) -> QueryAnswer:
+        try:
+            res = store.query(text)
+        except SyntaxError as exc:
+            raise self._syntax_error(text, str(exc)) from None
+        except OSError as exc:
+            raise ServiceError("store_error", f"the store failed: {exc}", status=500) from None
+        limit = self.limits.max_results
+        try:
+            if isinstance(res, ox.QueryBoolean):
+                return QueryAnswer("ask", boolean=bool(res))
+            if isinstance(res, ox.QuerySolutions):
+                names = tuple(v.value for v in res.variables)
+                rows: list[dict[str, JsonTerm]] = []
+                for n, sol in enumerate(res):
+                    if n % 64 == 0 and (cancel.is_set() or time.monotonic() > deadline):
+                        raise _CancelledError
+                    if len(rows) >= limit:
+                        raise self._too_many()
+                    row = {}
+                    for name in names:
+                        term = sol[name]
+                        if term is not None:
+                            row[name] = term_from_ox(term)
+                    rows.append(row)
+                return QueryAnswer("select", variables=names, rows=rows)
+            triples: list[tuple[JsonTerm, JsonTerm, JsonTerm]] = []
+            for n, t in enumerate(res):
+                if n % 64 == 0 and (cancel.is_set() or time.monotonic() > deadline):
+                    raise _CancelledError
+                if len(triples) >= limit:
+                    raise self._too_many()
+                triples.append(
+                    (term_from_ox(t.subject), term_from_ox(t.predicate), term_from_ox(t.object))
+                )
+            return QueryAnswer("graph", triples=triples)
+        except OSError as exc:
+            raise ServiceError("store_error", f"the store failed: {exc}", status=500) from None
+
+    def _evaluate_remote(self, text: str) -> QueryAnswer:
+        try:
+            res: dict[str, Any] | Graph = self.map.query(text)
+        except InvalidInputError as exc:
+            raise self._syntax_error(text, str(exc)) from None
+        except StoreError as exc:
+            raise ServiceError("store_error", str(exc), status=502) from None
+        limit = self.limits.max_results
+        if isinstance(res, Graph):
+            if len(res) > limit:
+                raise self._too_many()
+            return QueryAnswer(
+                "graph",
+                triples=[(_rdflib_json(s), _rdflib_json(p), _rdflib_json(o)) for s, p, o in res],
+            )
+        if "boolean" in res:
+            return QueryAnswer("ask", boolean=bool(res["boolean"]))
+        rows = list(res.get("results", {}).get("bindings", []))
+        if len(rows) > limit:
+            raise self._too_many()
+        return QueryAnswer("select", variables=tuple(res["head"].get("vars", [])), rows=rows)
+
+    def _syntax_error(self, text: str, detail: str) -> ServiceError:
+        if looks_like_update(text):
+            return ServiceError(
+                "update_not_allowed",
+                "this is a SPARQL Update; the query endpoint is read-only (send updates to "
+                "the update endpoint with a credential)",
+                status=400,
+            )
+        return ServiceError("malformed_query", f"malformed SPARQL query: {detail}", status=400)
+
+    def query(self, text: str, *, accept: str | None = None) -> Reply:
+        """Evaluate and serialize for the HTTP ``Accept`` header ``accept``.
+
+        Raises
+        ------
+        ServiceError
+            As ``run``, and ``not_acceptable`` (406) if no offered format is acceptable.
+        """
+        answer = self.run(text)
+        offered = GRAPH_FORMATS if answer.form == "graph" else RESULT_FORMATS
+        media = negotiate(accept, offered)
+        if media is None:
+            raise ServiceError(
+                "not_acceptable",
+                f"cannot answer in {accept!r}; offered: {', '.join(offered)}",
+                status=406,
+            )
+        return Reply(media, serialize_answer(answer, media))
+
+    # updates --------------------------------------------------------------------------------
+    def update(self, text: str, *, agent: str | None = None) -> None:
+        """Run a SPARQL Update as one SHACL-checked transaction (the caller checked rights).
+
+        Raises
+        ------
+        ServiceError
+            ``malformed_query`` or ``shape_violation`` (map unchanged), ``store_error``.
+        """
+        if len(text.encode("utf-8")) > self.limits.max_request_bytes:
+            raise ServiceError(
+                "bad_request",
+                f"an update must be at most {self.limits.max_request_bytes} bytes",
+                status=413,
+            )
+        with self._update_lock:
+            try:
+                self.map.sparql_update(text, robot=agent)
+            except ShapeViolationError as exc:
+                raise ServiceError("shape_violation", str(exc), status=422) from None
+            except InvalidInputError as exc:
+                raise ServiceError("malformed_query", str(exc), status=400) from None
+            except StoreError as exc:
+                raise ServiceError("store_error", str(exc), status=500) from None
+        if self._on_update is not None:
+            self._on_update(text)
+
+
+def _rdflib_json(term: Any) -> JsonTerm:
+    from rdflib import BNode, Literal, URIRef
+
+    if isinstance(term, URIRef):
+        return {"type": "uri", "value": str(term)}
+    if isinstance(term, BNode):
+        return {"type": "bnode", "value": str(term)}
+    if isinstance(term, Literal):
+        if term.language:
+            return {"type": "literal", "value": str(term), "xml:lang": term.language}
+        if (
+            term.datatype is not None
+            and str(term.datatype) != "http://www.w3.org/2001/XMLSchema#string"
+        ):
+            return {"type": "literal", "value": str(term), "datatype": str(term.datatype)}
+        return {"type": "literal", "value": str(term)}
+    return {"type": "literal", "value": str(term)}
