@@ -139,6 +139,23 @@ class RGBDFrame:
         object.__setattr__(self, "rgb", rgb)
         object.__setattr__(self, "depth_m", depth)
 
+    def points_camera(self) -> FloatArray:
+        """(H, W, 3) float64 organised cloud in the optical frame, metres; NaN without return."""
+        k = self.intrinsics
+        v, u = np.mgrid[0 : k.height, 0 : k.width]
+        z = self.depth_m.astype(np.float64)
+        return np.stack([(u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z], axis=-1)
+
+    def point_cloud(self, X_frame_world: Pose | None = None) -> FloatArray:
+        """(N, 3) valid points, metres, in the world frame or in ``frame`` given ``X_frame_world``.
+
+        For the base frame pass ``base_pose.as_pose().inverse()``.
+        """
+        pts = self.points_camera().reshape(-1, 3)
+        pts = pts[np.isfinite(pts[:, 2])]
+        X = self.X_world_camera if X_frame_world is None else X_frame_world @ self.X_world_camera
+        return X.transform_points(pts)
+
 
 @runtime_checkable
 class Robot(Protocol):

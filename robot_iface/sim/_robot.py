@@ -217,6 +217,20 @@ class SimRobot:
                 physicsClientId=c,
             )
         p.enableJointForceTorqueSensor(self.body, self._sensor_joint, True, physicsClientId=c)
+        # A parallel gripper: the fingers are geared together, so a sideways push goes into
+        # the hand, not into one finger's motor.
+        gear = p.createConstraint(
+            self.body,
+            self._fingers[0],
+            self.body,
+            self._fingers[1],
+            p.JOINT_GEAR,
+            [1.0, 0.0, 0.0],
+            [0.0, 0.0, 0.0],
+            [0.0, 0.0, 0.0],
+            physicsClientId=c,
+        )
+        p.changeConstraint(gear, gearRatio=-1.0, erp=0.2, maxForce=2000.0, physicsClientId=c)
         start = config.start or BasePose(*self.world.kitchen.robot_start)
         torso = float(np.clip(config.torso_height_m, 0.0, GEOMETRY.torso_travel))
         for j, v in zip(self._base, start.as_array(), strict=True):

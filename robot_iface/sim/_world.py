@@ -26,6 +26,8 @@ from robot_iface.sim._urdf import HANDLE_LINK, MOVING_LINK, object_urdf, structu
 PRIOR_POSITION_SIGMA_M = 0.02
 PRIOR_YAW_SIGMA_RAD = math.radians(2.0)
 PRIOR_HANDLE_SIGMA_M = 0.015
+#: Joint friction of a locked object (N or N m): far beyond any robot.
+LOCKED_FRICTION = 1e4
 #: Prior errors are clipped at this many standard deviations.
 PRIOR_CLIP_SIGMAS = 2.5
 
@@ -225,6 +227,19 @@ class SimWorld:
                 f"opening of {obj.object_id} must lie in [{lo}, {hi}] (got {q})"
             )
         p.resetJointState(self.bodies[obj.object_id], 0, float(q), 0.0, physicsClientId=self.client)
+
+    def set_locked(self, object_id: str, locked: bool) -> None:
+        """Lock an object in place (a jammed or locked door) or release it to its friction."""
+        obj = self._spec(object_id)
+        force = LOCKED_FRICTION if locked else obj.physics.friction
+        p.setJointMotorControl2(
+            self.bodies[obj.object_id],
+            0,
+            p.VELOCITY_CONTROL,
+            targetVelocity=0.0,
+            force=force,
+            physicsClientId=self.client,
+        )
 
     def set_external_force(self, object_id: str, force_world: FloatArray | None) -> None:
         """Push on an object's handle with ``force_world`` (3,) N every step until cleared (None)."""

@@ -34,14 +34,20 @@ def stand_in_front(
     robot.set_torso_height(float(np.clip(X.position[2] - 0.45, 0.0, 0.45)))
 
 
-def move_gripper(robot: SimRobot, X_world_gripper: Pose, *, seconds: float = 2.0) -> bool:
+def move_gripper(robot: SimRobot, X_world_gripper: Pose, *, timeout_s: float = 10.0) -> bool:
+    """Joint-space move to a gripper pose; waits until the joints settle (a weak arm is slow)."""
     X_base_gripper = robot.base_pose().as_pose().inverse() @ X_world_gripper
     q = robot.inverse_kinematics(X_base_gripper)
     if q is None:
         return False
     robot.command_arm(q, stiffness=STIFF, damping=DAMP)
-    robot.step(seconds)
-    return True
+    t0 = robot.now()
+    while robot.now() - t0 < timeout_s:
+        robot.step(0.1)
+        state = robot.arm_state()
+        if np.abs(state.positions - q).max() < 0.01 and np.abs(state.velocities).max() < 0.02:
+            return True
+    return False
 
 
 def grasp_handle(robot: SimRobot, object_id: str, *, force_n: float = 60.0) -> bool:
@@ -49,7 +55,7 @@ def grasp_handle(robot: SimRobot, object_id: str, *, force_n: float = 60.0) -> b
     robot.open_gripper()
     if not move_gripper(robot, handle_grasp_pose(X, back_m=0.12)):
         return False
-    if not move_gripper(robot, handle_grasp_pose(X, back_m=0.0), seconds=1.5):
+    if not move_gripper(robot, handle_grasp_pose(X, back_m=0.0)):
         return False
     robot.close_gripper(force_n=force_n)
     return True
