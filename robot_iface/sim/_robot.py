@@ -17,6 +17,7 @@ from types import TracebackType
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pybullet as p
 
 from articulation import FloatArray, Pose, readonly
@@ -711,8 +712,13 @@ class SimRobot:
         """``"egl"`` or ``"tiny"``: the renderer in use."""
         return self._renderer
 
-    def render(self, *, low_res: bool = False) -> tuple[RGBDFrame, Any]:
-        """A frame plus the exact depth (H, W) and segmentation; for evaluation and tests."""
+    def render(
+        self, *, low_res: bool = False
+    ) -> tuple[RGBDFrame, FloatArray, npt.NDArray[np.int32]]:
+        """The frame, plus the exact depth (H, W) metres and the segmentation (evaluation only).
+
+        Segmentation values are ``body + ((link + 1) << 24)``, -1 for background.
+        """
         k = self.intrinsics(low_res=low_res)
         X = self.X_world_camera()
         rgb, depth, seg = render(self.world.client, k, X, self._renderer)
@@ -728,7 +734,7 @@ class SimRobot:
         frame = RGBDFrame(
             rgb=rgb, depth_m=noisy, intrinsics=k, X_world_camera=X, stamp_s=self.now()
         )
-        return frame, (depth, seg)
+        return frame, depth, seg
 
     def capture(self, *, low_res: bool = False) -> RGBDFrame:
         """One RGB-D frame with the sensor's noise and missing returns."""

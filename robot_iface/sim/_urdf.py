@@ -170,7 +170,7 @@ def object_urdf(obj: ArticulatedSpec) -> str:
     hp = obj.handle.X_object_handle()
     hx, hy, hz = (float(v) for v in hp.position)
     h_rpy = (math.pi / 2, 0.0, 0.0) if obj.handle.orientation == "vertical" else (0.0, 0.0, 0.0)
-    handle_rgba = (0.85, 0.86, 0.9, 1.0) if obj.handle.specular else (0.15, 0.15, 0.15, 1.0)
+    handle_rgba = (0.97, 0.97, 0.99, 1.0) if obj.handle.specular else (0.12, 0.12, 0.12, 1.0)
     lo, hi = obj.limits
     joint_type = "prismatic" if obj.joint_type == "prismatic" else "revolute"
     return f"""<?xml version="1.0"?>
