@@ -5,6 +5,7 @@ Oxigraph store, default ``./artimap-data``), ``"memory:"`` or a remote SPARQL 1.
 ``"sparql+http://HOST:PORT/query"``. See ``docs/knowledge.md``.
 """
 
+from knowledge._import import ImportReport
 from knowledge._map import SemanticMap
 from knowledge._queries import NAMED_QUERIES
 from knowledge._records import (
@@ -44,32 +45,32 @@ from knowledge.namespaces import ARTIMAP, DATA, GRAPH, KNOWROB, SOMA
 __all__ = [
     "ACTIONS",
     "ARTIMAP",
-    "DATA",
-    "DEFAULT_STORE",
-    "FAILURE_MODES",
-    "GRAPH",
-    "HANDLE_KINDS",
-    "KNOWROB",
-    "MODEL_KINDS",
-    "MODEL_SOURCES",
-    "NAMED_QUERIES",
-    "OBJECT_KINDS",
-    "OUTCOMES",
-    "SOMA",
     "Action",
     "ArticulatedObjectRecord",
+    "DATA",
+    "DEFAULT_STORE",
     "DoorFeaturesRecord",
     "EpisodeRecord",
+    "FAILURE_MODES",
     "FailureMode",
     "FitQuality",
+    "GRAPH",
+    "HANDLE_KINDS",
     "HandleKind",
     "HandleRecord",
+    "ImportReport",
+    "KNOWROB",
     "KitchenRecord",
     "LastFailure",
+    "MODEL_KINDS",
+    "MODEL_SOURCES",
     "ModelKind",
     "ModelRecord",
     "ModelSource",
+    "NAMED_QUERIES",
     "NearestObject",
+    "OBJECT_KINDS",
+    "OUTCOMES",
     "ObjectKind",
     "Outcome",
     "PartRecord",
@@ -77,6 +78,7 @@ __all__ = [
     "Record",
     "RevoluteParameters",
     "RigidParameters",
+    "SOMA",
     "SemanticMap",
     "ShapeResult",
 ]

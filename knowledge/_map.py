@@ -5,6 +5,7 @@ from __future__ import annotations
 import uuid
 from collections.abc import Iterable, Mapping, Sequence
 from datetime import UTC, datetime
+from pathlib import Path
 from types import TracebackType
 from typing import Any, cast
 
@@ -23,6 +24,15 @@ from articulation.errors import (
     StoreError,
 )
 from knowledge import _queries as Q  # noqa: N812
+from knowledge._import import (
+    ImportReport,
+    import_graph_name,
+    knowrob_plans,
+    parse_file,
+    skolemize,
+    triples_of_plans,
+    uses_artimap_terms,
+)
 from knowledge._rdf import (
     HANDLE_CLASS,
     KIND_OF_HANDLE_CLASS,
@@ -368,7 +378,7 @@ class SemanticMap:
                 (activity, RDF.type, PROV.Activity),
                 (activity, PROV.endedAtTime, dt_literal(_now())),
                 *self._agent_triples(robot, activity),
-                *activity_extra,
+                *((activity, p, o) for _, p, o in activity_extra),
             ]
             d_ins.update(prov_triples)
             post.update(prov_triples)
@@ -751,6 +761,60 @@ class SemanticMap:
                 Q.OBJECTS_BY_KIND_IN_KITCHEN, {"class": cls, "kitchen": URIRef(kitchen)}
             ).rows
         return [r["object"]["value"] for r in rows]
+
+    # import / export -------------------------------------------------------------------------
+    def import_file(
+        self, path: str | Path, *, format: str | None = None, robot: str | None = None
+    ) -> ImportReport:
+        """Import an RDF file (Turtle, N-Triples, RDF/XML/OWL) in one transaction.
+
+        An artimap map (a file using artimap classes, e.g. an export) is merged into the
+        map. Any other file keeps its original triples in its own named graph; a KnowRob 1
+        map is also mapped into artimap objects, handles and prior models (typed
+        ``am:LegacyResource``, checked against the loose SHACL profile). ``owl:imports``
+        are never followed; blank nodes are skolemized.
+
+        Raises
+        ------
+        InvalidInputError
+            The file's format is unknown or it does not parse (the map is unchanged).
+        ShapeViolationError
+            The imported data violates the shapes (the map is unchanged).
+        """
+        file = Path(path)
+        data = file.read_bytes()
+        graph = skolemize(parse_file(file, format), SKOLEM_BASE)
+        source = URIRef(file.resolve().as_uri())
+        activity_extra: list[Triple] = []
+        if uses_artimap_terms(graph):
+            quads: list[Quad] = [(s, p, o, None) for s, p, o in graph]
+            report = ImportReport(str(file), len(graph), None, False, 0, 0, 0)
+        else:
+            name = import_graph_name(data)
+            quads = [(s, p, o, name) for s, p, o in graph]
+            plans, n_obj, n_handle, n_model = knowrob_plans(graph)
+            quads.extend((s, p, o, None) for s, p, o in triples_of_plans(plans))
+            report = ImportReport(
+                str(file), len(graph), str(name), bool(plans), n_obj, n_handle, n_model
+            )
+            activity_extra.append((URIRef("urn:placeholder"), AM.sourceGraph, name))
+        self._commit(
+            [],
+            quads,
+            robot=robot,
+            activity_class=AM.MapImport,
+            activity_extra=[(URIRef("urn:placeholder"), PROV.used, source), *activity_extra],
+        )
+        self._index_loaded = False
+        return report
+
+    def export(self, path: str | Path) -> int:
+        """Write the map (its default graph) to ``path`` as Turtle; return the triple count."""
+        g = self._backend.construct("CONSTRUCT { ?s ?p ?o } WHERE { ?s ?p ?o }")
+        g.bind("am", str(AM))
+        g.bind("prov", str(PROV))
+        Path(path).write_text(g.serialize(format="turtle"), encoding="utf-8")
+        return len(g)
 
     # whole-map operations --------------------------------------------------------------------
     def validate(self) -> list[ShapeResult]:
