@@ -42,7 +42,7 @@ from knowledge._shacl import ShapeResult
 from knowledge._store import DEFAULT_STORE
 from knowledge.namespaces import ARTIMAP, DATA, GRAPH, KNOWROB, SOMA
 
-__all__ = [
+__all__ = [  # noqa: RUF022 (plain sorted(), as tests/test_public_api.py checks)
     "ACTIONS",
     "ARTIMAP",
     "Action",
