@@ -15,6 +15,7 @@ from robot_iface.sim._robot import (
     SimRobot,
     StrengthProfile,
 )
+from robot_iface.sim._show import show_kitchen, top_view_camera
 from robot_iface.sim._spec import (
     HANDLE_KINDS,
     OBJECT_KINDS,
@@ -51,4 +52,6 @@ __all__ = [
     "kitchen_names",
     "load_kitchen",
     "parse_kitchen",
+    "show_kitchen",
+    "top_view_camera",
 ]

@@ -11,10 +11,9 @@ from __future__ import annotations
 
 import contextlib
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -27,7 +26,6 @@ from robot_iface.sim._camera import (
     KINECT_QVGA,
     KINECT_VGA,
     R_LINK_OPTICAL,
-    enable_renderer,
     render,
     spoil_depth,
 )
@@ -117,7 +115,6 @@ class SimConfig:
     torso_height_m: float = 0.2
     camera_noise: bool = True
     robot_id: str = "sim_robot"
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 def _resolve_strength(value: str | StrengthProfile) -> StrengthProfile:
@@ -158,11 +155,13 @@ class SimRobot:
         self.strength = _resolve_strength(config.strength)
         self._rng = np.random.default_rng([int(config.seed), 1])
         self._closed = True
-        self.world = SimWorld(kitchen, seed=config.seed, time_step_s=config.time_step_s)
+        self.world = SimWorld(
+            kitchen, seed=config.seed, time_step_s=config.time_step_s, renderer=config.renderer
+        )
         self._closed = False
         self._kin = -1
         try:
-            self._renderer = enable_renderer(self.world.client, config.renderer)
+            self._renderer = self.world.renderer
             self._load_robot(config)
         except Exception:
             self.close()

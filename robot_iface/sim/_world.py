@@ -19,6 +19,7 @@ import pybullet as p
 
 from articulation import FloatArray, Pose
 from articulation.errors import InvalidInputError
+from robot_iface.sim._camera import enable_renderer
 from robot_iface.sim._spec import ArticulatedSpec, KitchenSpec
 from robot_iface.sim._urdf import HANDLE_LINK, MOVING_LINK, object_urdf, structure_urdf
 
@@ -94,6 +95,8 @@ class SimWorld:
     seed : drives the prior map's errors (the robot has its own generator).
     time_step_s : physics step, seconds.
     client : an existing PyBullet client to build into (default: a new DIRECT one).
+    renderer : ``"auto"``, ``"egl"`` or ``"tiny"``; the EGL plugin must be loaded before any
+        body exists, so the world loads it (``self.renderer`` says which one is in use).
     """
 
     def __init__(
@@ -103,6 +106,7 @@ class SimWorld:
         seed: int = 0,
         time_step_s: float = 1.0 / 240.0,
         client: int | None = None,
+        renderer: str = "tiny",
     ) -> None:
         self.kitchen = kitchen
         self.seed = int(seed)
@@ -114,6 +118,7 @@ class SimWorld:
         self.time_s = 0.0
         self._external: dict[str, FloatArray] = {}
         try:
+            self.renderer = enable_renderer(self.client, renderer)
             self._build()
         except Exception:
             self.close()
