@@ -6,6 +6,7 @@ Oxigraph store, default ``./artimap-data``), ``"memory:"`` or a remote SPARQL 1.
 """
 
 from knowledge._import import ImportReport
+from knowledge._import import parse_file as parse_rdf_file
 from knowledge._map import SemanticMap
 from knowledge._queries import NAMED_QUERIES
 from knowledge._records import (
@@ -39,7 +40,7 @@ from knowledge._records import (
     RigidParameters,
 )
 from knowledge._shacl import ShapeResult
-from knowledge._store import DEFAULT_STORE
+from knowledge._store import DEFAULT_STORE, to_turtle
 from knowledge.namespaces import ARTIMAP, DATA, GRAPH, KNOWROB, SOMA
 
 __all__ = [  # noqa: RUF022 (plain sorted(), as tests/test_public_api.py checks)
@@ -81,4 +82,6 @@ __all__ = [  # noqa: RUF022 (plain sorted(), as tests/test_public_api.py checks)
     "SOMA",
     "SemanticMap",
     "ShapeResult",
+    "parse_rdf_file",
+    "to_turtle",
 ]

@@ -76,6 +76,7 @@ from knowledge._store import (
     check_iri,
     json_to_node,
     open_backend,
+    to_turtle,
 )
 from knowledge.namespaces import ARTIMAP as AM
 from knowledge.namespaces import DATA, GRAPH
@@ -811,9 +812,7 @@ class SemanticMap:
     def export(self, path: str | Path) -> int:
         """Write the map (its default graph) to ``path`` as Turtle; return the triple count."""
         g = self._backend.construct("CONSTRUCT { ?s ?p ?o } WHERE { ?s ?p ?o }")
-        g.bind("am", str(AM))
-        g.bind("prov", str(PROV))
-        Path(path).write_text(g.serialize(format="turtle"), encoding="utf-8")
+        Path(path).write_bytes(to_turtle(g))
         return len(g)
 
     # whole-map operations --------------------------------------------------------------------

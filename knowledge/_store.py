@@ -181,6 +181,30 @@ def nt(term: Node) -> str:
     raise InvalidInputError(f"unsupported RDF term {term!r}")
 
 
+#: Prefixes used when artimap writes Turtle.
+TURTLE_PREFIXES = {
+    "am": "https://w3id.org/artimap#",
+    "prov": "http://www.w3.org/ns/prov#",
+    "rdf": "http://www.w3.org/1999/02/22-rdf-syntax-ns#",
+    "rdfs": "http://www.w3.org/2000/01/rdf-schema#",
+    "xsd": "http://www.w3.org/2001/XMLSchema#",
+    "owl": "http://www.w3.org/2002/07/owl#",
+    "knowrob": "http://knowrob.org/kb/knowrob.owl#",
+}
+
+
+def to_turtle(graph: Graph) -> bytes:
+    """Turtle of ``graph``, written by Oxigraph (lossless: rdflib's Turtle writer shortens
+    xsd:double literals)."""
+    triples = [
+        ox.Triple(to_ox(s), to_ox(p), to_ox(o))  # type: ignore[arg-type]
+        for s, p, o in graph
+    ]
+    triples.sort(key=str)
+    out = ox.serialize(triples, format=ox.RdfFormat.TURTLE, prefixes=TURTLE_PREFIXES)
+    return b"" if out is None else out
+
+
 def data_block(quads: Sequence[Quad]) -> str:
     """The body of an INSERT DATA / DELETE DATA block for ``quads``."""
     default: list[str] = []

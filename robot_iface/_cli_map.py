@@ -24,8 +24,7 @@ from typing import Any
 from rdflib import Graph
 
 from articulation.errors import ArtimapError, StoreError
-from knowledge import DEFAULT_STORE, SemanticMap
-from knowledge._import import parse_file
+from knowledge import DEFAULT_STORE, SemanticMap, parse_rdf_file, to_turtle
 
 __all__ = ["register"]
 
@@ -130,7 +129,7 @@ def run_import(args: argparse.Namespace) -> int:
     """Handler of ``artimap map import``: every file is parsed before anything is written."""
     files = [Path(f) for f in args.files]
     for f in files:
-        parse_file(f, args.format)
+        parse_rdf_file(f, args.format)
     with _open_existing(args.map, write=True) as smap:
         for f in files:
             r = smap.import_file(f, format=args.format)
@@ -190,7 +189,7 @@ def run_query(args: argparse.Namespace) -> int:
     with _open_existing(args.map, write=False) as smap:
         result = smap.query(args.sparql)
     if isinstance(result, Graph):
-        sys.stdout.write(result.serialize(format="turtle"))
+        sys.stdout.write(to_turtle(result).decode("utf-8"))
         return 0
     if args.format == "json":
         print(json.dumps(result))
