@@ -129,16 +129,21 @@ def render(
 
 def depth_edges(depth: FloatArray) -> npt.NDArray[np.bool_]:
     """Pixels with a neighbour (8-connected) more than the edge threshold away in depth."""
-    finite = np.where(np.isfinite(depth), depth, FAR_M * 2)
-    padded = np.pad(finite, 1, mode="edge")
-    h, w = depth.shape
-    jump = np.zeros_like(finite)
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            if dy or dx:
-                shifted = padded[1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w]
-                jump = np.maximum(jump, np.abs(shifted - finite))
-    return np.asarray(jump > np.maximum(EDGE_ABSOLUTE_M, EDGE_RELATIVE * finite))
+    z = np.where(np.isfinite(depth), depth, FAR_M * 2)
+    thresh = np.maximum(EDGE_ABSOLUTE_M, EDGE_RELATIVE * z)
+    edge = np.zeros(z.shape, dtype=bool)
+    # Each neighbour pair once (right, down, two diagonals); an edge marks both pixels
+    # whose own threshold it exceeds.
+    for a, b in (
+        ((slice(None), slice(0, -1)), (slice(None), slice(1, None))),
+        ((slice(0, -1), slice(None)), (slice(1, None), slice(None))),
+        ((slice(0, -1), slice(0, -1)), (slice(1, None), slice(1, None))),
+        ((slice(0, -1), slice(1, None)), (slice(1, None), slice(0, -1))),
+    ):
+        jump = np.abs(z[a] - z[b])
+        edge[a] |= jump > thresh[a]
+        edge[b] |= jump > thresh[b]
+    return edge
 
 
 def spoil_depth(
