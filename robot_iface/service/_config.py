@@ -13,6 +13,7 @@ Example (``serve.toml``)::
     [zenoh]
     prefix = "artimap"         # key prefix of every key expression the service declares
     config_file = "zenoh-acl.json5"  # optional zenoh configuration (authentication, ACL, TLS)
+    trust_acl = false          # true: zenoh's ACL alone authorises updates and tasks
 
     [[credentials]]
     name = "planner"
@@ -94,6 +95,7 @@ class ServiceConfig:
     limits: Limits = field(default_factory=Limits)
     prefix: str = "artimap"
     zenoh_config_file: Path | None = None
+    trust_acl: bool = False
 
     def __post_init__(self) -> None:
         bad = set('*$#?" ')
@@ -105,6 +107,11 @@ class ServiceConfig:
         if any(c in bad for c in self.prefix):
             raise InvalidInputError(
                 f"the key prefix must not contain wildcards or {sorted(bad)} (got {self.prefix!r})"
+            )
+        if self.trust_acl and self.zenoh_config_file is None:
+            raise InvalidInputError(
+                "zenoh.trust_acl = true needs zenoh.config_file: a zenoh config with "
+                "authentication and an access-control list that guards the update and task keys"
             )
         names = [c.name for c in self.credentials]
         if len(set(names)) != len(names):
@@ -164,10 +171,14 @@ def load_config(path: Path | None) -> ServiceConfig:
     except TypeError as exc:
         raise InvalidInputError(f"service config {path}: [limits]: {exc}") from exc
     zen = _table(data, "zenoh")
-    if set(zen) - {"prefix", "config_file"}:
+    zen_keys = {"prefix", "config_file", "trust_acl"}
+    if set(zen) - zen_keys:
         raise InvalidInputError(
-            f"service config {path}: unknown [zenoh] keys {sorted(set(zen) - {'prefix', 'config_file'})}"
+            f"service config {path}: unknown [zenoh] keys {sorted(set(zen) - zen_keys)}"
         )
+    trust = zen.get("trust_acl", False)
+    if not isinstance(trust, bool):
+        raise InvalidInputError(f"service config {path}: zenoh.trust_acl must be true or false")
     prefix = zen.get("prefix", "artimap")
     if not isinstance(prefix, str):
         raise InvalidInputError(f"service config {path}: zenoh.prefix must be a string")
@@ -199,5 +210,9 @@ def load_config(path: Path | None) -> ServiceConfig:
             )
         creds.append(Credential(name, token, frozenset(scopes)))
     return ServiceConfig(
-        credentials=tuple(creds), limits=limits, prefix=prefix, zenoh_config_file=zenoh_file
+        credentials=tuple(creds),
+        limits=limits,
+        prefix=prefix,
+        zenoh_config_file=zenoh_file,
+        trust_acl=trust,
     )

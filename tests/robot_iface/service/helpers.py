@@ -89,3 +89,47 @@ def run_client(code: str, *args: str, timeout: float = 60.0) -> subprocess.Compl
         timeout=timeout,
         check=False,
     )
+
+
+REPO = Path(__file__).resolve().parents[3]
+
+
+class ServerProcess:
+    """A service process started with ``python -m MODULE ARGS``; stops when stdin closes."""
+
+    def __init__(self, module: str, *args: str, timeout_s: float = 60.0) -> None:
+        import json
+        import select
+
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", module, *args],
+            cwd=REPO,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        assert self.proc.stdout is not None
+        ready, _, _ = select.select([self.proc.stdout], [], [], timeout_s)
+        line = self.proc.stdout.readline() if ready else ""
+        if not line:
+            self.stop()
+            raise RuntimeError(f"server did not start: {self.stderr}")
+        self.info = json.loads(line)
+
+    stderr = ""
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self) -> int:
+        if self.proc.stdin is not None and not self.proc.stdin.closed:
+            self.proc.stdin.close()
+        try:
+            self.proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(timeout=5)
+        if self.proc.stderr is not None:
+            self.stderr = self.proc.stderr.read()
+        return int(self.proc.returncode)

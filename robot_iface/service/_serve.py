@@ -1,0 +1,240 @@
+"""``artimap serve`` as a library object: map + SPARQL engine + HTTP + zenoh + robot.
+
+While a ``Service`` holds an embedded store it writes ``artimap-service.json`` into the store
+directory, naming its HTTP and zenoh endpoints, so other processes (``artimap query``, the
+clients) can use the running service instead of meeting the store's lock; see
+``find_service``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+from articulation.errors import InvalidInputError
+from knowledge import SemanticMap
+from robot_iface.service._config import ServiceConfig
+from robot_iface.service._events import watch_map
+from robot_iface.service._http import SparqlHttpServer, parse_host_port
+from robot_iface.service._sparql import SparqlEngine
+from robot_iface.service._tasks import TaskExecutor, TaskQueue
+from robot_iface.service._zenoh import ZenohService, zenoh_config
+
+__all__ = ["SERVICE_FILE", "LockedRobot", "ServeOptions", "Service", "find_service", "robot_state"]
+
+#: Name of the file a running service writes into the embedded store's directory.
+SERVICE_FILE = "artimap-service.json"
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ServeOptions:
+    """What ``artimap serve`` was asked to do (see the CLI for each option)."""
+
+    map: str = "./artimap-data"
+    zenoh_listen: tuple[str, ...] = ()
+    zenoh_connect: tuple[str, ...] = ()
+    zenoh_mode: str = "peer"
+    zenoh: bool = True
+    multicast: bool = False
+    http: str | None = None
+    robot_id: str = "sim_robot"
+    config: ServiceConfig = field(default_factory=ServiceConfig)
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def find_service(store: str) -> dict[str, Any] | None:
+    """The running service holding the embedded store ``store``, if any.
+
+    Returns the service file's content (``{"pid", "http", "zenoh", "prefix", "started"}``)
+    when a live process wrote it; ``None`` otherwise (no file, or its writer is gone).
+    """
+    path = Path(store) / SERVICE_FILE
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(data, dict) or not isinstance(data.get("pid"), int):
+        return None
+    if not _pid_alive(int(data["pid"])):
+        return None
+    return data
+
+
+class LockedRobot:
+    """A robot whose every call holds one lock, so the state publisher can read it while a
+    task drives it (PyBullet clients are not thread-safe).
+
+    Attributes that are not callables (e.g. ``world``) are returned as they are.
+    """
+
+    def __init__(self, robot: Any, lock: threading.RLock | None = None) -> None:
+        object.__setattr__(self, "_robot", robot)
+        object.__setattr__(self, "lock", lock or threading.RLock())
+
+    def __getattr__(self, name: str) -> Any:
+        value = getattr(self._robot, name)
+        if not callable(value):
+            return value
+        lock = self.lock
+
+        def call(*args: Any, **kwargs: Any) -> Any:
+            with lock:
+                return value(*args, **kwargs)
+
+        return call
+
+
+def robot_state(robot: Any) -> dict[str, Any]:
+    """Base pose, arm joints and gripper of a ``Robot`` as a JSON-ready dict (SI units)."""
+    base = robot.base_pose()
+    arm = robot.arm_state()
+    tcp = robot.forward_kinematics()
+    return {
+        "time_robot": float(robot.now()),
+        "base": {"x": float(base.x), "y": float(base.y), "yaw": float(base.yaw)},
+        "torso": float(robot.torso_height()),
+        "arm": {
+            "names": list(robot.arm_joint_names()),
+            "position": [float(v) for v in arm.positions],
+            "velocity": [float(v) for v in arm.velocities],
+        },
+        "gripper": {
+            "width": float(robot.gripper_width()),
+            "pose": {
+                "position": [float(v) for v in tcp.position],
+                "quaternion": [float(v) for v in tcp.quaternion],
+            },
+        },
+    }
+
+
+class Service:
+    """A running artimap service; a context manager.
+
+    Parameters
+    ----------
+    options : what to serve (map, endpoints, config).
+    smap : an already opened map (tests); else the map is opened from ``options.map``.
+    """
+
+    def __init__(self, options: ServeOptions, *, smap: SemanticMap | None = None) -> None:
+        self.options = options
+        self._own_map = smap is None
+        self.map = (
+            smap if smap is not None else SemanticMap.open(options.map, agent="artimap-serve")
+        )
+        self.http: SparqlHttpServer | None = None
+        self.zenoh: ZenohService | None = None
+        self._service_file: Path | None = None
+        self._listeners: list[Callable[[list[dict[str, Any]]], None]] = []
+        try:
+            self.engine = SparqlEngine(self.map, limits=options.config.limits)
+            watch_map(self.map, self._on_events)
+            if options.http:
+                host, port = parse_host_port(options.http)
+                self.http = SparqlHttpServer(
+                    self.engine, options.config, host=host, port=port
+                ).start()
+            if options.zenoh:
+                cfg = zenoh_config(
+                    mode=options.zenoh_mode,
+                    listen=options.zenoh_listen,
+                    connect=options.zenoh_connect,
+                    config_file=options.config.zenoh_config_file,
+                    multicast=options.multicast,
+                )
+                self.zenoh = ZenohService(cfg, self.engine, options.config)
+            self._write_service_file()
+        except BaseException:
+            self.close()
+            raise
+
+    def add_listener(self, listener: Callable[[list[dict[str, Any]]], None]) -> None:
+        """Also call ``listener`` with the events of every map change."""
+        self._listeners.append(listener)
+
+    def _on_events(self, events: list[dict[str, Any]]) -> None:
+        if self.zenoh is not None:
+            self.zenoh.publish_events(events)
+        for listener in self._listeners:
+            with contextlib.suppress(Exception):
+                listener(events)
+
+    def add_robot(
+        self,
+        robot_id: str,
+        *,
+        executor: TaskExecutor | None = None,
+        state: Callable[[], dict[str, Any]] | None = None,
+    ) -> TaskQueue | None:
+        """Serve a robot's tasks and state over zenoh (needs zenoh)."""
+        if self.zenoh is None:
+            raise InvalidInputError("robots are served over zenoh; it is disabled")
+        return self.zenoh.add_robot(robot_id, executor=executor, state=state)
+
+    @property
+    def endpoints(self) -> dict[str, Any]:
+        """Where the service listens: ``{"http": URL or None, "zenoh": [endpoints]}``."""
+        return {
+            "http": None if self.http is None else self.http.url,
+            "zenoh": list(self.options.zenoh_listen) if self.zenoh is not None else [],
+            "prefix": self.options.config.prefix,
+        }
+
+    def _write_service_file(self) -> None:
+        store = self.map.store
+        if store == "memory:" or store.startswith("sparql+"):
+            return
+        path = Path(store) / SERVICE_FILE
+        data = {"pid": os.getpid(), "started": time.time(), **self.endpoints}
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(data), encoding="utf-8")
+        tmp.replace(path)
+        self._service_file = path
+
+    def close(self) -> None:
+        """Stop everything and release the map."""
+        if self.zenoh is not None:
+            self.zenoh.close()
+            self.zenoh = None
+        if self.http is not None:
+            self.http.stop()
+            self.http = None
+        engine = getattr(self, "engine", None)
+        if engine is not None:
+            engine.close()
+        if self._service_file is not None:
+            with contextlib.suppress(OSError):
+                self._service_file.unlink()
+            self._service_file = None
+        if self._own_map:
+            self.map.close()
+            self._own_map = False
+
+    def __enter__(self) -> Service:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
