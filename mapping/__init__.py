@@ -14,6 +14,17 @@ from mapping._cloud import (
     fuse_frames,
     voxel_filter,
 )
+from mapping._doors import (
+    DoorCandidate,
+    DoorFeatures,
+    DoorRecall,
+    bilateral_filter_depth,
+    detect_door_candidates,
+    door_features,
+    door_similarity,
+    pixel_to_point,
+    recall,
+)
 from mapping._handles import (
     HandleDetection,
     classify_handle_kind,
@@ -31,20 +42,29 @@ from mapping._planes import (
 )
 
 __all__ = [
+    "DoorCandidate",
+    "DoorFeatures",
+    "DoorRecall",
     "FrontPlane",
     "HandleDetection",
     "SceneLayout",
     "ScenePlane",
+    "bilateral_filter_depth",
     "classify_handle_kind",
     "classify_planes",
     "closest_to",
     "depth_to_points_camera",
     "depth_to_points_world",
+    "detect_door_candidates",
     "detect_handles",
     "detect_handles_geometric",
     "detect_handles_specular",
+    "door_features",
+    "door_similarity",
     "estimate_normals",
     "fuse_frames",
+    "pixel_to_point",
+    "recall",
     "segment_planes",
     "voxel_filter",
 ]

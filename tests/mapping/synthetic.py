@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 
 from articulation import Pose
 
@@ -214,12 +215,14 @@ def kitchen(
         DoorTruth("door_right", Hg @ Pose((0.0, -0.3, 0.48)), 0.596, 0.756, "door_right")
     )
     # drawers at y in [0.602, 1.098]
-    for i, (z0, z1) in enumerate([(0.102, 0.352), (0.354, 0.604), (0.606, 0.858)]):
+    for i, (z0, z1) in enumerate([(0.102, 0.35), (0.354, 0.602), (0.606, 0.858)]):
         name = f"drawer_{i}"
         X = F @ Pose((drawer_open if i == 1 else 0.0, 0.0, 0.0))
         s.boxes.append(_box(X, [-0.02, 0.602, z0], [0.0, 1.098, z1], WOOD, name))
         if i == 1 and drawer_open > 0:  # the drawer's box body, visible when pulled out
-            s.boxes.append(_box(X, [-0.5, 0.62, z0 + 0.02], [-0.02, 1.08, z1 - 0.04], WOOD, name))
+            s.boxes.append(
+                _box(X, [-0.5, 0.62, z0 + 0.02], [-0.02, 1.08, z1 - 0.04], (215, 215, 210), name)
+            )
         kind = "knob" if i == 2 else "bar"
         add_handle(s, X, name, kind, 0.85, z1 - 0.06, specular=specular)
         s.doors.append(DoorTruth(name, X @ Pose((0.0, 0.85, (z0 + z1) / 2)), 0.496, z1 - z0, name))
@@ -284,6 +287,12 @@ def render(
         n_world = n_box @ Rb.T
         d = dirs[hi_idx] / np.linalg.norm(dirs[hi_idx], axis=1, keepdims=True)
         shade[hi_idx] = 0.45 + 0.55 * np.abs(np.einsum("ij,ij->i", n_world, d))
+    # contact shadows: surfaces just behind a nearby closer surface are darker (cheap
+    # ambient occlusion, so that fronts of one colour at different depths show an edge)
+    z_img = depth.reshape(H, W)
+    closer = ndimage.minimum_filter(np.where(np.isfinite(z_img), z_img, 1e3), size=7)
+    occluded = (z_img - closer > 0.015).reshape(-1)
+    shade[occluded] *= 0.6
     colours = np.array([b.colour for b in scene.boxes] + [(0, 0, 0)], dtype=float)
     rgb = colours[label] * shade[:, None]
     if noise:
