@@ -1,0 +1,18 @@
+"""rerun visualisation: a ``Recorder`` hook (no-op by default) and the shipped blueprint."""
+
+from robot_iface.viz._blueprint import default_blueprint
+from robot_iface.viz._paths import entity_name, object_path
+from robot_iface.viz._recorder import NullRecorder, Recorder, RerunRecorder, sample_model
+from robot_iface.viz._setup import recorder_from_args, render_map
+
+__all__ = [
+    "NullRecorder",
+    "Recorder",
+    "RerunRecorder",
+    "default_blueprint",
+    "entity_name",
+    "object_path",
+    "recorder_from_args",
+    "render_map",
+    "sample_model",
+]

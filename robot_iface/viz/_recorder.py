@@ -1,0 +1,438 @@
+"""Recording artimap in rerun: the map, learning, the robot and its camera.
+
+``Recorder`` is the hook the tasks, the demo and the service call; ``NullRecorder`` (the
+default) does nothing, ``RerunRecorder`` writes a ``.rrd`` file, streams to a viewer, or
+spawns one. Entity paths:
+
+- ``map/{kitchen}/{object}/front`` boxes (the closed front, size), ``.../handle`` pose
+  arrows (x red out of the front, y green along the bar, z blue) with the kind as label,
+  ``.../model/axis`` (arrow: the prismatic direction or the revolute axis), ``.../model/range``
+  (segment or arc over the configuration range), ``.../model/trajectory`` (sampled strip),
+  ``.../part`` (reconstructed points);
+- ``learning/{object}/observed`` and ``.../model`` (observed gripper positions vs the current
+  model's prediction, on the ``sim_time`` time line);
+- ``plots/posterior/{rigid,prismatic,revolute}`` and ``plots/force`` scalars;
+- ``robot/base``, ``robot/gripper`` transforms; ``robot/camera`` pinhole with ``rgb`` and
+  ``depth`` images; ``robot/cloud`` points; ``detections/handles`` arrows.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+
+from articulation import FloatArray, Pose
+from robot_iface.viz._paths import entity_name, object_path
+
+__all__ = ["NullRecorder", "Recorder", "RerunRecorder", "sample_model"]
+
+MODEL_KINDS = ("rigid", "prismatic", "revolute")
+_AXIS_COLORS = np.array([[230, 60, 60], [60, 200, 60], [60, 100, 230]], dtype=np.uint8)
+_KIND_COLORS = {
+    "drawer": (200, 170, 120),
+    "cabinet_door": (150, 180, 210),
+    "refrigerator": (220, 220, 230),
+    "dishwasher": (160, 160, 160),
+    "oven": (90, 90, 90),
+    "room_door": (180, 140, 100),
+}
+
+
+class Recorder:
+    """The recording hook. Every method is a no-op here; ``RerunRecorder`` records.
+
+    All positions are metres in the map (world) frame; times are seconds.
+    """
+
+    enabled = False
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Flush and release the sinks."""
+
+    def set_time(self, seconds: float) -> None:
+        """Place what follows at ``seconds`` on the ``sim_time`` time line."""
+
+    def log_map(self, smap: Any) -> None:
+        """Every object of a ``SemanticMap`` with its handle and current model."""
+
+    def log_object(self, obj: Any, handles: Sequence[Any] = (), model: Any = None) -> None:
+        """One ``ArticulatedObjectRecord`` with its ``HandleRecord``s and ``ModelRecord``."""
+
+    def log_learning(
+        self,
+        object_iri: str,
+        observed: FloatArray,
+        *,
+        model_points: FloatArray | None = None,
+        posterior: Mapping[str, float] | None = None,
+        force_n: float | None = None,
+    ) -> None:
+        """One control cycle while learning: the observed gripper positions so far
+        ((N, 3) or (N, 7)), the current model's prediction ((M, 3)), the posterior over
+        models and the pulling force (newtons)."""
+
+    def log_force(self, force_n: float) -> None:
+        """The pulling force at the handle, newtons."""
+
+    def log_posterior(self, posterior: Mapping[str, float]) -> None:
+        """The posterior probability of each model kind."""
+
+    def log_robot(self, base: Any = None, gripper: Pose | None = None) -> None:
+        """The base pose (``BasePose``) and the gripper pose (world frame)."""
+
+    def log_camera(self, frame: Any) -> None:
+        """An ``RGBDFrame``: pinhole at the camera pose, RGB and depth images."""
+
+    def log_cloud(self, points_world: FloatArray, *, path: str = "robot/cloud") -> None:
+        """A point cloud, (N, 3) metres, world frame."""
+
+    def log_detections(self, poses: Sequence[Pose], *, path: str = "detections/handles") -> None:
+        """Detected handle poses (world frame)."""
+
+    def log_part(self, object_iri: str, kitchen_iri: str | None, points: FloatArray) -> None:
+        """A reconstructed moving part, (N, 3) metres, world frame."""
+
+    def log_text(self, message: str, *, path: str = "log") -> None:
+        """A line of text (task progress, outcomes)."""
+
+
+class NullRecorder(Recorder):
+    """Records nothing (the default hook)."""
+
+
+def _quat_matrix(q: FloatArray) -> FloatArray:
+    x, y, z, w = (float(v) for v in q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def sample_model(model: Any, handle_position: FloatArray | None, *, n: int = 32) -> FloatArray:
+    """Positions along a stored model over its configuration range, (n, 3) metres.
+
+    ``model`` is a ``knowledge.ModelRecord``. A revolute model's zero direction is not
+    stored, so the arc starts at the handle (``handle_position``) projected onto the
+    circle; without a handle, at an arbitrary direction perpendicular to the axis.
+    Returns an empty (0, 3) array for rigid models or missing parameters.
+    """
+    params = getattr(model, "parameters", None)
+    rng = getattr(model, "range", None) or (0.0, 0.0)
+    q = np.linspace(float(rng[0]), float(rng[1]), n)
+    if model is None or params is None or model.kind == "rigid":
+        return np.zeros((0, 3))
+    if model.kind == "prismatic":
+        origin = np.asarray(params.origin, dtype=float)
+        d = np.asarray(params.direction, dtype=float)
+        out: FloatArray = origin[None, :] + q[:, None] * d[None, :]
+        return out
+    c = np.asarray(params.axis_point, dtype=float)
+    a = np.asarray(params.axis_direction, dtype=float)
+    a = a / max(np.linalg.norm(a), 1e-12)
+    ref = None
+    if handle_position is not None:
+        v = np.asarray(handle_position, dtype=float) - c
+        v = v - a * float(v @ a)
+        if np.linalg.norm(v) > 1e-6:
+            ref = v / np.linalg.norm(v)
+    if ref is None:
+        ref = np.cross(a, [1.0, 0.0, 0.0])
+        if np.linalg.norm(ref) < 1e-6:
+            ref = np.cross(a, [0.0, 1.0, 0.0])
+        ref = ref / np.linalg.norm(ref)
+    if handle_position is not None:
+        # the axis point lies in the handle's plane across the axis
+        c = c + a * float((np.asarray(handle_position, dtype=float) - c) @ a)
+    b = np.cross(a, ref)
+    r = float(params.radius)
+    arc: FloatArray = c[None, :] + r * (
+        np.cos(q)[:, None] * ref[None, :] + np.sin(q)[:, None] * b[None, :]
+    )
+    return arc
+
+
+class RerunRecorder(Recorder):
+    """Records to rerun: a file (``rrd``), a viewer (``connect`` URL), or a spawned viewer.
+
+    Parameters
+    ----------
+    application : the rerun application id.
+    rrd : write the recording to this ``.rrd`` file.
+    connect : stream to a viewer at this gRPC URL (e.g. ``rerun+http://127.0.0.1:9876/proxy``).
+    spawn : start a viewer and stream to it.
+    recording_id : groups streams of one run.
+    """
+
+    enabled = True
+
+    def __init__(
+        self,
+        application: str = "artimap",
+        *,
+        rrd: Path | None = None,
+        connect: str | None = None,
+        spawn: bool = False,
+        recording_id: str | None = None,
+    ) -> None:
+        import rerun as rr
+
+        from robot_iface.viz._blueprint import default_blueprint
+
+        self._rr = rr
+        self._lock = threading.Lock()
+        self.rec = rr.RecordingStream(application, recording_id=recording_id)
+        bp = default_blueprint()
+        sinks: list[Any] = []
+        if rrd is not None:
+            Path(rrd).parent.mkdir(parents=True, exist_ok=True)
+            sinks.append(rr.FileSink(str(rrd)))
+        if connect is not None:
+            sinks.append(rr.GrpcSink(connect))
+        if spawn:
+            rr.spawn(connect=False, recording=self.rec)
+            sinks.append(rr.GrpcSink())
+        if not sinks:
+            raise ValueError("a RerunRecorder needs rrd, connect or spawn")
+        self.rec.set_sinks(*sinks, default_blueprint=bp)
+        self._t = 0.0
+        self._closed = False
+        self.rec.log("map", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+
+    def close(self) -> None:
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            self.rec.flush()
+            self.rec.disconnect()
+
+    def _log(self, path: str, *archetypes: Any, static: bool = False) -> None:
+        with self._lock:
+            if self._closed:
+                return
+            self.rec.log(path, *archetypes, static=static)
+
+    def set_time(self, seconds: float) -> None:
+        with self._lock:
+            self._t = float(seconds)
+            self.rec.set_time("sim_time", duration=float(seconds))
+
+    # the map --------------------------------------------------------------------------------
+    def log_map(self, smap: Any) -> None:
+        for obj in smap.list_objects():
+            handles = smap.handles_of(obj.iri)
+            model = smap.current_model(obj.iri)
+            self.log_object(obj, handles, model)
+
+    def log_object(self, obj: Any, handles: Sequence[Any] = (), model: Any = None) -> None:
+        rr = self._rr
+        base = object_path(obj.iri, obj.kitchen)
+        label = obj.label or entity_name(obj.iri)
+        if obj.pose is not None and obj.size is not None:
+            w, h, d = (float(v) for v in obj.size)
+            # the front frame: x out of the front; the body lies behind it (along -x)
+            R = _quat_matrix(obj.pose.quaternion)
+            centre = np.asarray(obj.pose.position) + R @ np.array([-d / 2.0, 0.0, 0.0])
+            self._log(
+                f"{base}/front",
+                rr.Boxes3D(
+                    centers=[centre],
+                    half_sizes=[[d / 2.0, w / 2.0, h / 2.0]],
+                    quaternions=[rr.Quaternion(xyzw=[float(v) for v in obj.pose.quaternion])],
+                    colors=[_KIND_COLORS.get(obj.kind, (180, 180, 180))],
+                    labels=[f"{label} ({obj.kind})"],
+                ),
+            )
+        handle_pos = None
+        for i, hnd in enumerate(handles):
+            if hnd.pose is None:
+                continue
+            path = f"{base}/handle" if i == 0 else f"{base}/handle_{i}"
+            self._pose_arrows(path, hnd.pose, 0.08, label=f"{hnd.kind or 'handle'}")
+            if handle_pos is None:
+                handle_pos = np.asarray(hnd.pose.position)
+        if model is not None:
+            self._log_model(base, model, handle_pos)
+
+    def _pose_arrows(self, path: str, pose: Pose, length: float, label: str | None = None) -> None:
+        rr = self._rr
+        R = _quat_matrix(pose.quaternion)
+        origin = np.asarray(pose.position)
+        self._log(
+            path,
+            rr.Arrows3D(
+                origins=[origin] * 3,
+                vectors=[R[:, k] * length for k in range(3)],
+                colors=_AXIS_COLORS,
+                labels=[label, None, None] if label else None,
+            ),
+        )
+
+    def _log_model(self, base: str, model: Any, handle_pos: FloatArray | None) -> None:
+        rr = self._rr
+        params = model.parameters
+        if params is None or model.kind == "rigid":
+            return
+        pts = sample_model(model, handle_pos)
+        source = getattr(model, "source", "")
+        if model.kind == "prismatic":
+            origin = np.asarray(params.origin, dtype=float)
+            vec = np.asarray(params.direction, dtype=float) * 0.3
+        else:
+            origin = np.asarray(params.axis_point, dtype=float)
+            if handle_pos is not None:
+                a = np.asarray(params.axis_direction, dtype=float)
+                origin = origin + a * float((handle_pos - origin) @ a)
+            vec = np.asarray(params.axis_direction, dtype=float) * 0.3
+        self._log(
+            f"{base}/model/axis",
+            rr.Arrows3D(
+                origins=[origin],
+                vectors=[vec],
+                colors=[(250, 200, 40)],
+                labels=[f"{model.kind} ({source})"],
+            ),
+        )
+        if len(pts):
+            self._log(
+                f"{base}/model/range",
+                rr.LineStrips3D(
+                    [pts[[0, -1]] if model.kind == "prismatic" else pts],
+                    colors=[(250, 140, 0)],
+                    radii=0.006,
+                ),
+            )
+            self._log(
+                f"{base}/model/trajectory", rr.Points3D(pts, colors=[(250, 200, 40)], radii=0.008)
+            )
+
+    # learning -------------------------------------------------------------------------------
+    def log_learning(
+        self,
+        object_iri: str,
+        observed: FloatArray,
+        *,
+        model_points: FloatArray | None = None,
+        posterior: Mapping[str, float] | None = None,
+        force_n: float | None = None,
+    ) -> None:
+        rr = self._rr
+        name = entity_name(object_iri)
+        obs = np.asarray(observed, dtype=float)
+        if obs.ndim == 2 and obs.shape[0] > 0 and obs.shape[1] >= 3:
+            self._log(
+                f"learning/{name}/observed",
+                rr.LineStrips3D([obs[:, :3]], colors=[(60, 160, 250)], radii=0.004),
+            )
+        if model_points is not None and len(model_points):
+            pts = np.asarray(model_points, dtype=float)[:, :3]
+            self._log(
+                f"learning/{name}/model",
+                rr.LineStrips3D([pts], colors=[(250, 200, 40)], radii=0.004),
+            )
+        if posterior is not None:
+            self.log_posterior(posterior)
+        if force_n is not None:
+            self.log_force(force_n)
+
+    def log_force(self, force_n: float) -> None:
+        if math.isfinite(float(force_n)):
+            self._log("plots/force", self._rr.Scalars([float(force_n)]))
+
+    def log_posterior(self, posterior: Mapping[str, float]) -> None:
+        for kind in MODEL_KINDS:
+            if kind in posterior and math.isfinite(float(posterior[kind])):
+                self._log(f"plots/posterior/{kind}", self._rr.Scalars([float(posterior[kind])]))
+
+    # robot ----------------------------------------------------------------------------------
+    def log_robot(self, base: Any = None, gripper: Pose | None = None) -> None:
+        rr = self._rr
+        if base is not None:
+            q = Pose.from_xyz_rpy((float(base.x), float(base.y), 0.0), (0.0, 0.0, float(base.yaw)))
+            self._log(
+                "robot/base",
+                rr.Transform3D(translation=q.position, quaternion=rr.Quaternion(xyzw=q.quaternion)),
+                rr.Boxes3D(
+                    half_sizes=[[0.3, 0.3, 0.15]],
+                    centers=[[0.0, 0.0, 0.15]],
+                    colors=[(120, 120, 120)],
+                ),
+            )
+        if gripper is not None:
+            self._log(
+                "robot/gripper",
+                rr.Transform3D(
+                    translation=gripper.position, quaternion=rr.Quaternion(xyzw=gripper.quaternion)
+                ),
+                rr.Arrows3D(origins=[[0, 0, 0]] * 3, vectors=np.eye(3) * 0.06, colors=_AXIS_COLORS),
+            )
+
+    def log_camera(self, frame: Any) -> None:
+        rr = self._rr
+        X = frame.X_world_camera
+        k = frame.intrinsics
+        self._log(
+            "robot/camera",
+            rr.Transform3D(translation=X.position, quaternion=rr.Quaternion(xyzw=X.quaternion)),
+            rr.Pinhole(
+                image_from_camera=k.matrix(),
+                width=int(k.width),
+                height=int(k.height),
+                camera_xyz=rr.ViewCoordinates.RDF,
+            ),
+        )
+        self._log("robot/camera/rgb", rr.Image(np.asarray(frame.rgb)))
+        depth = np.nan_to_num(np.asarray(frame.depth_m, dtype=np.float32), nan=0.0, posinf=0.0)
+        self._log("robot/camera/depth", rr.DepthImage(depth, meter=1.0))
+
+    def log_cloud(self, points_world: FloatArray, *, path: str = "robot/cloud") -> None:
+        pts = np.asarray(points_world, dtype=float)
+        if pts.ndim == 2 and pts.shape[1] == 3:
+            self._log(path, self._rr.Points3D(pts, radii=0.003))
+
+    def log_detections(self, poses: Sequence[Pose], *, path: str = "detections/handles") -> None:
+        rr = self._rr
+        origins, vectors, colors = [], [], []
+        for p in poses:
+            R = _quat_matrix(p.quaternion)
+            for k in range(3):
+                origins.append(np.asarray(p.position))
+                vectors.append(R[:, k] * 0.06)
+                colors.append(_AXIS_COLORS[k])
+        self._log(
+            path,
+            rr.Arrows3D(origins=origins, vectors=vectors, colors=colors)
+            if origins
+            else rr.Clear(recursive=False),
+        )
+
+    def log_part(self, object_iri: str, kitchen_iri: str | None, points: FloatArray) -> None:
+        pts = np.asarray(points, dtype=float)
+        if pts.ndim == 2 and pts.shape[1] == 3:
+            self._log(
+                f"{object_path(object_iri, kitchen_iri)}/part",
+                self._rr.Points3D(pts, colors=[(200, 80, 200)], radii=0.003),
+            )
+
+    def log_text(self, message: str, *, path: str = "log") -> None:
+        self._log(path, self._rr.TextLog(message))

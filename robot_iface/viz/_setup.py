@@ -1,0 +1,34 @@
+"""Recorders from command-line options; rendering a stored map alone."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from robot_iface.viz._recorder import NullRecorder, Recorder, RerunRecorder
+
+__all__ = ["recorder_from_args", "render_map"]
+
+
+def recorder_from_args(args: Any, *, application: str = "artimap") -> Recorder:
+    """A recorder for ``--rrd FILE`` / ``--rerun-connect ADDR`` / ``--rerun-spawn``
+    (attributes ``rrd``, ``rerun_connect``, ``rerun_spawn`` of ``args``); else a no-op."""
+    rrd = getattr(args, "rrd", None)
+    connect = getattr(args, "rerun_connect", None)
+    spawn = bool(getattr(args, "rerun_spawn", False))
+    if rrd is None and connect is None and not spawn:
+        return NullRecorder()
+    return RerunRecorder(application, rrd=rrd, connect=connect, spawn=spawn)
+
+
+def render_map(smap: Any, rrd: Path) -> int:
+    """Write a recording of a stored map (objects, handles, models) to ``rrd``.
+
+    Returns the number of objects logged.
+    """
+    with RerunRecorder("artimap-map", rrd=rrd) as rec:
+        rec.set_time(0.0)
+        objects = smap.list_objects()
+        for obj in objects:
+            rec.log_object(obj, smap.handles_of(obj.iri), smap.current_model(obj.iri))
+    return len(objects)
