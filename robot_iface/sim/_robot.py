@@ -195,7 +195,6 @@ class SimRobot:
         self._tcp = self._links["gripper_tcp"]
         self._hand = self._links["panda_hand"]
         self._head_link = self._links["head_link"]
-        self._sensor_joint = self._joints["panda_hand_joint"]
         self._gripper_links = frozenset(
             {
                 self._hand,
@@ -216,7 +215,6 @@ class SimRobot:
                 frictionAnchor=True,
                 physicsClientId=c,
             )
-        p.enableJointForceTorqueSensor(self.body, self._sensor_joint, True, physicsClientId=c)
         # A parallel gripper: the fingers are geared together, so a sideways push goes into
         # the hand, not into one finger's motor.
         gear = p.createConstraint(
@@ -253,10 +251,6 @@ class SimRobot:
         self._stiffness = DEFAULT_STIFFNESS.copy()
         self._damping = DEFAULT_DAMPING.copy()
         self._last_tau = np.zeros(7)
-        hand_links = [self._hand, self._links["panda_leftfinger"], self._links["panda_rightfinger"]]
-        self._hand_mass = sum(
-            p.getDynamicsInfo(self.body, lk, physicsClientId=c)[0] for lk in hand_links
-        )
         self._kinematics_client()
         self._hold_actuators()
 
@@ -643,23 +637,25 @@ class SimRobot:
         return self._finger_force
 
     def wrist_wrench(self) -> Wrench:
-        """Force/torque on the gripper from the environment, gripper frame, hand weight tared."""
+        """Force/torque the environment exerts on the gripper: gripper frame, torque about the TCP.
+
+        Summed from the contact forces on the hand and fingers (an ideal, tared wrist
+        sensor). PyBullet's joint reaction sensor is not used: it misses the finger motors'
+        and the finger gear's constraint forces, so it under-reports the grip direction.
+        """
         c = self.world.client
-        reaction = np.array(p.getJointState(self.body, self._sensor_joint, physicsClientId=c)[2])
         st = p.getLinkState(self.body, self._tcp, computeForwardKinematics=True, physicsClientId=c)
         X_world_tcp = Pose(np.array(st[4]), np.array(st[5]))
-        hand = p.getLinkState(
-            self.body, self._hand, computeForwardKinematics=True, physicsClientId=c
-        )
-        X_world_hand = Pose(np.array(hand[4]), np.array(hand[5]))
-        # The reaction is what the hand exerts on the flange, in the hand's frame at the joint.
-        R_tcp_hand = (X_world_tcp.inverse() @ X_world_hand).rotation_matrix()
-        f_hand = -reaction[:3]
-        t_hand = -reaction[3:]
-        g_world = np.array([0.0, 0.0, -9.81 * self._hand_mass])
-        f_tcp = R_tcp_hand @ f_hand - X_world_tcp.rotation_matrix().T @ g_world
-        t_tcp = R_tcp_hand @ t_hand
-        return Wrench(force=f_tcp, torque=t_tcp, frame="gripper")
+        force = np.zeros(3)
+        torque = np.zeros(3)
+        for link in self._gripper_links:
+            for cp in p.getContactPoints(bodyA=self.body, linkIndexA=link, physicsClientId=c):
+                # Normal on B points towards A; friction as reported acts on B.
+                f = cp[9] * np.array(cp[7]) - cp[10] * np.array(cp[11]) - cp[12] * np.array(cp[13])
+                force += f
+                torque += np.cross(np.array(cp[5]) - X_world_tcp.position, f)
+        R = X_world_tcp.rotation_matrix()
+        return Wrench(force=R.T @ force, torque=R.T @ torque, frame="gripper")
 
     # head camera ------------------------------------------------------------------------------------
     def X_world_camera(self) -> Pose:

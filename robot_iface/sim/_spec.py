@@ -324,10 +324,10 @@ def _parse_handle(r: _Reader, front: tuple[float, float]) -> HandleSpec:
         specular=r.flag("specular", False),
     )
     r.finish()
-    if handle.standoff_m <= handle.thickness_m / 2:
+    if handle.standoff_m <= handle.thickness_m:
         raise InvalidInputError(
-            f"{r.where}: standoff ({handle.standoff_m} m) must exceed half the thickness "
-            f"({handle.thickness_m / 2} m) so the handle stands off the front"
+            f"{r.where}: standoff ({handle.standoff_m} m) must exceed the thickness "
+            f"({handle.thickness_m} m) so the handle stands off the front"
         )
     half_y = (handle.length_m if handle.orientation == "horizontal" else handle.thickness_m) / 2
     half_z = (handle.thickness_m if handle.orientation == "horizontal" else handle.length_m) / 2

@@ -103,7 +103,8 @@ def handle_geometry(obj: ArticulatedSpec, rgba: tuple[float, ...]) -> str:
     if h.kind == "round_bar":
         parts.append(_cylinder((0.0, 0.0, 0.0), t / 2, L, rgba, rpy=(math.pi / 2, 0.0, 0.0)))
     else:  # bar and lever: rectangular cross-section
-        parts.append(_box((0.0, 0.0, 0.0), (t, L, t * 1.4), rgba))
+        # 1.8 t deep and t across the fingers: a flat grip patch that resists rolling.
+        parts.append(_box((0.0, 0.0, 0.0), (1.8 * t, L, t), rgba))
     post_x = -s + post_len / 2
     if h.kind == "lever":
         parts.append(_box((post_x, -L / 2 + 0.012, 0.0), post, rgba))

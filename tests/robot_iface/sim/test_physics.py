@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+import pybullet as p
 import pytest
 
+from articulation import Pose
 from robot_iface.sim import SimConfig, SimRobot, SimWorld, kitchen_names, load_kitchen
 from tests.robot_iface.sim.helpers import (
     DAMP,
@@ -118,12 +120,12 @@ def test_gripped_bar_slips_beyond_the_grip_friction_limit_and_holds_below(
         stand_in_front(robot, oid, distance_m=0.8)
         assert grasp_handle(robot, oid, force_n=grip_n)
         holding = robot.gripper_width()
-        assert 0.015 < holding < 0.025  # on the bar (0.0196 m across)
+        assert 0.012 < holding < 0.018  # on the bar (0.014 m across)
         # Friction can hold 2 * mu * grip = 2 * (1.0 * 0.8) * grip: 12.8 N or 112 N.
         before = _gripper_in_handle(robot, oid)
         peak = _pull_hard(robot, oid, back_m=0.05, seconds=1.5)
         slip = float(np.linalg.norm(_gripper_in_handle(robot, oid) - before))
-        lost = robot.gripper_width() < 0.01
+        lost = robot.gripper_width() < 0.008
         if slips:
             assert slip > 0.01 or lost, (slip, peak)
             assert peak < 25.0  # it could never pull harder than friction held
@@ -135,3 +137,69 @@ def test_gripped_bar_slips_beyond_the_grip_friction_limit_and_holds_below(
 def _gripper_in_handle(robot: SimRobot, object_id: str) -> np.ndarray:
     X_world_gripper = robot.base_pose().as_pose() @ robot.forward_kinematics()
     return (robot.world.handle_pose(object_id).inverse() @ X_world_gripper).position
+
+
+def test_wrist_wrench_reads_zero_in_free_space_and_the_pull_when_holding() -> None:
+    with SimRobot(SimConfig(kitchen="kitchen1", renderer="tiny")) as robot:
+        free = robot.wrist_wrench()
+        assert free.frame == "gripper"
+        assert np.linalg.norm(free.force) < 1e-6
+        oid = "kitchen1/drawer_top_left"
+        robot.world.set_locked(oid, True)
+        stand_in_front(robot, oid, distance_m=0.8)
+        assert grasp_handle(robot, oid, force_n=60.0)
+        _pull_hard(robot, oid, back_m=0.02, seconds=1.0)
+        w = robot.wrist_wrench()
+        # Pulling out (-z of the gripper): the handle pulls the gripper back along +z.
+        assert w.force[2] > 20.0
+        assert abs(w.force[0]) < 0.5 * w.force[2]
+
+
+def _twist_gripped_bar(round_bar: bool, torque_nm: float) -> float:
+    """Grip a free bar (round 12 mm, or flat 25 x 14 mm) at 40 N, twist it about its axis.
+
+    Returns how far (rad) the bar turned in the hand about its axis in 0.5 s.
+    """
+    with SimRobot(SimConfig(kitchen="kitchen1", renderer="tiny")) as robot:
+        c = robot.world.client
+        X = robot.base_pose().as_pose() @ robot.forward_kinematics()
+        axis = X.rotation_matrix()[:, 0]  # across the fingers and the approach
+        if round_bar:
+            shape = p.createCollisionShape(
+                p.GEOM_CYLINDER, radius=0.006, height=0.2, physicsClientId=c
+            )
+            rot = Pose.from_xyz_rpy((0, 0, 0), (0.0, np.pi / 2, 0.0))  # cylinder z -> gripper x
+        else:
+            shape = p.createCollisionShape(
+                p.GEOM_BOX, halfExtents=[0.1, 0.007, 0.0125], physicsClientId=c
+            )
+            rot = Pose.identity()
+        X_bar = X @ rot
+        bar = p.createMultiBody(
+            0.2, shape, -1, X_bar.position.tolist(), X_bar.quaternion.tolist(), physicsClientId=c
+        )
+        p.changeDynamics(bar, -1, lateralFriction=0.8, spinningFriction=0.0, physicsClientId=c)
+        robot.close_gripper(force_n=40.0)
+        robot.step(0.5)
+
+        def bar_in_hand() -> Pose:
+            pos, orn = p.getBasePositionAndOrientation(bar, physicsClientId=c)
+            X_now = robot.base_pose().as_pose() @ robot.forward_kinematics()
+            return X_now.inverse() @ Pose(np.array(pos), np.array(orn))
+
+        before = bar_in_hand()
+        for _ in range(round(0.5 / robot.world.time_step_s)):
+            p.applyExternalTorque(
+                bar, -1, (torque_nm * axis).tolist(), p.WORLD_FRAME, physicsClientId=c
+            )
+            robot.step(robot.world.time_step_s)
+        after = bar_in_hand()
+        # The turn about the bar's own axis (gripper x), not settling about other axes.
+        turn = (after.rotation * before.rotation.inv()).as_rotvec()
+        return abs(float(turn[0]))
+
+
+def test_a_gripped_round_bar_rolls_under_a_small_twist_and_rests_without_one() -> None:
+    # A line contact on a round bar resists twisting only by (tiny) spinning friction.
+    assert _twist_gripped_bar(round_bar=True, torque_nm=0.0) < 0.01
+    assert _twist_gripped_bar(round_bar=True, torque_nm=0.1) > 0.3
