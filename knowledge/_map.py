@@ -730,7 +730,11 @@ class SemanticMap:
         from knowledge._rdf import FAILURE_NAME
 
         out = []
+        seen: set[str] = set()
         for r in rows:
+            if r["object"]["value"] in seen:  # two latest episodes at the same instant
+                continue
+            seen.add(r["object"]["value"])
             mode = r.get("mode")
             out.append(
                 LastFailure(
@@ -909,7 +913,7 @@ def _handle_from_row(obj: str, row: Mapping[str, Mapping[str, str]]) -> HandleRe
     kind_t = row.get("kind")
     pose = None
     frame = "map"
-    if "qw" in row:
+    if all(k in row for k in ("frame", "x", "y", "z", "qx", "qy", "qz", "qw")):
         vals = [float(row[k]["value"]) for k in ("x", "y", "z", "qx", "qy", "qz", "qw")]
         pose = Pose(np.array(vals[:3]), np.array(vals[3:]))
         frame = row["frame"]["value"]

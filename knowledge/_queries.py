@@ -1,5 +1,9 @@
 """The named queries, as SPARQL with parameter variables (never formatted into the text).
 
+The texts are shaped for Oxigraph's planner: OPTIONALs hold one (path) pattern each and
+NOT EXISTS is written as MINUS, so the bound object is looked up, not joined by hash over
+the whole map.
+
 Each query names its parameters and projects them (Oxigraph substitutes only projected
 variables); ``SemanticMap`` binds them through the store: Oxigraph
 substitutes them (SEP-0007), a remote store gets them as a VALUES block at the
@@ -29,14 +33,17 @@ HANDLE_OF = (
     + """SELECT ?object ?handle ?kind ?specular ?length ?frame ?x ?y ?z ?qx ?qy ?qz ?qw WHERE {
   #BINDINGS
   ?object am:hasHandle ?handle .
-  OPTIONAL { ?handle a ?kind . VALUES ?kind { am:BarHandle am:KnobHandle am:LeverHandle } }
+  OPTIONAL { ?handle a ?kind . FILTER (?kind IN (am:BarHandle, am:KnobHandle, am:LeverHandle)) }
   OPTIONAL { ?handle am:specular ?specular }
   OPTIONAL { ?handle am:handleLength ?length }
-  OPTIONAL {
-    ?handle am:hasPose ?pose .
-    ?pose am:frame ?frame ; am:x ?x ; am:y ?y ; am:z ?z ;
-          am:qx ?qx ; am:qy ?qy ; am:qz ?qz ; am:qw ?qw .
-  }
+  OPTIONAL { ?handle am:hasPose/am:frame ?frame }
+  OPTIONAL { ?handle am:hasPose/am:x ?x }
+  OPTIONAL { ?handle am:hasPose/am:y ?y }
+  OPTIONAL { ?handle am:hasPose/am:z ?z }
+  OPTIONAL { ?handle am:hasPose/am:qx ?qx }
+  OPTIONAL { ?handle am:hasPose/am:qy ?qy }
+  OPTIONAL { ?handle am:hasPose/am:qz ?qz }
+  OPTIONAL { ?handle am:hasPose/am:qw ?qw }
 } ORDER BY ?handle"""
 )
 
@@ -47,14 +54,15 @@ CURRENT_MODEL = (
   #BINDINGS
   ?object am:hasModel ?model .
   ?model a ?kind ; am:modelSource ?source .
-  VALUES ?kind { am:RigidModel am:PrismaticModel am:RevoluteModel }
-  OPTIONAL { ?model am:hasConfigurationRange ?r . ?r am:configurationMin ?min ; am:configurationMax ?max }
+  FILTER (?kind IN (am:RigidModel, am:PrismaticModel, am:RevoluteModel))
+  OPTIONAL { ?model am:hasConfigurationRange/am:configurationMin ?min }
+  OPTIONAL { ?model am:hasConfigurationRange/am:configurationMax ?max }
 }"""
 )
 
-_OPENED = """FILTER NOT EXISTS {
+_OPENED = """MINUS {
     ?episode am:actedOn ?object ; am:outcome am:Succeeded ; am:action ?action .
-    VALUES ?action { am:Explore am:Open am:Teach am:Traverse }
+    FILTER (?action IN (am:Explore, am:Open, am:Teach, am:Traverse))
   }"""
 
 #: No parameters. An object counts as opened once an explore, open, teach or traverse
@@ -81,15 +89,13 @@ NEVER_OPENED_IN_KITCHEN = (
 } ORDER BY ?object"""
 )
 
-_LAST_FAILED = """?episode am:actedOn ?object ; am:startTime ?start ; am:endTime ?end ;
-           am:outcome am:Failed .
-  OPTIONAL { ?episode am:failureMode ?mode }
-  FILTER NOT EXISTS {
-    ?later am:actedOn ?object ; am:startTime ?later_start .
-    FILTER (?later_start > ?start || (?later_start = ?start && STR(?later) > STR(?episode)))
-  }"""
+_LAST_FAILED = """{ SELECT ?object (MAX(?s) AS ?start) WHERE { ?e am:actedOn ?object ; am:startTime ?s }
+    GROUP BY ?object }
+  ?episode am:actedOn ?object ; am:startTime ?start ; am:outcome am:Failed ; am:endTime ?end .
+  OPTIONAL { ?episode am:failureMode ?mode }"""
 
 #: No parameters: objects whose latest episode (by start time) failed, with the mode.
+#: (Two episodes starting at the same instant both count as latest.)
 LAST_ATTEMPT_FAILED = (
     PREFIX
     + """SELECT ?object ?episode ?mode ?end WHERE {
