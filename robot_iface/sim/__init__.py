@@ -6,19 +6,13 @@ opening, and a prior map with realistic error. Kitchen specs are TOML files ship
 ``robot_iface/sim/kitchens/``; ``load_kitchen`` reads them into frozen dataclasses.
 """
 
-from robot_iface.sim._camera import KINECT_QVGA, KINECT_VGA
 from robot_iface.sim._robot import (
-    DEFAULT_STRENGTH,
-    STRENGTH_PROFILES,
-    STRONG_STRENGTH,
     SimConfig,
     SimRobot,
     StrengthProfile,
 )
 from robot_iface.sim._show import show_kitchen, top_view_camera
 from robot_iface.sim._spec import (
-    HANDLE_KINDS,
-    OBJECT_KINDS,
     ArticulatedSpec,
     BoxSpec,
     HandleSpec,
@@ -27,17 +21,11 @@ from robot_iface.sim._spec import (
     kitchen_names,
     load_kitchen,
     parse_kitchen,
+    validate_kitchen,
 )
 from robot_iface.sim._world import GroundTruth, PriorObject, SimWorld
 
 __all__ = [
-    "DEFAULT_STRENGTH",
-    "HANDLE_KINDS",
-    "KINECT_QVGA",
-    "KINECT_VGA",
-    "OBJECT_KINDS",
-    "STRENGTH_PROFILES",
-    "STRONG_STRENGTH",
     "ArticulatedSpec",
     "BoxSpec",
     "GroundTruth",
@@ -54,4 +42,5 @@ __all__ = [
     "parse_kitchen",
     "show_kitchen",
     "top_view_camera",
+    "validate_kitchen",
 ]

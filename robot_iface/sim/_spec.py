@@ -473,6 +473,30 @@ def parse_kitchen(text: str, *, source: str = "<string>") -> KitchenSpec:
         _parse_object(_Reader(o, f"{source}: objects[{i}]"), name)
         for i, o in enumerate(raw_objects)
     )
+    kitchen = KitchenSpec(
+        name=name,
+        description=description,
+        room_size=room_size,
+        room_height_m=room_height,
+        robot_start=start,
+        boxes=boxes,
+        objects=objects,
+        source=source,
+    )
+    validate_kitchen(kitchen)
+    return kitchen
+
+
+def validate_kitchen(kitchen: KitchenSpec) -> None:
+    """Check a kitchen built in code (e.g. from a semantic map) as ``parse_kitchen`` does.
+
+    Raises
+    ------
+    InvalidInputError
+        No objects, duplicate names, an object or box outside the room, or two that overlap.
+    """
+    source, boxes, objects = kitchen.source, kitchen.boxes, kitchen.objects
+    room_size, room_height = kitchen.room_size, kitchen.room_height_m
     if not objects:
         raise InvalidInputError(f"{source}: a kitchen needs at least one articulated object")
     seen: set[str] = set()
@@ -504,16 +528,6 @@ def parse_kitchen(text: str, *, source: str = "<string>") -> KitchenSpec:
                 raise InvalidInputError(
                     f"{source}: {name_a} overlaps {name_b} (they must not intersect)"
                 )
-    return KitchenSpec(
-        name=name,
-        description=description,
-        room_size=room_size,
-        room_height_m=room_height,
-        robot_start=start,
-        boxes=boxes,
-        objects=objects,
-        source=source,
-    )
 
 
 def kitchen_names() -> tuple[str, ...]:

@@ -20,7 +20,7 @@ import pybullet as p
 from articulation import FloatArray, Pose
 from articulation.errors import InvalidInputError
 from robot_iface.sim._camera import enable_renderer
-from robot_iface.sim._spec import ArticulatedSpec, KitchenSpec
+from robot_iface.sim._spec import ArticulatedSpec, KitchenSpec, validate_kitchen
 from robot_iface.sim._urdf import HANDLE_LINK, MOVING_LINK, object_urdf, structure_urdf
 
 #: Standard deviations of the prior map's errors: position (m), yaw (rad).
@@ -108,6 +108,7 @@ class SimWorld:
         client: int | None = None,
         renderer: str = "tiny",
     ) -> None:
+        validate_kitchen(kitchen)
         self.kitchen = kitchen
         self.seed = int(seed)
         self.time_step_s = float(time_step_s)

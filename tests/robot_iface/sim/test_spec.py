@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 from articulation.errors import InvalidInputError, NotFoundError
-from robot_iface.sim import kitchen_names, load_kitchen, parse_kitchen
+from robot_iface.sim import kitchen_names, load_kitchen, parse_kitchen, validate_kitchen
 
 GOOD = """
 name = "tiny"
@@ -103,3 +105,21 @@ def test_door_needs_a_hinge_side_and_bad_toml_is_clear() -> None:
         parse_kitchen("name = ", source="tiny.toml")
     with pytest.raises(NotFoundError, match="neither a shipped kitchen"):
         load_kitchen("no_such_kitchen")
+
+
+def test_kitchens_built_in_code_are_validated_too() -> None:
+    kitchen = parse_kitchen(GOOD, source="tiny.toml")
+    (drawer,) = kitchen.objects
+    twin = dataclasses.replace(drawer, name="twin", object_id="tiny/twin", position=(0.7, 2.4, 0.5))
+    crowded = dataclasses.replace(kitchen, objects=(drawer, twin), source="from the map")
+    with pytest.raises(
+        InvalidInputError, match=r"from the map: object 'drawer' overlaps object 'twin'"
+    ):
+        validate_kitchen(crowded)
+
+
+def test_sim_package_exports_a_sorted_complete_all() -> None:
+    import robot_iface.sim as sim
+
+    assert list(sim.__all__) == sorted(sim.__all__)
+    assert all(hasattr(sim, name) for name in sim.__all__)
