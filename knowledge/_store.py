@@ -373,7 +373,7 @@ class OxigraphBackend:
                 self._store.extend(_ox_quads(insert))
             else:
                 self._store.update(data_update(delete, insert))
-        except OSError as exc:
+        except (OSError, RuntimeError) as exc:  # RuntimeError: a read-only store
             raise StoreError(f"write to the map store failed: {exc}") from exc
 
     def update(self, sparql: str) -> None:
@@ -381,7 +381,7 @@ class OxigraphBackend:
             self._store.update(sparql)
         except SyntaxError as exc:
             raise InvalidInputError(f"malformed SPARQL update: {exc}") from exc
-        except OSError as exc:
+        except (OSError, RuntimeError) as exc:
             raise StoreError(f"update failed: {exc}") from exc
 
     def quads(self) -> list[Quad]:

@@ -57,6 +57,8 @@ def test_embedded_store_persists_across_reopen(tmp_path: Path) -> None:
         assert smap.nearest_object((2.0, 0.5, 1.2)) is not None
     with SemanticMap.open(path, read_only=True) as smap:
         assert smap.handle_of(EX + "door1").kind == "bar"
+        with pytest.raises(StoreError, match="write to the map store failed"):
+            smap.put(drawer())
 
 
 def test_embedded_store_is_locked_while_open(tmp_path: Path) -> None:
