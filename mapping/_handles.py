@@ -143,7 +143,7 @@ def detect_handles_geometric(
     min_points: int = 12,
     min_length_m: float = 0.015,
     max_length_m: float = 0.6,
-    max_width_m: float = 0.07,
+    max_width_m: float = 0.085,
     line_tolerance_m: float = 0.008,
     rng: np.random.Generator | None = None,
 ) -> list[HandleDetection]:
@@ -219,7 +219,7 @@ def detect_handles_specular(
     closing_px: int = 2,
     min_length_m: float = 0.02,
     max_length_m: float = 0.6,
-    max_width_m: float = 0.07,
+    max_width_m: float = 0.085,
     min_pixels: int = 8,
     rng: np.random.Generator | None = None,
 ) -> list[HandleDetection]:
