@@ -413,3 +413,30 @@ def test_stats_and_validate(smap: SemanticMap) -> None:
     assert stats["models_by_source"] == {"Learned": 1}
     assert smap.validate() == []
     assert str(ARTIMAP.Drawer).endswith("#Drawer")
+
+
+@pytest.mark.parametrize("name", sorted(__import__("knowledge").NAMED_QUERIES))
+def test_every_named_query_runs_with_its_parameters(smap: SemanticMap, name: str) -> None:
+    from rdflib import XSD, Literal
+
+    from knowledge import NAMED_QUERIES
+
+    _kitchen(smap)
+    text, params = NAMED_QUERIES[name]
+    values = {
+        "px": Literal("1.0", datatype=XSD.double),
+        "py": Literal("0.0", datatype=XSD.double),
+        "pz": Literal("0.7", datatype=XSD.double),
+        "frame": Literal("map"),
+        "object": URIRef(EX + "d1"),
+        "kitchen": URIRef(KITCHEN),
+        "class": ARTIMAP.Drawer,
+    }
+    res = smap.query(text, {p: values[p] for p in params})
+    assert isinstance(res, dict) and "results" in res
+
+
+def test_all_episodes_oldest_first(smap: SemanticMap) -> None:
+    _kitchen(smap)
+    smap.add(episode(EX + "d1", 2, minutes=5), episode(EX + "d2", 1, minutes=1))
+    assert [e.iri for e in smap.episodes()] == [EX + "episode/1", EX + "episode/2"]
