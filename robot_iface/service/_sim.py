@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import importlib
+import inspect
+from typing import Any
+
 from articulation.errors import NotFoundError
 from knowledge import SemanticMap
 from robot_iface.service._sparql import ServiceError
-from robot_iface.service._tasks import TaskRequest
+from robot_iface.service._tasks import TaskContext, TaskOutcome, TaskRequest
 
-__all__ = ["resolve_object"]
+__all__ = ["SimTaskExecutor", "attach_sim", "resolve_object"]
 
 #: How far (metres) a designated point may be from the nearest object's front.
 MAX_POINT_DISTANCE_M = 1.0
@@ -47,3 +51,89 @@ def resolve_object(
             status=404,
         )
     return near.object
+
+
+class SimTaskExecutor:
+    """Runs tasks with ``robot_iface.tasks`` on a (simulated) robot and the served map.
+
+    ``robot_iface.tasks.explore|open|close(map, robot, object, ...)`` return the episode;
+    optional keywords they accept (``to``, ``progress``, ``cancelled``, ``recorder``) are
+    passed when their signature has them.
+    """
+
+    def __init__(self, smap: SemanticMap, robot: Any, *, recorder: Any = None) -> None:
+        self.map = smap
+        self.robot = robot
+        self.recorder = recorder
+
+    def resolve(self, request: TaskRequest) -> str:
+        return resolve_object(self.map, request)
+
+    def __call__(self, request: TaskRequest, object_iri: str, context: TaskContext) -> TaskOutcome:
+        try:
+            tasks = importlib.import_module("robot_iface.tasks")
+        except ImportError as exc:
+            raise ServiceError(
+                "unavailable", f"robot tasks are not available in this build: {exc}", status=501
+            ) from None
+        fn = getattr(tasks, request.action)
+        params = inspect.signature(fn).parameters
+        kwargs: dict[str, Any] = {}
+        if request.to is not None and "to" in params:
+            kwargs["to"] = request.to
+        for name, value in (
+            ("progress", context.progress),
+            ("cancelled", context.cancelled),
+            ("should_stop", context.cancelled),
+            ("recorder", self.recorder),
+        ):
+            if name in params and value is not None:
+                kwargs[name] = value
+        context.progress(0.0, f"{request.action} {object_iri}")
+        episode = fn(self.map, self.robot, object_iri, **kwargs)
+        outcome = getattr(episode, "outcome", None)
+        return TaskOutcome(
+            succeeded=outcome == "succeeded",
+            object=object_iri,
+            failure_mode=getattr(episode, "failure_mode", None),
+            episode=getattr(episode, "iri", None),
+            message=getattr(episode, "note", None),
+            cancelled=outcome == "cancelled",
+        )
+
+
+class _SimHandle:
+    def __init__(self, robot: Any) -> None:
+        self.robot = robot
+
+    def close(self) -> None:
+        self.robot.close()
+
+
+def attach_sim(
+    service: Any, kitchen: str, *, robot_id: str, seed: int = 0, recorder: Any = None
+) -> _SimHandle:
+    """Start a simulated robot in ``kitchen``; serve its tasks and state through ``service``.
+
+    The kitchen's prior map (coarse poses, a few cm of error) is written into the map for
+    objects it does not hold yet, through ``robot_iface.tasks`` if it offers a writer.
+    """
+    from robot_iface.service._serve import LockedRobot, robot_state
+    from robot_iface.sim import SimConfig, SimRobot
+
+    robot = SimRobot(SimConfig(kitchen=kitchen, seed=seed, robot_id=robot_id))
+    try:
+        locked = LockedRobot(robot)
+        try:
+            tasks: Any = importlib.import_module("robot_iface.tasks")
+        except ImportError:
+            tasks = None
+        writer = getattr(tasks, "write_prior_map", None) if tasks is not None else None
+        if writer is not None:
+            writer(service.map, robot)
+        executor = SimTaskExecutor(service.map, locked, recorder=recorder)
+        service.add_robot(robot_id, executor=executor, state=lambda: robot_state(locked))
+    except BaseException:
+        robot.close()
+        raise
+    return _SimHandle(robot)

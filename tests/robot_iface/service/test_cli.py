@@ -1,0 +1,116 @@
+"""``artimap serve`` and its clients end to end, each in its own process."""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from rerun.chunk import RrdReader
+
+from knowledge import SemanticMap
+from robot_iface.service import SERVICE_FILE
+from tests.robot_iface.service.helpers import REPO, fill_map, free_port, write_config
+
+pytestmark = pytest.mark.net
+
+ARTIMAP = [sys.executable, "-m", "robot_iface.cli"]
+
+
+def artimap(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [*ARTIMAP, *args], cwd=REPO, capture_output=True, text=True, timeout=timeout, check=False
+    )
+
+
+def test_serve_query_viz_and_the_lock(tmp_path: Path) -> None:
+    store = tmp_path / "map"
+    with SemanticMap.open(str(store)) as smap:
+        fill_map(smap, 4)
+    cfg = write_config(tmp_path / "serve.toml")
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    rrd = tmp_path / "serve.rrd"
+    proc = subprocess.Popen(
+        [
+            *ARTIMAP,
+            "serve",
+            "--map",
+            str(store),
+            "--zenoh-listen",
+            endpoint,
+            "--http",
+            "127.0.0.1:0",
+            "--config",
+            str(cfg),
+            "--rrd",
+            str(rrd),
+        ],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert proc.stdout is not None
+        ready, _, _ = select.select([proc.stdout], [], [], 60)
+        line = proc.stdout.readline() if ready else ""
+        assert line, (
+            proc.stderr.read() if proc.poll() is not None and proc.stderr else "no ready line"
+        )
+        info = json.loads(line)
+        assert info["ready"] and info["http"].startswith("http://127.0.0.1:")
+        assert info["zenoh"] == [endpoint]
+        assert json.loads((store / SERVICE_FILE).read_text())["pid"] == proc.pid
+
+        q = "SELECT (COUNT(?o) AS ?n) WHERE { ?o a <https://w3id.org/artimap#Drawer> }"
+        remote = artimap("query", "--zenoh", endpoint, q)
+        assert remote.returncode == 0, remote.stderr
+        assert json.loads(remote.stdout)["results"]["bindings"][0]["n"]["value"] == "4"
+        table = artimap("query", "--zenoh", endpoint, "--format", "table", q)
+        assert table.stdout.split() == ["n", "4"]
+        # the store is held by serve: the query goes to the running service
+        local = artimap("query", "--map", str(store), "--format", "csv", q)
+        assert local.returncode == 0, local.stderr
+        assert local.stdout.splitlines() == ["n", "4"]
+        bad = artimap("query", "--zenoh", endpoint, "SELECT WHERE {")
+        assert bad.returncode == 2 and "malformed_query" in bad.stderr
+        assert len(bad.stderr.strip().splitlines()) == 1
+        write = artimap("map", "init", "--map", str(store))
+        assert write.returncode == 2 and "held by artimap serve" in write.stderr
+        task = artimap(
+            "open",
+            "https://w3id.org/artimap/data/object/drawer0",
+            "--zenoh",
+            endpoint,
+            "--robot",
+            "none",
+            "--timeout",
+            "2",
+        )
+        assert task.returncode == 2 and "no reply" in task.stderr
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        code = proc.wait(timeout=30)
+    assert code == 0, proc.stderr.read() if proc.stderr else ""
+    assert not (store / SERVICE_FILE).exists()
+    ents = {str(c.entity_path) for c in RrdReader(rrd).store().stream().to_chunks()}
+    assert "/map/test/drawer0/front" in ents and "/map/test/drawer3/handle" in ents
+
+    out = tmp_path / "viz.rrd"
+    viz = artimap("viz", "--map", str(store), "--rrd", str(out))
+    assert viz.returncode == 0, viz.stderr
+    assert viz.stdout.startswith("4 objects")
+    ents = {str(c.entity_path) for c in RrdReader(out).store().stream().to_chunks()}
+    assert {f"/map/test/drawer{i}/front" for i in range(4)} <= ents
+
+
+def test_task_command_needs_object_or_point() -> None:
+    res = artimap("close", "--zenoh", "tcp/127.0.0.1:9", "--timeout", "1")
+    assert res.returncode == 2 and "exactly one of OBJECT and --point" in res.stderr
+    env_free = {k: v for k, v in os.environ.items() if k != "ARTIMAP_TOKEN"}
+    assert "ARTIMAP_TOKEN" not in env_free
