@@ -16,7 +16,7 @@ from rdflib import RDF, XSD, BNode, Graph, Literal, URIRef
 from rdflib.namespace import PROV
 from rdflib.term import Node
 
-from articulation import FloatArray, readonly
+from articulation import FloatArray, Pose, readonly
 from articulation.errors import (
     InvalidInputError,
     NotFoundError,
@@ -34,11 +34,13 @@ from knowledge._import import (
     uses_artimap_terms,
 )
 from knowledge._rdf import (
+    FAILURE_NAME,
     HANDLE_CLASS,
     KIND_OF_HANDLE_CLASS,
     OBJECT_CLASS,
     TRACKED_CLASSES,
     Props,
+    agent_iri,
     as_float,
     dbl,
     door_features_iri,
@@ -320,8 +322,7 @@ class SemanticMap:
                 (agent, AM.robotId, Literal(robot)),
             ]
         else:
-            agent = robot_iri(self._agent).replace("/robot/", "/agent/")  # type: ignore[assignment]
-            agent = URIRef(agent)
+            agent = agent_iri(self._agent)
             triples = [(agent, RDF.type, AM.Importer), (agent, RDF.type, PROV.SoftwareAgent)]
         triples.append((activity, PROV.wasAssociatedWith, agent))
         return triples
@@ -727,8 +728,6 @@ class SemanticMap:
             rows = self._backend.select(
                 Q.LAST_ATTEMPT_FAILED_IN_KITCHEN, {"kitchen": URIRef(kitchen)}
             ).rows
-        from knowledge._rdf import FAILURE_NAME
-
         out = []
         seen: set[str] = set()
         for r in rows:
@@ -908,8 +907,6 @@ def _to_node(value: Any) -> Node:
 
 
 def _handle_from_row(obj: str, row: Mapping[str, Mapping[str, str]]) -> HandleRecord:
-    from articulation import Pose
-
     kind_t = row.get("kind")
     pose = None
     frame = "map"

@@ -129,6 +129,12 @@ def robot_iri(robot_id: str) -> URIRef:
     return DATA[f"robot/{safe}"]
 
 
+def agent_iri(name: str) -> URIRef:
+    """The IRI of the non-robot agent (importer, CLI, API user) called ``name``."""
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+    return DATA[f"agent/{safe}"]
+
+
 def sub(node: URIRef, name: str) -> URIRef:
     """IRI of the owned sub-node ``name`` of ``node``."""
     return URIRef(f"{node}/{name}")
