@@ -48,6 +48,9 @@ class _Handler(BaseHTTPRequestHandler):
     protocol_version = "HTTP/1.1"
     timeout = 30  # seconds a client may take to send its request (slow clients)
     server_version = "artimap"
+    # one write per response (headers + body) and no Nagle delay on keep-alive connections
+    wbufsize = 1 << 16
+    disable_nagle_algorithm = True
 
     def log_message(self, format: str, *args: Any) -> None:
         pass  # the service is quiet; errors go back to the client
