@@ -10,6 +10,7 @@ specular (shiny) surfaces, and none at depth discontinuities.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import importlib.util
 import os
 import sys
@@ -41,7 +42,7 @@ _R_OPTICAL_GL = np.diag([1.0, -1.0, -1.0])
 
 
 @contextlib.contextmanager
-def _quiet_stdout() -> Iterator[None]:
+def quiet_stdout() -> Iterator[None]:
     """Silence C-level stdout (the EGL plugin prints its GL vendor there)."""
     try:
         sys.stdout.flush()
@@ -55,8 +56,15 @@ def _quiet_stdout() -> Iterator[None]:
             os.dup2(null.fileno(), fd)
             yield
     finally:
+        _flush_c_stdio()
         os.dup2(saved, fd)
         os.close(saved)
+
+
+def _flush_c_stdio() -> None:
+    # C code buffers its prints; flush them into /dev/null before stdout comes back.
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None).fflush(None)
 
 
 def enable_renderer(client: int, renderer: str) -> str:
@@ -70,7 +78,7 @@ def enable_renderer(client: int, renderer: str) -> str:
         return "tiny"
     spec = importlib.util.find_spec("eglRenderer")
     if spec is not None and spec.origin:
-        with _quiet_stdout():
+        with quiet_stdout():
             plugin = p.loadPlugin(spec.origin, "_eglRendererPlugin", physicsClientId=client)
         if plugin >= 0:
             return "egl"
@@ -79,6 +87,15 @@ def enable_renderer(client: int, renderer: str) -> str:
 
         raise RobotLinkError("the EGL renderer plugin is not available on this machine")
     return "tiny"
+
+
+#: (client, width, height) of the frames rendered already.
+_RENDERED: set[tuple[int, int, int]] = set()
+
+
+def forget_client(client: int) -> None:
+    """A disconnected client's id may be reused: forget that it rendered."""
+    _RENDERED.difference_update({key for key in _RENDERED if key[0] == client})
 
 
 def projection_matrix(k: CameraIntrinsics) -> list[float]:
@@ -108,17 +125,23 @@ def render(
 ) -> tuple[npt.NDArray[np.uint8], FloatArray, npt.NDArray[np.int32]]:
     """Render RGB (H, W, 3) uint8, exact depth (H, W) metres, segmentation (H, W) int32."""
     flags = p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX
-    out: Any = p.getCameraImage(
-        k.width,
-        k.height,
-        viewMatrix=view_matrix(X_world_camera),
-        projectionMatrix=projection_matrix(k),
-        renderer=p.ER_BULLET_HARDWARE_OPENGL if renderer == "egl" else p.ER_TINY_RENDERER,
-        flags=flags,
-        shadow=0,
-        lightDirection=[0.4, -0.6, 2.0],
-        physicsClientId=client,
-    )
+    # The EGL plugin prints its GL vendor on a client's first frame of each size: silence
+    # only those (silencing stdout is cheap, but would swallow other threads' output).
+    key = (client, k.width, k.height)
+    first = renderer == "egl" and key not in _RENDERED
+    _RENDERED.add(key)
+    with quiet_stdout() if first else contextlib.nullcontext():
+        out: Any = p.getCameraImage(
+            k.width,
+            k.height,
+            viewMatrix=view_matrix(X_world_camera),
+            projectionMatrix=projection_matrix(k),
+            renderer=p.ER_BULLET_HARDWARE_OPENGL if renderer == "egl" else p.ER_TINY_RENDERER,
+            flags=flags,
+            shadow=0,
+            lightDirection=[0.4, -0.6, 2.0],
+            physicsClientId=client,
+        )
     rgba = np.reshape(np.asarray(out[2], dtype=np.uint8), (k.height, k.width, 4))
     zbuf = np.reshape(np.asarray(out[3], dtype=np.float64), (k.height, k.width))
     seg = np.reshape(np.asarray(out[4], dtype=np.int64), (k.height, k.width)).astype(np.int32)

@@ -83,6 +83,10 @@ IK_SEEDS = (
     np.array([0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785]),
 )
 IK_RANDOM_SEEDS = 10
+#: The shoulder (joint 2) in the arm mount frame, and an upper bound of the distance from it
+#: to the tool point (the sum of the link lengths), metres.
+SHOULDER_IN_ARM = np.array([0.0, 0.0, 0.333])
+MAX_REACH_M = 1.17
 #: IK acceptance tolerances.
 IK_POSITION_TOLERANCE_M = 1e-3
 IK_ORIENTATION_TOLERANCE_RAD = 1e-2
@@ -526,6 +530,8 @@ class SimRobot:
         pseudo-random ones. Runs on a separate kinematic model; the simulation is untouched.
         """
         target = self.X_base_arm().inverse() @ X_base_gripper
+        if np.linalg.norm(target.position - SHOULDER_IN_ARM) > MAX_REACH_M:
+            return None  # beyond the sum of the link lengths: no seed can help
         seed0 = (
             self.arm_state().positions if q_seed is None else readonly(q_seed, (7,), name="q_seed")
         )

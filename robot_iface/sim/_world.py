@@ -19,7 +19,7 @@ import pybullet as p
 
 from articulation import FloatArray, Pose
 from articulation.errors import InvalidInputError
-from robot_iface.sim._camera import enable_renderer
+from robot_iface.sim._camera import enable_renderer, forget_client, quiet_stdout
 from robot_iface.sim._spec import ArticulatedSpec, KitchenSpec, validate_kitchen
 from robot_iface.sim._urdf import HANDLE_LINK, MOVING_LINK, object_urdf, structure_urdf
 
@@ -116,6 +116,7 @@ class SimWorld:
         self.client = p.connect(p.DIRECT) if client is None else client
         self._tmp = tempfile.TemporaryDirectory(prefix="artimap-sim-")
         self._closed = False
+        self.renderer = "tiny"
         self.time_s = 0.0
         self._external: dict[str, FloatArray] = {}
         try:
@@ -342,8 +343,10 @@ class SimWorld:
             return
         self._closed = True
         if self._owns_client:
-            with contextlib.suppress(p.error):
+            quiet = quiet_stdout() if self.renderer == "egl" else contextlib.nullcontext()
+            with contextlib.suppress(p.error), quiet:
                 p.disconnect(physicsClientId=self.client)
+            forget_client(self.client)
         self._tmp.cleanup()
 
     def __enter__(self) -> SimWorld:
