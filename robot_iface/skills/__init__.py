@@ -5,7 +5,13 @@ simulator's ground truth.
 """
 
 from robot_iface.skills._failure import FailureMode, SkillOutcome
-from robot_iface.skills._geometry import Box, CollisionWorld, GripperGeometry, RobotGeometry
+from robot_iface.skills._geometry import (
+    Box,
+    CollisionWorld,
+    GripperGeometry,
+    RobotGeometry,
+    scan_points,
+)
 from robot_iface.skills._grasp import (
     GraspConfig,
     GraspResult,
@@ -87,6 +93,7 @@ __all__ = [
     "place_base",
     "plan_joint_path",
     "robot_fingerprint",
+    "scan_points",
     "shortcut_path",
     "verified_base_poses",
 ]

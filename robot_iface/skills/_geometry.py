@@ -18,7 +18,7 @@ from articulation import FloatArray, Pose, readonly
 from articulation.errors import InvalidInputError
 from robot_iface.robot import Robot
 
-__all__ = ["Box", "CollisionWorld", "GripperGeometry", "RobotGeometry"]
+__all__ = ["Box", "CollisionWorld", "GripperGeometry", "RobotGeometry", "scan_points"]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -128,3 +128,54 @@ class CollisionWorld:
         """The same world without the boxes named ``names`` (e.g. the part being grasped)."""
         keep = [b for b in self.boxes if b.name not in set(names)]
         return CollisionWorld(keep, self.points_world, self.margin_m)
+
+
+def scan_points(
+    robot: Robot,
+    *,
+    n_views: int = 8,
+    distance_m: float = 1.2,
+    height_m: float = 0.3,
+    voxel_m: float = 0.05,
+    min_height_m: float = 0.03,
+    base_radius_m: float = 0.42,
+    base_height_m: float = 0.45,
+    arm_radius_m: float = 0.15,
+) -> FloatArray:
+    """Look around with the head camera and return a voxel-filtered cloud of obstacles.
+
+    The head looks at ``n_views`` points on a circle of ``distance_m`` around the base at
+    ``height_m``; the fused cloud (world frame) keeps one point per ``voxel_m`` cell and
+    drops the floor (below ``min_height_m``) and the robot itself: the base (a cylinder of
+    ``base_radius_m`` up to ``base_height_m``) and the arm (within ``arm_radius_m`` of the
+    hand and of the line from above the base centre to the hand).
+
+    Returns
+    -------
+    (N, 3) float64, metres, world frame.
+    """
+    base = robot.base_pose()
+    clouds = []
+    for k in range(n_views):
+        a = base.yaw + 2 * np.pi * k / n_views
+        target = np.array(
+            [base.x + distance_m * np.cos(a), base.y + distance_m * np.sin(a), height_m]
+        )
+        robot.point_head(target)
+        clouds.append(robot.capture(low_res=True).point_cloud())
+    pts = np.concatenate(clouds) if clouds else np.zeros((0, 3))
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    pts = pts[pts[:, 2] >= min_height_m]
+    d = np.hypot(pts[:, 0] - base.x, pts[:, 1] - base.y)
+    pts = pts[(d >= base_radius_m) | (pts[:, 2] > base_height_m)]
+    hand = (base.as_pose() @ robot.forward_kinematics()).position
+    top = np.array([base.x, base.y, 0.9])
+    seg = hand - top
+    t = np.clip(((pts - top) @ seg) / max(float(seg @ seg), 1e-9), 0.0, 1.0)
+    dist_arm = np.linalg.norm(pts - (top + t[:, None] * seg), axis=1)
+    pts = pts[dist_arm >= arm_radius_m]
+    if len(pts) == 0:
+        return np.zeros((0, 3))
+    keys = np.floor(pts / voxel_m).astype(np.int64)
+    _, idx = np.unique(keys, axis=0, return_index=True)
+    return np.asarray(pts[np.sort(idx)], dtype=np.float64)

@@ -62,8 +62,8 @@ class OpenConfig:
         pulling force while moving was below this fraction of ``force_max_n``; otherwise the
         object got too heavy during motion.
     slip_aperture_m : a gripper closing below this has lost the handle.
-    slip_force_drop_n : a sudden drop of the pulling force by more than this ...
-    slip_drop_window_s : ... within this time is a slip.
+    slip_divergence_m : the gripper further than this from the confident model's path has
+        slipped on the handle.
     max_opening_m, max_opening_rad : stop (success) once opened this far.
     timeout_s : the whole opening may take at most this long.
     settle_s : hold still this long after the grasp, then tare the wrist force.
@@ -86,8 +86,7 @@ class OpenConfig:
     min_motion_m: float = 0.01
     end_force_ratio: float = 0.7
     slip_aperture_m: float = 0.003
-    slip_force_drop_n: float = 12.0
-    slip_drop_window_s: float = 0.1
+    slip_divergence_m: float = 0.03
     max_opening_m: float = 0.45
     max_opening_rad: float = float(np.deg2rad(95.0))
     timeout_s: float = 60.0
@@ -178,7 +177,6 @@ def open_while_learning(
     forces: list[float] = []
     stamps: list[float] = []
     window: deque[tuple[float, FloatArray]] = deque()
-    force_hist: deque[tuple[float, float]] = deque()
     moving_forces: list[float] = []
     f_target = cfg.force_start_n
     lead = 0.0
@@ -276,17 +274,21 @@ def open_while_learning(
                 else FailureMode.SLIPPED_DURING_MOTION
             )
             return result(mode, f"gripper closed to {robot.gripper_width():.4f} m: handle lost")
-        force_hist.append((now, f_pull))
-        while force_hist and now - force_hist[0][0] > cfg.slip_drop_window_s:
-            force_hist.popleft()
-        peak = max(f for _, f in force_hist)
-        if peak - f_pull > cfg.slip_force_drop_n and f_pull < 0.25 * peak:
-            mode = (
-                FailureMode.SLIPPED_AT_START
-                if total < cfg.min_motion_m
-                else FailureMode.SLIPPED_DURING_MOTION
+        if (
+            model is not None
+            and kind != "displacement"
+            and state.confidence >= cfg.follow_confidence
+        ):
+            off_path = float(
+                np.linalg.norm(model.forward(float(model.inverse(row))).position - X.position)
             )
-            return result(mode, f"pulling force dropped from {peak:.1f} N to {f_pull:.1f} N")
+            if off_path > cfg.slip_divergence_m:
+                mode = (
+                    FailureMode.SLIPPED_AT_START
+                    if total < cfg.min_motion_m
+                    else FailureMode.SLIPPED_DURING_MOTION
+                )
+                return result(mode, f"the gripper left the learned path by {off_path:.3f} m")
         if (
             stalled_since is not None
             and f_target >= cfg.force_max_n

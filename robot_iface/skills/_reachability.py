@@ -344,7 +344,7 @@ class BasePlacementConfig:
     max_distance_m: float = 1.2
     step_m: float = 0.05
     yaw_offsets_rad: tuple[float, ...] = tuple(np.deg2rad([-60, -40, -20, 0, 20, 40, 60]).tolist())
-    footprint_radius_m: float = 0.33
+    footprint_radius_m: float = 0.4
     footprint_height_m: float = 0.4
     clearance_m: float = 0.05
     min_score: float = 0.3

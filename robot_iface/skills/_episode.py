@@ -1,0 +1,487 @@
+"""Whole skill sequences on one object: explore (grasp, open while learning, close, re-open
+in joint space, close), and re-open / close a known object from its model.
+
+These functions know nothing of the map: ``robot_iface.tasks`` reads the map, calls them and
+writes what they return. Every failure ends in the safe state (gripper open, hand backed off,
+arm retracted to where it started, base still).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from articulation import (
+    ArticulationModel,
+    FloatArray,
+    ModelSelection,
+    NoiseModel,
+    OnlineEstimator,
+    Pose,
+    select_model,
+)
+from robot_iface.robot import BasePose, Robot
+from robot_iface.skills._failure import FailureMode, SkillOutcome
+from robot_iface.skills._geometry import CollisionWorld
+from robot_iface.skills._grasp import (
+    _R_HANDLE_GRIPPER,
+    GraspConfig,
+    grasp_handle,
+)
+from robot_iface.skills._learn import (
+    CloseConfig,
+    OpenConfig,
+    close_along_model,
+    open_while_learning,
+)
+from robot_iface.skills._motion import Motion, MotionConfig
+from robot_iface.skills._reachability import (
+    BasePlacementConfig,
+    ReachabilityMap,
+    _free_footprints,
+    place_base,
+    verified_base_poses,
+)
+from robot_iface.skills._replay import ObservationHook, ReplayConfig, follow_model
+
+_log = logging.getLogger(__name__)
+
+__all__ = [
+    "EpisodeConfig",
+    "ExploreOutcome",
+    "ObjectPrior",
+    "PhaseResult",
+    "ReplayOutcome",
+    "explore_object",
+    "handle_pose_from_gripper",
+    "operate_known_object",
+]
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ObjectPrior:
+    """What the robot knows of an object before touching it (from the map).
+
+    Attributes
+    ----------
+    object_id : the object's identifier (map IRI).
+    kind : object kind (drawer, cabinet_door, ...), a hint only.
+    X_world_front : front frame (x out of the front, z up), world frame.
+    size : (width, height, depth) of the front and body, metres.
+    X_world_handle : handle frame (x out of the front, y along the bar), world frame.
+    """
+
+    object_id: str
+    kind: str
+    X_world_front: Pose
+    size: tuple[float, float, float]
+    X_world_handle: Pose
+
+
+@dataclass(frozen=True, slots=True)
+class EpisodeConfig:
+    """Parameters of the skill sequences (each part documented in its own config).
+
+    Attributes
+    ----------
+    pull_out_m : length of the straight pull assumed when placing the base for exploring a
+        drawer (``pull_out_door_m`` for any other kind: a door's path bends away soon).
+    max_base_replacements : how often the base may be re-placed when the arm reaches its
+        workspace limit during an opening.
+    front_clearance_m : the base keeps out of this depth in front of the object's front.
+    base_backoff_m : before driving to a new base pose the base first backs away this far
+        from the handle (clear of open doors and drawers).
+    replay_step_m : sampling step of the learned trajectory for joint-space replay.
+    noise : the tracking noise assumed by the articulation estimator.
+    """
+
+    grasp: GraspConfig = field(default_factory=GraspConfig)
+    open: OpenConfig = field(default_factory=OpenConfig)
+    close: CloseConfig = field(default_factory=CloseConfig)
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+    motion: MotionConfig = field(default_factory=MotionConfig)
+    placement: BasePlacementConfig = field(default_factory=BasePlacementConfig)
+    pull_out_m: float = 0.3
+    pull_out_door_m: float = 0.15
+    max_base_replacements: int = 2
+    front_clearance_m: float = 0.3
+    base_backoff_m: float = 0.25
+    noise: NoiseModel = field(default_factory=lambda: NoiseModel(0.005, 0.035))
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class PhaseResult:
+    """One phase of an episode: outcome, failure mode, configuration reached, times."""
+
+    name: str
+    outcome: SkillOutcome
+    failure: FailureMode | None
+    q_reached: float | None
+    start_s: float
+    end_s: float
+    detail: str = ""
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ExploreOutcome:
+    """Everything an exploration produced.
+
+    Attributes
+    ----------
+    phases : explore (grasp + open while learning), close, reopen, close_again; in order.
+    failure : the first failure mode, or None.
+    selection : the model selection over the observed trajectory (None if it failed early).
+    trajectory : (N, 7) the observed gripper trajectory while opening, world frame.
+    X_world_grasp : the gripper pose at the grasp (the handle as grasped).
+    q_closed, q_open : configurations of the closed and the most open observed pose.
+    reachable : False if no base pose reaches the handle.
+    base : the base pose(s) used.
+    """
+
+    phases: list[PhaseResult]
+    failure: FailureMode | None
+    selection: ModelSelection | None
+    trajectory: FloatArray
+    X_world_grasp: Pose | None
+    q_closed: float | None
+    q_open: float | None
+    reachable: bool
+    bases: list[BasePose]
+
+    @property
+    def succeeded(self) -> bool:
+        """True if the exploration learned a model (later phases may still have failed)."""
+        return bool(self.phases) and self.phases[0].outcome is SkillOutcome.SUCCEEDED
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ReplayOutcome:
+    """Outcome of operating a known object along its model."""
+
+    phase: PhaseResult
+    disagrees: bool
+    base: BasePose | None
+    reachable: bool
+
+
+def handle_pose_from_gripper(X_world_gripper: Pose) -> Pose:
+    """Inverse of the grasp convention: the handle frame of a grasping gripper pose."""
+    R = Rotation.from_matrix(_R_HANDLE_GRIPPER)
+    return X_world_gripper @ Pose(np.zeros(3), R.inv().as_quat())
+
+
+def _front_swept_points(prior: ObjectPrior, depth_m: float) -> FloatArray:
+    """Points of the region in front of the front the base must keep out of."""
+    w = prior.size[0]
+    ys = np.linspace(-w / 2, w / 2, max(2, int(w / 0.1) + 1))
+    xs = np.linspace(0.0, depth_m, max(2, int(depth_m / 0.1) + 1))
+    local = np.array([[x, y, 0.0] for x in xs for y in ys])
+    pts = prior.X_world_front.transform_points(local)
+    pts[:, 2] = 0.2
+    return pts
+
+
+def _swept_by_model(
+    model: ArticulationModel, q_a: float, q_b: float, prior: ObjectPrior
+) -> FloatArray:
+    """Points swept by the moving part: the front moved along the handle path (a drawer),
+    or the door leaf from its axis to beyond the handle (a door)."""
+    qs = np.linspace(q_a, q_b, 12)
+    path = np.asarray(model.forward_many(qs))[:, :3]
+    if model.kind != "revolute":
+        front = _front_swept_points(prior, 0.0)
+        shift = path - path[0]
+        return np.concatenate([front + d for d in shift])
+    axis = np.asarray(model.parameters()["axis_point"])
+    direction = np.asarray(model.parameters()["axis_direction"])
+    pts = []
+    for p in path:
+        foot = axis + direction * float(np.dot(p - axis, direction))
+        for t in np.linspace(0.0, 1.15, 8):
+            pts.append(foot + t * (p - foot))
+    return np.array(pts)
+
+
+class _Phases:
+    def __init__(self, robot: Robot) -> None:
+        self.robot = robot
+        self.items: list[PhaseResult] = []
+        self._start = robot.now()
+
+    def begin(self) -> None:
+        self._start = self.robot.now()
+
+    def end(
+        self, name: str, failure: FailureMode | None, q: float | None, detail: str = ""
+    ) -> PhaseResult:
+        outcome = SkillOutcome.SUCCEEDED if failure is None else SkillOutcome.FAILED
+        ph = PhaseResult(name, outcome, failure, q, self._start, self.robot.now(), detail)
+        self.items.append(ph)
+        self._start = self.robot.now()
+        return ph
+
+
+def _choose_base(  # noqa: PLR0917
+    robot: Robot,
+    rmap: ReachabilityMap,
+    targets: Sequence[Pose],
+    world: CollisionWorld,
+    swept: FloatArray | None,
+    cfg: EpisodeConfig,
+) -> BasePose | None:
+    cands = place_base(rmap, targets, world=world, swept_points_world=swept, config=cfg.placement)
+    verified = verified_base_poses(robot, cands, targets)
+    return verified[0][0].base if verified else None
+
+
+def explore_object(
+    robot: Robot,
+    prior: ObjectPrior,
+    *,
+    rmap: ReachabilityMap,
+    world: CollisionWorld,
+    rng: np.random.Generator,
+    config: EpisodeConfig | None = None,
+    on_observation: ObservationHook | None = None,
+) -> ExploreOutcome:
+    """Explore an object the map does not know: the seed system's whole loop.
+
+    Place the base by inverse reachability, look at the handle, grasp, open while learning
+    (re-placing the base at a workspace limit), fit the model, close along it, re-open it in
+    joint space (calling ``on_observation`` at each step), close again, release, retract.
+    """
+    cfg = config or EpisodeConfig()
+    motion = Motion(robot, world=world, rng=rng, config=cfg.motion)
+    q_home = np.asarray(robot.arm_state().positions, dtype=np.float64).copy()
+    phases = _Phases(robot)
+    bases: list[BasePose] = []
+    empty = np.zeros((0, 7))
+
+    def finish(  # noqa: PLR0917
+        failure: FailureMode | None,
+        sel: ModelSelection | None = None,
+        traj: FloatArray = empty,
+        X_grasp: Pose | None = None,
+        q_closed: float | None = None,
+        q_open: float | None = None,
+        reachable: bool = True,
+    ) -> ExploreOutcome:
+        motion.safe_stop(q_home)
+        return ExploreOutcome(
+            phases.items, failure, sel, traj, X_grasp, q_closed, q_open, reachable, bases
+        )
+
+    # 1-2. base placement ---------------------------------------------------------------------
+    n_world = prior.X_world_handle.rotation_matrix()[:, 0]
+    X_grasp_nominal = prior.X_world_handle @ Pose(
+        np.zeros(3), Rotation.from_matrix(_R_HANDLE_GRIPPER).as_quat()
+    )
+    pull = cfg.pull_out_m if prior.kind == "drawer" else cfg.pull_out_door_m
+    X_pre = X_grasp_nominal @ Pose(np.array([0.0, 0.0, -cfg.grasp.pregrasp_distance_m]))
+    swept = _front_swept_points(prior, cfg.front_clearance_m)
+    base = None
+    # the longest straight pull that some base pose reaches; the rest by re-placement
+    for frac in (1.0, 0.6, 0.3, 0.0):
+        targets = [X_pre] + [
+            Pose(X_grasp_nominal.position + s * n_world, X_grasp_nominal.quaternion)
+            for s in np.linspace(0.0, frac * pull, 6 if frac > 0 else 1)
+        ]
+        base = _choose_base(robot, rmap, targets, world, swept, cfg)
+        if base is not None:
+            break
+    if base is None:
+        phases.end("explore", FailureMode.WORKSPACE_LIMIT, None, "no base pose reaches the handle")
+        return finish(FailureMode.WORKSPACE_LIMIT, reachable=False)
+    if not _drive(robot, base, prior.X_world_handle.position, cfg, world):
+        phases.end("explore", FailureMode.BLOCKED, None, "the base could not drive there")
+        return finish(FailureMode.BLOCKED)
+    bases.append(robot.base_pose())
+    robot.point_head(prior.X_world_handle.position)
+
+    # 3. grasp --------------------------------------------------------------------------------
+    g = grasp_handle(motion, prior.X_world_handle, cfg.grasp)
+    if g.failure is not None or g.X_world_grasp is None:
+        phases.end("explore", g.failure, None, g.detail)
+        return finish(g.failure)
+    X_grasp = g.X_world_grasp
+
+    # 4. open while learning, re-placing the base at workspace limits ----------------------------
+    estimator = OnlineEstimator(noise=cfg.noise, rng=rng)
+    offset = 0.0
+    replacements = 0
+    while True:
+        res = open_while_learning(
+            motion, estimator, pull_direction_world=n_world, config=cfg.open, opening_offset=offset
+        )
+        if (
+            res.failure is not FailureMode.WORKSPACE_LIMIT
+            or replacements >= cfg.max_base_replacements
+        ):
+            break
+        replacements += 1
+        traj_now = np.asarray(estimator.trajectory())
+        new_base = _replace_base(robot, motion, rmap, world, traj_now, cfg, rng, prior, q_home)
+        if new_base is None:
+            break
+        bases.append(new_base)
+        offset = res.opening if res.opening_kind == "displacement" else 0.0
+    trajectory = np.asarray(estimator.trajectory())
+    if res.failure is not None and res.failure is not FailureMode.WORKSPACE_LIMIT:
+        phases.end("explore", res.failure, res.opening, res.detail)
+        return finish(res.failure, traj=trajectory, X_grasp=X_grasp)
+    if len(trajectory) < 10:
+        phases.end("explore", res.failure or FailureMode.TOO_HEAVY_AT_START, 0.0, res.detail)
+        return finish(res.failure or FailureMode.TOO_HEAVY_AT_START, traj=trajectory)
+    sel = select_model(trajectory, noise=cfg.noise, rng=rng)
+    model = sel.best
+    q_closed = float(model.inverse(trajectory[0]))
+    q_open = float(model.inverse(trajectory[-1]))
+    if res.failure is not None:  # workspace limit after every re-placement: learned anyway
+        phases.end("explore", res.failure, q_open, res.detail)
+        return finish(res.failure, sel, trajectory, X_grasp, q_closed, q_open)
+    phases.end("explore", None, q_open, res.detail)
+    if model.kind == "rigid":
+        return finish(FailureMode.TOO_HEAVY_AT_START, sel, trajectory, X_grasp, q_closed, q_open)
+
+    # 5. close along the learned model --------------------------------------------------------
+    c = close_along_model(motion, model, q_closed=q_closed, config=cfg.close)
+    phases.end("close", c.failure, c.q_reached, c.detail)
+    if c.failure is not None:
+        return finish(c.failure, sel, trajectory, X_grasp, q_closed, q_open)
+
+    # 6. re-open in joint space with the observation hook, then close again ---------------------
+    r = follow_model(motion, model, q_to=q_open, on_observation=on_observation, config=cfg.replay)
+    phases.end("reopen", r.failure, r.q_reached, r.detail)
+    if r.failure is not None:
+        return finish(r.failure, sel, trajectory, X_grasp, q_closed, q_open)
+    c2 = close_along_model(motion, model, q_closed=q_closed, config=cfg.close)
+    phases.end("close_again", c2.failure, c2.q_reached, c2.detail)
+    return finish(c2.failure, sel, trajectory, X_grasp, q_closed, q_open)
+
+
+def _replace_base(  # noqa: PLR0917
+    robot: Robot,
+    motion: Motion,
+    rmap: ReachabilityMap,
+    world: CollisionWorld,
+    traj: FloatArray,
+    cfg: EpisodeConfig,
+    rng: np.random.Generator,
+    prior: ObjectPrior,
+    q_home: FloatArray,
+) -> BasePose | None:
+    """Release, retreat, move the base so the rest of the opening is reachable, re-grasp."""
+    X_now = motion.X_world_gripper()
+    if len(traj) >= 10:
+        sel = select_model(traj, noise=cfg.noise, rng=rng)
+        model = sel.best
+        q0, q1 = float(model.inverse(traj[0])), float(model.inverse(traj[-1]))
+        sign = 1.0 if q1 >= q0 else -1.0
+        speed = max(float(np.linalg.norm(np.asarray(model.tangent(q1))[:3])), 1e-6)
+        limit = cfg.open.max_opening_rad if model.kind == "revolute" else cfg.open.max_opening_m
+        q_end = q0 + sign * limit
+        n = max(2, int(abs(q_end - q1) * speed / 0.05) + 1)
+        X_off = model.forward(q1).inverse() @ X_now
+        targets = [model.forward(float(q)) @ X_off for q in np.linspace(q1, q_end, n)]
+        swept = _swept_by_model(model, q0, q_end, prior)
+    else:
+        targets = [X_now]
+        swept = _front_swept_points(prior, cfg.front_clearance_m)
+    X_pre = X_now @ Pose(np.array([0.0, 0.0, -cfg.grasp.pregrasp_distance_m]))
+    base = _choose_base(robot, rmap, [X_pre, *targets], world, swept, cfg)
+    if base is None:
+        _log.info("no base pose reaches the rest of the opening")
+        return None
+    motion.safe_stop(q_home)
+    if not _drive(robot, base, X_now.position, cfg, world):
+        _log.info("the base could not drive to %s", base.as_array())
+        return None
+    g = grasp_handle(motion, handle_pose_from_gripper(X_now), cfg.grasp)
+    if g.failure is not None:
+        _log.info("re-grasp after base re-placement failed: %s", g.detail)
+        return None
+    return robot.base_pose()
+
+
+def _drive(
+    robot: Robot,
+    target: BasePose,
+    away_from_world: FloatArray,
+    cfg: EpisodeConfig,
+    world: CollisionWorld,
+) -> bool:
+    """Back away from ``away_from_world`` first (clear of open parts) if that spot is free,
+    then drive to ``target``."""
+    now = robot.base_pose()
+    d = now.as_array()[:2] - np.asarray(away_from_world)[:2]
+    dist = float(np.linalg.norm(d))
+    if dist > 1e-6 and cfg.base_backoff_m > 0:
+        for frac in (1.0, 0.5):
+            p = now.as_array()[:2] + d / dist * cfg.base_backoff_m * frac
+            if len(_free_footprints(p[None, :], world, None, cfg.placement)):
+                robot.move_base(BasePose(float(p[0]), float(p[1]), now.yaw))
+                break
+    return robot.move_base(target)
+
+
+def operate_known_object(
+    robot: Robot,
+    model: ArticulationModel,
+    *,
+    prior: ObjectPrior,
+    q_closed: float,
+    q_from: float,
+    q_to: float,
+    rmap: ReachabilityMap,
+    world: CollisionWorld,
+    rng: np.random.Generator,
+    config: EpisodeConfig | None = None,
+    on_observation: ObservationHook | None = None,
+    name: str = "reopen",
+) -> ReplayOutcome:
+    """Open or close a known object along ``model`` from ``q_from`` to ``q_to`` in joint space.
+
+    ``prior.X_world_handle`` is the handle's pose when closed (at ``q_closed``); the object
+    is assumed to stand at ``q_from`` (where the last episode left it). The base is placed
+    so the whole sampled trajectory is reachable and clear of the swept part; then grasp,
+    follow, release, retract.
+    """
+    cfg = config or EpisodeConfig()
+    motion = Motion(robot, world=world, rng=rng, config=cfg.motion)
+    q_home = np.asarray(robot.arm_state().positions, dtype=np.float64).copy()
+    phases = _Phases(robot)
+    speed = max(float(np.linalg.norm(np.asarray(model.tangent(q_from))[:3])), 1e-6)
+    n = max(2, int(abs(q_to - q_from) * speed / 0.05) + 1)
+    X_grasp_closed = prior.X_world_handle @ Pose(
+        np.zeros(3), Rotation.from_matrix(_R_HANDLE_GRIPPER).as_quat()
+    )
+    X_off = model.forward(q_closed).inverse() @ X_grasp_closed
+    X_world_handle = handle_pose_from_gripper(model.forward(q_from) @ X_off)
+    targets = [model.forward(float(q)) @ X_off for q in np.linspace(q_from, q_to, n)]
+    X_pre = targets[0] @ Pose(np.array([0.0, 0.0, -cfg.grasp.pregrasp_distance_m]))
+    swept = _swept_by_model(model, q_from, q_to, prior)
+    base = _choose_base(robot, rmap, [X_pre, *targets], world, swept, cfg)
+    if base is None:
+        ph = phases.end(
+            name, FailureMode.WORKSPACE_LIMIT, q_from, "no base pose reaches the trajectory"
+        )
+        motion.safe_stop(q_home)
+        return ReplayOutcome(ph, False, None, False)
+    if not _drive(robot, base, X_world_handle.position, cfg, world):
+        ph = phases.end(name, FailureMode.BLOCKED, q_from, "the base could not drive there")
+        motion.safe_stop(q_home)
+        return ReplayOutcome(ph, False, None, True)
+    robot.point_head(X_world_handle.position)
+    g = grasp_handle(motion, X_world_handle, cfg.grasp)
+    if g.failure is not None:
+        ph = phases.end(name, g.failure, q_from, g.detail)
+        motion.safe_stop(q_home)
+        return ReplayOutcome(ph, False, base, True)
+    r = follow_model(motion, model, q_to=q_to, on_observation=on_observation, config=cfg.replay)
+    ph = phases.end(name, r.failure, r.q_reached, r.detail)
+    motion.safe_stop(q_home)
+    return ReplayOutcome(ph, r.disagrees, base, True)
