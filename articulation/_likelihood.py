@@ -35,7 +35,7 @@ IndexArray = npt.NDArray[np.intp]
 BoolArray = npt.NDArray[np.bool_]
 
 #: Tail probability of the chi-square outlier bound.
-OUTLIER_QUANTILE = 0.999
+OUTLIER_QUANTILE = 0.99
 #: The outlier ratio estimated by EM stays inside these bounds (at most half the data may be
 #: declared outliers, or every model could explain any data by discarding it).
 GAMMA_MIN = 1e-4
@@ -87,31 +87,43 @@ def log_norm(noise: NoiseModel, dim: int) -> float:
     return out
 
 
-#: Bins of the histogram prior over the latent configuration.
+#: Most bins of the histogram prior over the latent configuration.
 PRIOR_BINS = 32
 
 
 def latent_prior(q: FloatArray, inliers: BoolArray, sigma_q: float) -> tuple[FloatArray, int]:
     """Per-pose log of the integral over the latent configuration, and the prior's size.
 
-    The prior over q is a histogram of at most ``PRIOR_BINS`` bins over the inliers' range,
-    each bin at least ``sqrt(2 pi) * sigma_q`` wide (a robot dwells before and after it
-    pulls, so the configurations are far from uniform). Its free weights count as
-    parameters in the BIC. With one bin it is the uniform prior, ``ln(w / (dq + w))``.
+    Laplace's method gives, per pose, ``ln(sqrt(2 pi) s_q p(q_i))`` for a prior ``p`` over
+    the configuration and the noise ``s_q`` of one pose's configuration. A robot dwells
+    before, during and after it pulls, so ``p`` can be far from uniform: it is a histogram
+    over the inliers' range with ``K`` equal bins, each at least ``sqrt(2 pi) s_q`` wide,
+    and ``K`` is itself chosen by BIC among 1, 2, 4, ... ``PRIOR_BINS`` (so a steady
+    opening keeps the uniform prior, ``K = 1``, and only a real dwell buys more bins).
+    The ``K - 1`` free weights count as parameters in the model's BIC.
     """
     qi = q[inliers] if inliers.any() else q
+    m = len(qi)
     lo = float(qi.min())
     dq = float(qi.max()) - lo
     width = SQRT_2PI * sigma_q
-    k = max(1, min(PRIOR_BINS, int(dq // width)))
-    if k == 1:
-        return np.full(len(q), math.log(width / (dq + width))), 0
-    b = dq / k
-    idx = np.clip(((q - lo) / b).astype(np.intp), 0, k - 1)
-    counts = np.bincount(idx[inliers] if inliers.any() else idx, minlength=k)
-    # Half a pose per bin keeps empty bins finite.
-    dens = (counts + 0.5) / ((len(qi) + 0.5 * k) * b)
-    return np.log(np.minimum(width * dens[idx], 1.0)), k - 1
+    uniform = np.full(len(q), math.log(width / (dq + width)))
+    best, best_k = uniform, 1
+    best_score = float(uniform[inliers].sum() if inliers.any() else uniform.sum())
+    k = 2
+    log_m = math.log(max(m, 2))
+    while k <= PRIOR_BINS and dq / k >= width:
+        b = dq / k
+        idx = np.clip(((q - lo) / b).astype(np.intp), 0, k - 1)
+        counts = np.bincount(idx[inliers] if inliers.any() else idx, minlength=k)
+        dens = (counts + 0.5) / ((m + 0.5 * k) * b)  # half a pose per bin: no empty bin
+        corr = np.log(np.minimum(width * dens[idx], 1.0))
+        score = float(corr[inliers].sum() if inliers.any() else corr.sum())
+        score -= 0.5 * (k - 1) * log_m
+        if score > best_score:
+            best, best_k, best_score = corr, k, score
+        k *= 2
+    return best, best_k - 1
 
 
 @dataclass(frozen=True, slots=True)
