@@ -38,6 +38,7 @@ from knowledge._records import (
     Record,
     RevoluteParameters,
     RigidParameters,
+    model_from_selection,
 )
 from knowledge._shacl import ShapeResult
 from knowledge._store import DEFAULT_STORE, to_turtle
@@ -82,6 +83,7 @@ __all__ = [  # noqa: RUF022 (plain sorted(), as tests/test_public_api.py checks)
     "SOMA",
     "SemanticMap",
     "ShapeResult",
+    "model_from_selection",
     "parse_rdf_file",
     "to_turtle",
 ]

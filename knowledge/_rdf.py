@@ -270,6 +270,8 @@ def _plan_model(r: ModelRecord) -> Plan:
             AM.axisDirection,
             AM.radius,
             AM.graspRotationOffset,
+            AM.graspOrientation,
+            AM.referenceDirection,
             AM.rigidPose,
             AM.posterior,
             AM.inlierRatio,
@@ -278,7 +280,14 @@ def _plan_model(r: ModelRecord) -> Plan:
     )
     for name in ("range", "origin", "direction", "axis-point", "axis-direction"):
         plan.subnodes.append(sub(n, name))
-    plan.subnodes.extend([sub(n, "grasp-rotation"), sub(n, "rigid-pose")])
+    plan.subnodes.extend(
+        [
+            sub(n, "grasp-rotation"),
+            sub(n, "rigid-pose"),
+            sub(n, "grasp-orientation"),
+            sub(n, "reference-direction"),
+        ]
+    )
     plan.add(n, RDF.type, AM.ArticulationModel)
     plan.add(n, RDF.type, MODEL_CLASS[r.kind])
     plan.add(n, AM.modelOf, obj)
@@ -289,6 +298,8 @@ def _plan_model(r: ModelRecord) -> Plan:
         _vec_triples(plan, sub(n, "origin"), AM.Point, p.origin, r.frame)
         plan.add(n, AM.direction, sub(n, "direction"))
         _vec_triples(plan, sub(n, "direction"), AM.Vector, p.direction, r.frame)
+        plan.add(n, AM.graspOrientation, sub(n, "grasp-orientation"))
+        _pose_triples(plan, sub(n, "grasp-orientation"), Pose(np.zeros(3), p.rotation), r.frame)
     elif isinstance(p, RevoluteParameters):
         plan.add(n, AM.axisPoint, sub(n, "axis-point"))
         _vec_triples(plan, sub(n, "axis-point"), AM.Point, p.axis_point, r.frame)
@@ -297,6 +308,11 @@ def _plan_model(r: ModelRecord) -> Plan:
         plan.add(n, AM.radius, dbl(p.radius))
         plan.add(n, AM.graspRotationOffset, sub(n, "grasp-rotation"))
         _pose_triples(plan, sub(n, "grasp-rotation"), Pose(np.zeros(3), p.grasp_rotation), "radial")
+        if p.reference_direction is not None:
+            plan.add(n, AM.referenceDirection, sub(n, "reference-direction"))
+            _vec_triples(
+                plan, sub(n, "reference-direction"), AM.Vector, p.reference_direction, r.frame
+            )
     elif isinstance(p, RigidParameters):
         plan.add(n, AM.rigidPose, sub(n, "rigid-pose"))
         _pose_triples(plan, sub(n, "rigid-pose"), p.pose, r.frame)
@@ -528,10 +544,12 @@ def read_model(node: URIRef, props: Props, fetch: Fetch) -> ModelRecord:
             AM.axisDirection,
             AM.graspRotationOffset,
             AM.rigidPose,
+            AM.graspOrientation,
+            AM.referenceDirection,
         )
     ]
     triples = fetch([n for n in links if n is not None])
-    rng_n, origin_n, dir_n, ap_n, ad_n, gr_n, rp_n = (
+    rng_n, origin_n, dir_n, ap_n, ad_n, gr_n, rp_n, go_n, rd_n = (
         None if n is None else Props(n, triples) for n in links
     )
     frame = "map"
@@ -539,7 +557,12 @@ def read_model(node: URIRef, props: Props, fetch: Fetch) -> ModelRecord:
     if kind == "prismatic" and origin_n is not None and dir_n is not None:
         o, d = read_vec(origin_n), read_vec(dir_n)
         if o is not None and d is not None:
-            params = PrismaticParameters(o, d)
+            rot = np.array([0.0, 0.0, 0.0, 1.0])
+            if go_n is not None:
+                got = read_pose(go_n)
+                if got is not None:
+                    rot = np.array(got[0].quaternion)
+            params = PrismaticParameters(o, d, rot)
             f = origin_n.one(AM.frame)
             frame = frame if f is None else str(f)
     elif kind == "revolute" and ap_n is not None and ad_n is not None:
@@ -551,7 +574,8 @@ def read_model(node: URIRef, props: Props, fetch: Fetch) -> ModelRecord:
                 got = read_pose(gr_n)
                 if got is not None:
                     rot = np.array(got[0].quaternion)
-            params = RevoluteParameters(a, d, radius, rot)
+            ref = None if rd_n is None else read_vec(rd_n)
+            params = RevoluteParameters(a, d, radius, rot, ref)
             f = ap_n.one(AM.frame)
             frame = frame if f is None else str(f)
     elif kind == "rigid" and rp_n is not None:

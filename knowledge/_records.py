@@ -10,9 +10,10 @@ imported from other systems often lack sizes, handle kinds or model parameters).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from datetime import datetime
-from typing import Literal, get_args
+from typing import Any, Literal, get_args
 
 import numpy as np
 
@@ -48,6 +49,7 @@ __all__ = [
     "Record",
     "RevoluteParameters",
     "RigidParameters",
+    "model_from_selection",
 ]
 
 ObjectKind = Literal["drawer", "cabinet_door", "refrigerator", "dishwasher", "oven", "room_door"]
@@ -213,20 +215,23 @@ class RigidParameters:
 
 @dataclass(frozen=True, slots=True, eq=False)
 class PrismaticParameters:
-    """Prismatic model: ``position(q) = origin + q * direction``.
+    """Prismatic model: ``position(q) = origin + q * direction``, constant orientation.
 
     Attributes
     ----------
     origin : (3,) float64, metres, grasp position at q = 0, model frame.
     direction : (3,) float64, unit vector of motion for increasing q, model frame.
+    rotation : (4,) float64, x y z w unit quaternion: the grasp frame's orientation.
     """
 
     origin: FloatArray
     direction: FloatArray
+    rotation: FloatArray = field(default_factory=lambda: np.array([0.0, 0.0, 0.0, 1.0]))
 
     def __post_init__(self) -> None:
         _vec3(self, "origin")
         _vec3(self, "direction")
+        _set(self, "rotation", readonly(self.rotation, (4,), name="rotation"))
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -240,18 +245,22 @@ class RevoluteParameters:
     radius : metres, distance of the grasp point from the axis (>= 0).
     grasp_rotation : (4,) float64, x y z w unit quaternion: rotation offset of the grasp
         frame relative to the rotating radial frame.
+    reference_direction : (3,) float64, unit vector from the axis to the grasp point at
+        q = 0 (perpendicular to the axis); ``None`` if unknown (priors).
     """
 
     axis_point: FloatArray
     axis_direction: FloatArray
     radius: float
     grasp_rotation: FloatArray = field(default_factory=lambda: np.array([0.0, 0.0, 0.0, 1.0]))
+    reference_direction: FloatArray | None = None
 
     def __post_init__(self) -> None:
         _vec3(self, "axis_point")
         _vec3(self, "axis_direction")
         _set(self, "radius", _finite(self.radius, "radius"))
         _set(self, "grasp_rotation", readonly(self.grasp_rotation, (4,), name="grasp_rotation"))
+        _vec3(self, "reference_direction", optional=True)
 
 
 Parameters = RigidParameters | PrismaticParameters | RevoluteParameters
@@ -325,6 +334,64 @@ class ModelRecord:
             _set(self, "range", (lo, hi))
         if self.quality is not None and not isinstance(self.quality, FitQuality):
             raise InvalidInputError("quality must be a FitQuality")
+
+
+def model_from_selection(
+    iri: str,
+    obj: str,
+    selection: Mapping[str, Any],
+    *,
+    source: ModelSource = "learned",
+    frame: str = "map",
+) -> ModelRecord:
+    """A ``ModelRecord`` from a model selection's JSON (``artimap learn --json``, i.e.
+    ``articulation`` ``ModelSelection.to_json()``): kind, parameters, range, posterior of
+    the chosen model, inlier ratio and number of poses.
+
+    Raises
+    ------
+    InvalidInputError
+        A key is missing or has the wrong shape.
+    """
+    try:
+        kind = selection["model"]
+        p = selection["parameters"]
+        params: Parameters
+        if kind == "rigid":
+            params = RigidParameters(Pose(np.asarray(p["position"]), np.asarray(p["quaternion"])))
+        elif kind == "prismatic":
+            params = PrismaticParameters(
+                p["origin"], p["direction"], p.get("rotation", (0.0, 0.0, 0.0, 1.0))
+            )
+        elif kind == "revolute":
+            params = RevoluteParameters(
+                p["axis_point"],
+                p["axis_direction"],
+                p["radius"],
+                p.get("rotation_offset", (0.0, 0.0, 0.0, 1.0)),
+                p.get("reference_direction"),
+            )
+        else:
+            raise InvalidInputError(f"model must be rigid, prismatic or revolute (got {kind!r})")
+        lo, hi = selection["configuration_range"]
+        posterior = selection.get("posterior", {}).get(kind)
+        n_poses = selection.get("n_poses")
+        return ModelRecord(
+            iri,
+            obj,
+            kind,
+            params,
+            (float(lo), float(hi)),
+            source,
+            FitQuality(
+                posterior, selection.get("inlier_ratio"), None if n_poses is None else int(n_poses)
+            ),
+            frame,
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        if isinstance(exc, InvalidInputError):
+            raise
+        raise InvalidInputError(f"not a model selection JSON object: {exc!r}") from exc
 
 
 @dataclass(frozen=True, slots=True, eq=False)

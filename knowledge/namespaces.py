@@ -98,6 +98,7 @@ class ARTIMAP(DefinedNamespace):
     failureMode: URIRef
     file: URIRef
     frame: URIRef
+    graspOrientation: URIRef
     graspRotationOffset: URIRef
     handleLength: URIRef
     handleOffsetY: URIRef
@@ -125,6 +126,7 @@ class ARTIMAP(DefinedNamespace):
     qy: URIRef
     qz: URIRef
     radius: URIRef
+    referenceDirection: URIRef
     rigidPose: URIRef
     robot: URIRef
     robotId: URIRef

@@ -56,7 +56,7 @@ def prismatic(obj: str, n: int = 1) -> ModelRecord:
         f"{obj}/model/{n}",
         obj,
         "prismatic",
-        PrismaticParameters((1.03, 0.5, 0.75), (1.0, 0.0, 0.0)),
+        PrismaticParameters((1.03, 0.5, 0.75), (1.0, 0.0, 0.0), (0.5, 0.5, 0.5, 0.5)),
         (0.0, 0.45),
         "learned",
         FitQuality(0.97, 0.93, 140),
@@ -68,7 +68,9 @@ def revolute(obj: str, n: int = 1, radius: float = 0.45) -> ModelRecord:
         f"{obj}/model/{n}",
         obj,
         "revolute",
-        RevoluteParameters((2.0, 0.25, 1.2), (0.0, 0.0, 1.0), radius, (0.0, 0.0, 0.0, 1.0)),
+        RevoluteParameters(
+            (2.0, 0.25, 1.2), (0.0, 0.0, 1.0), radius, (0.0, 0.0, 0.0, 1.0), (0.0, 1.0, 0.0)
+        ),
         (0.0, 1.6),
         "prior",
     )

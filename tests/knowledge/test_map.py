@@ -73,7 +73,15 @@ def test_model_round_trip(smap: SemanticMap, make) -> None:  # type: ignore[no-u
     got = smap.get_model(rec.iri)
     assert got.kind == rec.kind and got.source == rec.source and got.range == rec.range
     assert type(got.parameters) is type(rec.parameters)
-    for name in ("origin", "direction", "axis_point", "axis_direction", "grasp_rotation"):
+    for name in (
+        "origin",
+        "direction",
+        "rotation",
+        "axis_point",
+        "axis_direction",
+        "grasp_rotation",
+        "reference_direction",
+    ):
         if hasattr(rec.parameters, name):
             assert np.array_equal(getattr(got.parameters, name), getattr(rec.parameters, name))
     if rec.quality is not None:
@@ -440,3 +448,41 @@ def test_all_episodes_oldest_first(smap: SemanticMap) -> None:
     _kitchen(smap)
     smap.add(episode(EX + "d1", 2, minutes=5), episode(EX + "d2", 1, minutes=1))
     assert [e.iri for e in smap.episodes()] == [EX + "episode/1", EX + "episode/2"]
+
+
+def test_reference_direction_must_be_unit_and_perpendicular(smap: SemanticMap) -> None:
+    smap.add(door())
+    before = snapshot(smap)
+    bad = ModelRecord(
+        EX + "door1/model/9",
+        EX + "door1",
+        "revolute",
+        RevoluteParameters((0, 0, 0), (0.0, 0.0, 1.0), 0.4, (0, 0, 0, 1), (0.0, 0.6, 0.8)),
+        (0.0, 1.0),
+        "learned",
+    )
+    with pytest.raises(ShapeViolationError, match="RevoluteReferenceShape"):
+        smap.put(bad)
+    assert snapshot(smap) == before
+
+
+def test_model_from_learned_selection(smap: SemanticMap, rng: np.random.Generator) -> None:
+    from articulation import NoiseModel, select_model
+    from knowledge import model_from_selection
+
+    q = np.linspace(0.0, 1.2, 60)
+    radius = 0.45
+    positions = np.stack([radius * np.cos(q), radius * np.sin(q), np.full_like(q, 0.8)], axis=1)
+    positions += rng.normal(0.0, 0.002, positions.shape)
+    sel = select_model(positions, noise=NoiseModel(0.005, 0.035), rng=rng).to_json()
+    smap.add(door())
+    rec = model_from_selection(EX + "door1/model/7", EX + "door1", sel)
+    smap.put(rec)
+    got = smap.current_model(EX + "door1")
+    assert got is not None and got.kind == sel["model"] == "revolute"
+    assert isinstance(got.parameters, RevoluteParameters)
+    assert got.parameters.radius == pytest.approx(sel["parameters"]["radius"])
+    assert got.range == pytest.approx(tuple(sel["configuration_range"]))
+    assert got.quality is not None and got.quality.n_poses == sel["n_poses"]
+    with pytest.raises(InvalidInputError, match="model selection"):
+        model_from_selection(EX + "m", EX + "door1", {"model": "revolute"})
