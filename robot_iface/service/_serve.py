@@ -101,26 +101,37 @@ class LockedRobot:
         return call
 
 
+def _pose_json(pose: Any) -> dict[str, list[float]]:
+    return {
+        "position": [float(v) for v in pose.position],
+        "quaternion": [float(v) for v in pose.quaternion],
+    }
+
+
 def robot_state(robot: Any) -> dict[str, Any]:
-    """Base pose, arm joints and gripper of a ``Robot`` as a JSON-ready dict (SI units)."""
+    """Base pose, arm joints and gripper of a ``Robot`` as a JSON-ready dict (SI units).
+
+    The gripper pose is given in the base frame (``X_base_gripper``, what forward
+    kinematics gives) and in the world frame (``X_world_gripper``).
+    """
+    names = robot.arm_joint_names  # a property of the Robot protocol
     base = robot.base_pose()
     arm = robot.arm_state()
-    tcp = robot.forward_kinematics()
+    X_base_gripper = robot.forward_kinematics()
+    X_world_gripper = base.as_pose() @ X_base_gripper
     return {
         "time_robot": float(robot.now()),
         "base": {"x": float(base.x), "y": float(base.y), "yaw": float(base.yaw)},
         "torso": float(robot.torso_height()),
         "arm": {
-            "names": list(robot.arm_joint_names()),
+            "names": list(names() if callable(names) else names),
             "position": [float(v) for v in arm.positions],
             "velocity": [float(v) for v in arm.velocities],
         },
         "gripper": {
             "width": float(robot.gripper_width()),
-            "pose": {
-                "position": [float(v) for v in tcp.position],
-                "quaternion": [float(v) for v in tcp.quaternion],
-            },
+            "X_base_gripper": _pose_json(X_base_gripper),
+            "X_world_gripper": _pose_json(X_world_gripper),
         },
     }
 

@@ -1,0 +1,86 @@
+"""``artimap serve --sim``: a simulated robot behind the zenoh service (separate processes)."""
+
+from __future__ import annotations
+
+import json
+import select
+import signal
+import subprocess
+import sys
+from collections.abc import Iterator
+
+import pytest
+
+from tests.robot_iface.service.helpers import REPO, TOKEN, free_port, run_client, write_config
+
+pytestmark = [pytest.mark.net, pytest.mark.sim]
+
+
+class Served:
+    def __init__(self, proc: subprocess.Popen[str], endpoint: str, info: dict) -> None:
+        self.proc = proc
+        self.endpoint = endpoint
+        self.info = info
+
+
+@pytest.fixture(scope="module")
+def sim_service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
+    cfg = write_config(tmp_path_factory.mktemp("simcfg") / "serve.toml")
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "robot_iface.cli",
+            "serve",
+            "--map",
+            "memory:",
+            "--zenoh-listen",
+            endpoint,
+            "--sim",
+            "kitchen1",
+            "--robot-id",
+            "pr2",
+            "--config",
+            str(cfg),
+        ],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stdout is not None
+    ready, _, _ = select.select([proc.stdout], [], [], 120)
+    line = proc.stdout.readline() if ready else ""
+    if not line:
+        proc.kill()
+        pytest.fail(f"serve --sim did not start: {proc.communicate()[1]}")
+    yield Served(proc, endpoint, json.loads(line))
+    proc.send_signal(signal.SIGTERM)
+    code = proc.wait(timeout=60)
+    assert code == 0, proc.stderr.read() if proc.stderr else ""
+
+
+def test_sim_robot_state_is_published_at_10_hz(sim_service: Served) -> None:
+    assert sim_service.info["robot"] == "pr2"
+    proc = run_client(
+        """
+import json, sys, time
+from robot_iface.service import ZenohClient
+with ZenohClient([sys.argv[1]], timeout_s=10) as c:
+    got = []
+    sub = c.session.declare_subscriber("artimap/robot/pr2/state", lambda s: got.append(json.loads(s.payload.to_bytes())))
+    time.sleep(1.5)
+    sub.undeclare()
+print(json.dumps(got))
+""",
+        sim_service.endpoint,
+    )
+    assert proc.returncode == 0, proc.stderr
+    states = json.loads(proc.stdout)
+    assert 11 <= len(states) <= 19
+    last = states[-1]
+    assert last["robot"] == "pr2" and len(last["arm"]["position"]) == 7
+    assert set(last["base"]) == {"x", "y", "yaw"}
+    assert set(last["gripper"]) == {"width", "X_base_gripper", "X_world_gripper"}
+    assert TOKEN
