@@ -131,9 +131,10 @@ def _quat_matrix(q: FloatArray) -> FloatArray:
 def sample_model(model: Any, handle_position: FloatArray | None, *, n: int = 32) -> FloatArray:
     """Positions along a stored model over its configuration range, (n, 3) metres.
 
-    ``model`` is a ``knowledge.ModelRecord``. A revolute model's zero direction is not
-    stored, so the arc starts at the handle (``handle_position``) projected onto the
-    circle; without a handle, at an arbitrary direction perpendicular to the axis.
+    ``model`` is a ``knowledge.ModelRecord``. A revolute arc starts at the stored
+    reference direction (learned models); without one (priors) at the handle
+    (``handle_position``) projected onto the circle, else at an arbitrary direction
+    perpendicular to the axis.
     Returns an empty (0, 3) array for rigid models or missing parameters.
     """
     params = getattr(model, "parameters", None)
@@ -150,19 +151,25 @@ def sample_model(model: Any, handle_position: FloatArray | None, *, n: int = 32)
     a = np.asarray(params.axis_direction, dtype=float)
     a = a / max(np.linalg.norm(a), 1e-12)
     ref = None
-    if handle_position is not None:
+    stored = getattr(params, "reference_direction", None)
+    if stored is not None:
+        # a learned model knows where q = 0 is: the axis point is the circle's centre
+        v = np.asarray(stored, dtype=float)
+        v = v - a * float(v @ a)
+        if np.linalg.norm(v) > 1e-9:
+            ref = v / np.linalg.norm(v)
+    if ref is None and handle_position is not None:
         v = np.asarray(handle_position, dtype=float) - c
         v = v - a * float(v @ a)
         if np.linalg.norm(v) > 1e-6:
             ref = v / np.linalg.norm(v)
+        # the arc lies in the handle's plane across the axis
+        c = c + a * float((np.asarray(handle_position, dtype=float) - c) @ a)
     if ref is None:
         ref = np.cross(a, [1.0, 0.0, 0.0])
         if np.linalg.norm(ref) < 1e-6:
             ref = np.cross(a, [0.0, 1.0, 0.0])
         ref = ref / np.linalg.norm(ref)
-    if handle_position is not None:
-        # the axis point lies in the handle's plane across the axis
-        c = c + a * float((np.asarray(handle_position, dtype=float) - c) @ a)
     b = np.cross(a, ref)
     r = float(params.radius)
     arc: FloatArray = c[None, :] + r * (

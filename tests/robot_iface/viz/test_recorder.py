@@ -101,6 +101,28 @@ def test_sampled_models_follow_their_geometry() -> None:
         [1.0, 0.8] + 0.35 * (handle[:2] - [1.0, 0.8]) / np.linalg.norm(handle[:2] - [1.0, 0.8]),
     )
     assert sample_model(None, None).shape == (0, 3)
+    learned = ModelRecord(
+        DOOR + "/learned",
+        DOOR,
+        "revolute",
+        RevoluteParameters(
+            np.array([1.0, 0.8, 0.6]),
+            np.array([0.0, 0.0, 1.0]),
+            0.35,
+            reference_direction=np.array([0.0, 1.0, 0.0]),
+        ),
+        (0.0, np.pi / 2),
+        "learned",
+    )
+    arc = sample_model(learned, handle, n=3)
+    assert np.allclose(
+        arc,
+        [
+            [1.0, 1.15, 0.6],
+            [1.0 - 0.35 * np.sqrt(0.5), 0.8 + 0.35 * np.sqrt(0.5), 0.6],
+            [0.65, 0.8, 0.6],
+        ],
+    )
 
 
 def test_a_learning_session_on_the_time_line(tmp_path: Path, rng: np.random.Generator) -> None:
