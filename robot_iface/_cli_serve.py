@@ -20,18 +20,6 @@ from knowledge import DEFAULT_STORE
 __all__ = ["register"]
 
 
-def add_rerun_options(p: argparse.ArgumentParser) -> None:
-    """``--rrd FILE``, ``--rerun-connect ADDR``, ``--rerun-spawn`` (shared by commands)."""
-    g = p.add_argument_group("rerun visualisation")
-    g.add_argument("--rrd", type=Path, metavar="FILE", help="record to a rerun .rrd file")
-    g.add_argument(
-        "--rerun-connect",
-        metavar="ADDR",
-        help="stream to a running rerun viewer (e.g. rerun+http://127.0.0.1:9876/proxy)",
-    )
-    g.add_argument("--rerun-spawn", action="store_true", help="start a rerun viewer and stream")
-
-
 def register(subparsers: Any) -> None:
     """Add the ``serve`` command."""
     p = subparsers.add_parser(
@@ -72,6 +60,8 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--config", type=Path, metavar="FILE", help="service config (TOML): credentials, limits"
     )
+    from robot_iface.viz import add_rerun_options
+
     add_rerun_options(p)
     p.set_defaults(handler=run_serve)
 

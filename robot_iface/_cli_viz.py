@@ -12,7 +12,7 @@ __all__ = ["register"]
 
 def register(subparsers: Any) -> None:
     """Add the ``viz`` command."""
-    from robot_iface._cli_serve import add_rerun_options
+    from robot_iface.viz import add_rerun_options
 
     p = subparsers.add_parser(
         "viz",

@@ -4,14 +4,23 @@ from __future__ import annotations
 
 import importlib
 import inspect
+from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
+
 from articulation.errors import NotFoundError
-from knowledge import SemanticMap
+from knowledge import DATA, HANDLE_KINDS, SemanticMap
 from robot_iface.service._sparql import ServiceError
 from robot_iface.service._tasks import TaskContext, TaskOutcome, TaskRequest
 
-__all__ = ["SimTaskExecutor", "attach_sim", "resolve_object"]
+__all__ = [
+    "SimTaskExecutor",
+    "attach_sim",
+    "resolve_object",
+    "sim_object_iri",
+    "write_sim_prior",
+]
 
 #: How far (metres) a designated point may be from the nearest object's front.
 MAX_POINT_DISTANCE_M = 1.0
@@ -102,6 +111,67 @@ class SimTaskExecutor:
         )
 
 
+_HANDLE_KIND = {"round_bar": "bar"}
+#: simulator object kinds -> map object kinds
+_OBJECT_KIND = {
+    "fridge_door": "refrigerator",
+    "dishwasher_door": "dishwasher",
+    "oven_door": "oven",
+}
+
+
+def sim_object_iri(object_id: str) -> str:
+    """The map IRI of a simulated kitchen's object (``kitchen1/drawer_top_left``)."""
+    return str(DATA[f"object/{object_id}"])
+
+
+def write_sim_prior(smap: SemanticMap, prior: Sequence[Any], *, kitchen: str) -> int:
+    """Write a simulated kitchen's prior map (``SimWorld.prior_map()``) for the objects the
+    map does not hold yet, in one transaction; return how many were written."""
+    from knowledge import ArticulatedObjectRecord, HandleRecord
+
+    kitchen_iri = str(DATA[f"kitchen/{entity_safe(kitchen)}"])
+    records: list[Any] = []
+    for p in prior:
+        iri = sim_object_iri(p.object_id)
+        try:
+            smap.get_object(iri)
+            continue
+        except NotFoundError:
+            pass
+        records.append(
+            ArticulatedObjectRecord(
+                iri,
+                _OBJECT_KIND.get(p.kind, p.kind),
+                kitchen_iri,
+                p.X_world_object,
+                np.array(p.size),
+                label=p.object_id,
+            )
+        )
+        # the map knows bar, knob and lever; a thin round bar is a bar there
+        kind = _HANDLE_KIND.get(p.handle_kind, p.handle_kind)
+        records.append(
+            HandleRecord(
+                iri + "/handle",
+                iri,
+                kind if kind in HANDLE_KINDS else None,
+                p.X_world_handle,
+                specular=p.specular,
+            )
+        )
+    if records:
+        smap.add(*records, robot=None)
+    return len(records) // 2
+
+
+def entity_safe(name: str) -> str:
+    """``name`` (a kitchen name or spec path) as one IRI path segment."""
+    stem = name.replace("\\", "/").rstrip("/").rsplit("/", 1)[-1]
+    stem = stem.removesuffix(".toml")
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in stem) or "kitchen"
+
+
 class _SimHandle:
     def __init__(self, robot: Any) -> None:
         self.robot = robot
@@ -131,6 +201,8 @@ def attach_sim(
         writer = getattr(tasks, "write_prior_map", None) if tasks is not None else None
         if writer is not None:
             writer(service.map, robot)
+        else:
+            write_sim_prior(service.map, robot.world.prior_map(), kitchen=kitchen)
         executor = SimTaskExecutor(service.map, locked, recorder=recorder)
         service.add_robot(robot_id, executor=executor, state=lambda: robot_state(locked))
     except BaseException:

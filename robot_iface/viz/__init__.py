@@ -3,12 +3,13 @@
 from robot_iface.viz._blueprint import default_blueprint
 from robot_iface.viz._paths import entity_name, object_path
 from robot_iface.viz._recorder import NullRecorder, Recorder, RerunRecorder, sample_model
-from robot_iface.viz._setup import recorder_from_args, render_map
+from robot_iface.viz._setup import add_rerun_options, recorder_from_args, render_map
 
 __all__ = [
     "NullRecorder",
     "Recorder",
     "RerunRecorder",
+    "add_rerun_options",
     "default_blueprint",
     "entity_name",
     "object_path",

@@ -2,12 +2,26 @@
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 from typing import Any
 
 from robot_iface.viz._recorder import NullRecorder, Recorder, RerunRecorder
 
-__all__ = ["recorder_from_args", "render_map"]
+__all__ = ["add_rerun_options", "recorder_from_args", "render_map"]
+
+
+def add_rerun_options(parser: argparse.ArgumentParser) -> None:
+    """Add ``--rrd FILE``, ``--rerun-connect ADDR`` and ``--rerun-spawn`` to a command
+    (``recorder_from_args`` turns them into a recorder)."""
+    g = parser.add_argument_group("rerun visualisation")
+    g.add_argument("--rrd", type=Path, metavar="FILE", help="record to a rerun .rrd file")
+    g.add_argument(
+        "--rerun-connect",
+        metavar="ADDR",
+        help="stream to a running rerun viewer (e.g. rerun+http://127.0.0.1:9876/proxy)",
+    )
+    g.add_argument("--rerun-spawn", action="store_true", help="start a rerun viewer and stream")
 
 
 def recorder_from_args(args: Any, *, application: str = "artimap") -> Recorder:

@@ -72,12 +72,15 @@ with ZenohClient([sys.argv[1]], timeout_s=10) as c:
     sub = c.session.declare_subscriber("artimap/robot/pr2/state", lambda s: got.append(json.loads(s.payload.to_bytes())))
     time.sleep(1.5)
     sub.undeclare()
-print(json.dumps(got))
+    n = c.select("SELECT (COUNT(?o) AS ?n) WHERE { ?o a <https://w3id.org/artimap#ArticulatedObject> }")
+print(json.dumps({"states": got, "objects": n["results"]["bindings"][0]["n"]["value"]}))
 """,
         sim_service.endpoint,
     )
     assert proc.returncode == 0, proc.stderr
-    states = json.loads(proc.stdout)
+    out = json.loads(proc.stdout)
+    assert out["objects"] == "6"  # kitchen1's prior map was written into the served map
+    states = out["states"]
     assert 11 <= len(states) <= 19
     last = states[-1]
     assert last["robot"] == "pr2" and len(last["arm"]["position"]) == 7
