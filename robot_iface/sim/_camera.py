@@ -89,15 +89,6 @@ def enable_renderer(client: int, renderer: str) -> str:
     return "tiny"
 
 
-#: (client, width, height) of the frames rendered already.
-_RENDERED: set[tuple[int, int, int]] = set()
-
-
-def forget_client(client: int) -> None:
-    """A disconnected client's id may be reused: forget that it rendered."""
-    _RENDERED.difference_update({key for key in _RENDERED if key[0] == client})
-
-
 def projection_matrix(k: CameraIntrinsics) -> list[float]:
     """OpenGL projection (column-major) that reproduces the pinhole model ``k`` exactly."""
     w, h = k.width, k.height
@@ -125,12 +116,9 @@ def render(
 ) -> tuple[npt.NDArray[np.uint8], FloatArray, npt.NDArray[np.int32]]:
     """Render RGB (H, W, 3) uint8, exact depth (H, W) metres, segmentation (H, W) int32."""
     flags = p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX
-    # The EGL plugin prints its GL vendor on a client's first frame of each size: silence
-    # only those (silencing stdout is cheap, but would swallow other threads' output).
-    key = (client, k.width, k.height)
-    first = renderer == "egl" and key not in _RENDERED
-    _RENDERED.add(key)
-    with quiet_stdout() if first else contextlib.nullcontext():
+    # The EGL plugin prints its GL vendor to stdout whenever it (re)creates its context;
+    # keep that out of the program's output (stdout only, for the duration of the call).
+    with quiet_stdout() if renderer == "egl" else contextlib.nullcontext():
         out: Any = p.getCameraImage(
             k.width,
             k.height,

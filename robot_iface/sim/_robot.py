@@ -164,6 +164,7 @@ class SimRobot:
         )
         self._closed = False
         self._kin = -1
+        self._pending_s = 0.0
         try:
             self._renderer = self.world.renderer
             self._load_robot(config)
@@ -357,10 +358,18 @@ class SimRobot:
         return self.world.time_s
 
     def step(self, dt_s: float) -> None:
-        """Advance ``dt_s`` seconds (rounded to whole physics steps, at least one)."""
+        """Advance ``dt_s`` seconds in whole physics steps.
+
+        The remainder is carried to the next call, so the clock keeps pace with the sum of
+        the requested cycles (e.g. 0.01 s at 1/240 s steps: 2 or 3 steps per call).
+        """
         if not (math.isfinite(dt_s) and dt_s > 0.0):
             raise InvalidInputError(f"dt_s must be a positive number of seconds (got {dt_s})")
-        self._run(dt_s)
+        self._pending_s += dt_s
+        n = math.floor(self._pending_s / self.world.time_step_s + 1e-9)
+        self._pending_s -= n * self.world.time_step_s
+        for _ in range(n):
+            self._substep()
 
     # base and torso ---------------------------------------------------------------------------------
     def base_pose(self) -> BasePose:

@@ -19,7 +19,7 @@ import pybullet as p
 
 from articulation import FloatArray, Pose
 from articulation.errors import InvalidInputError
-from robot_iface.sim._camera import enable_renderer, forget_client, quiet_stdout
+from robot_iface.sim._camera import enable_renderer, quiet_stdout
 from robot_iface.sim._spec import ArticulatedSpec, KitchenSpec, validate_kitchen
 from robot_iface.sim._urdf import HANDLE_LINK, MOVING_LINK, object_urdf, structure_urdf
 
@@ -346,7 +346,6 @@ class SimWorld:
             quiet = quiet_stdout() if self.renderer == "egl" else contextlib.nullcontext()
             with contextlib.suppress(p.error), quiet:
                 p.disconnect(physicsClientId=self.client)
-            forget_client(self.client)
         self._tmp.cleanup()
 
     def __enter__(self) -> SimWorld:

@@ -96,7 +96,7 @@ def test_heavy_drawers_do_not_move_at_the_default_profiles_maximum_pull(name: st
         stand_in_front(robot, oid, distance_m=0.72)
         assert grasp_handle(robot, oid, force_n=80.0)
         peak = _pull_hard(robot, oid, back_m=0.25, seconds=1.5)
-        assert peak > 30.0  # it really pulled, at the limit of its joint torques
+        assert 30.0 < peak < 60.0  # it really pulled, at the limit of its joint torques
         assert robot.world.opening(oid) < 1e-3
         assert robot.gripper_width() > 5e-3  # still holding: too weak, not slipping
 

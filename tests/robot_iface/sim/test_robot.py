@@ -32,8 +32,9 @@ def test_implements_the_robot_protocol(robot: SimRobot) -> None:
 def test_arm_holds_still_under_gravity_compensation(robot: SimRobot) -> None:
     q0 = robot.arm_state().positions
     t0 = robot.now()
-    robot.step(1.0)
-    assert robot.now() == pytest.approx(t0 + 1.0)
+    for _ in range(100):
+        robot.step(0.01)  # 2.4 physics steps per call: the remainder carries over
+    assert robot.now() == pytest.approx(t0 + 1.0, abs=robot.world.time_step_s)
     assert np.abs(robot.arm_state().positions - q0).max() < 1e-3
 
 
