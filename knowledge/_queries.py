@@ -110,10 +110,11 @@ LAST_ATTEMPT_FAILED_IN_KITCHEN = (
     PREFIX
     + """SELECT ?object ?episode ?mode ?end ?kitchen WHERE {
   #BINDINGS
-  ?object am:inKitchen ?kitchen .
-  """
-    + _LAST_FAILED
-    + """
+  { SELECT ?object ?kitchen (MAX(?s) AS ?start) WHERE {
+      ?object am:inKitchen ?kitchen . ?e am:actedOn ?object ; am:startTime ?s }
+    GROUP BY ?object ?kitchen }
+  ?episode am:actedOn ?object ; am:startTime ?start ; am:outcome am:Failed ; am:endTime ?end .
+  OPTIONAL { ?episode am:failureMode ?mode }
 } ORDER BY ?object"""
 )
 
