@@ -834,7 +834,7 @@ class RevoluteModel(_ModelBase):
 
     def _refine(self, data: Data, weights: FloatArray, **kw: Any) -> RevoluteModel:
         r_max = float(kw.get("max_radius_m", MAX_RADIUS_M))
-        max_nfev = int(kw.get("max_nfev", 60))
+        max_nfev = int(kw.get("max_nfev", 25))
         keep = weights > 1e-3
         if keep.sum() < 3:
             return self
@@ -854,7 +854,10 @@ class RevoluteModel(_ModelBase):
             c = c0 + p[0] * x0 + p[1] * y0 + p[2] * z0
             rc = qmul(rc0, qexp(np.array([p[3], p[4], 0.0])))
             off = qmul(qexp(p[6:9]), off0) if ori else off0
-            return c, rc, float(p[5]), off
+            # r = r_max * sigmoid(s): bounded radius, unconstrained parameter, so the
+            # fast MINPACK Levenberg-Marquardt applies.
+            r = r_max / (1.0 + math.exp(-min(max(float(p[5]), -700.0), 700.0)))
+            return c, rc, r, off
 
         def residuals(p: FloatArray) -> FloatArray:
             c, rc, r, off = unpack(p)
@@ -864,18 +867,13 @@ class RevoluteModel(_ModelBase):
                 parts.append((res_r / so) * sw)
             return np.concatenate(parts, axis=1).ravel()
 
-        r_lo = 1e-3
-        # Start inside the bound: trf barely moves a variable that starts on its bound.
-        r_init = min(max(self.radius, r_lo * 1.01), r_max * 0.95)
+        frac = min(max(self.radius / r_max, 1e-4), 0.999)
         n_par = 9 if ori else 6
         p0 = np.zeros(n_par)
-        p0[5] = r_init
-        lo = np.full(n_par, -np.inf)
-        hi = np.full(n_par, np.inf)
-        lo[5], hi[5] = r_lo, r_max
+        p0[5] = math.log(frac / (1.0 - frac))
         try:
             sol = least_squares(
-                residuals, p0, bounds=(lo, hi), method="trf", x_scale="jac", max_nfev=max_nfev
+                residuals, p0, method="lm", x_scale="jac", max_nfev=max_nfev * (n_par + 1)
             )
         except (ValueError, np.linalg.LinAlgError):
             return self

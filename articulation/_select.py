@@ -113,7 +113,7 @@ def fit_all(
     mlesac: bool = True,
     max_radius_m: float = MAX_RADIUS_M,
     rounds: int = 3,
-    max_nfev: int = 60,
+    max_nfev: int = 25,
     hyp_scale: float = 1.0,
 ) -> dict[str, ArticulationModel]:
     """Fit every model kind to ``data`` (warm-started from ``warm`` when given)."""
