@@ -38,8 +38,9 @@ def test_fit_recovers_own_noisy_samples(kind: str, rng: np.random.Generator) -> 
     # The fitted model's poses at the true configurations are within a few mm of the truth.
     q_true = np.linspace(*{"rigid": (0, 0), "prismatic": (0, 0.4), "revolute": (0, 1.4)}[kind], 10)
     q_fit = model.configurations(truth.forward_many(q_true))
-    dist = np.linalg.norm(model.forward_many(q_fit)[:, :3] - truth.forward_many(q_true)[:, :3],
-                          axis=1)
+    dist = np.linalg.norm(
+        model.forward_many(q_fit)[:, :3] - truth.forward_many(q_true)[:, :3], axis=1
+    )
     assert dist.max() < 0.006
     if kind != "rigid":
         assert math.degrees(axis_angle_error(model, truth)) < 2.0
@@ -182,7 +183,7 @@ def test_too_few_poses_is_degenerate(rng: np.random.Generator) -> None:
     with pytest.raises(DegenerateDataError, match="at least 3 poses"):
         RevoluteModel.fit(np.zeros((2, 3)), rng=rng)
     with pytest.raises(DegenerateDataError, match="at least 2 poses"):
-        PrismaticModel.fit(np.zeros((1, 7)) + [0, 0, 0, 0, 0, 0, 1], rng=rng)
+        PrismaticModel.fit(np.array([[0.0, 0, 0, 0, 0, 0, 1]]), rng=rng)
 
 
 def test_model_constructors_validate() -> None:

@@ -64,8 +64,9 @@ def test_drawer_stays_prismatic_early(rng: np.random.Generator) -> None:
     drawer = MODELS["prismatic"]
     q = np.linspace(0.0, 0.05, 51)
     kinds = [
-        select_model(noisy(drawer.forward_many(q), np.random.default_rng(s)),
-                     rng=np.random.default_rng(s)).best.kind
+        select_model(
+            noisy(drawer.forward_many(q), np.random.default_rng(s)), rng=np.random.default_rng(s)
+        ).best.kind
         for s in range(10)
     ]
     assert kinds.count("prismatic") >= 9
@@ -95,8 +96,15 @@ def test_posterior_from_bic() -> None:
 
 def test_to_json_shape(rng: np.random.Generator) -> None:
     out = select_model(opening("prismatic", 40, rng), rng=rng).to_json()
-    assert set(out) == {"model", "posterior", "bic", "parameters", "configuration_range",
-                        "inlier_ratio", "n_poses"}
+    assert set(out) == {
+        "model",
+        "posterior",
+        "bic",
+        "parameters",
+        "configuration_range",
+        "inlier_ratio",
+        "n_poses",
+    }
     assert out["model"] == "prismatic"
     assert len(out["configuration_range"]) == 2
 
