@@ -14,6 +14,7 @@ The token for tasks comes from ``--token`` or the ``ARTIMAP_TOKEN`` environment 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import io
 import json
@@ -215,6 +216,9 @@ def _add_task_parser(subparsers: Any, action: str, help_text: str) -> None:
     p.add_argument("--wait", action="store_true", help="wait for the result, showing progress")
     p.add_argument("--token", default=None, help="bearer token (default: $ARTIMAP_TOKEN)")
     _add_zenoh_client_options(p, required=True)
+    from robot_iface.viz import add_rerun_options
+
+    add_rerun_options(p)
     p.set_defaults(handler=run_task, task_action=action)
 
 
@@ -232,7 +236,12 @@ def run_task(args: argparse.Namespace) -> int:
     if getattr(args, "to", None) is not None:
         request["to"] = args.to
     token = args.token or os.environ.get("ARTIMAP_TOKEN")
-    with _client(args, token) as c:
+    from robot_iface.viz import recorder_from_args
+
+    with recorder_from_args(args, application="artimap-task") as rec, _client(args, token) as c:
+        sub = None
+        if rec.enabled:
+            sub = _record_robot(c, args.robot, rec)
         try:
             accepted = c.task(args.robot, request)
             if not args.wait:
@@ -245,14 +254,30 @@ def run_task(args: argparse.Namespace) -> int:
                 bar = "" if prog is None else f" {100 * float(prog):5.1f} %"
                 msg = st.get("message") or ""
                 print(f"  [{st['status']}]{bar} {msg}", file=sys.stderr)
+                rec.log_text(f"[{st['status']}]{bar} {msg}")
 
             final = c.wait(
                 args.robot, accepted["task"], timeout_s=max(args.timeout, 3600.0), on_status=show
             )
         except ServiceError as exc:
             raise _service_error(exc) from None
+        finally:
+            if sub is not None:
+                sub.undeclare()
     print(json.dumps(final))
     return 0 if final.get("status") == "succeeded" else 1
+
+
+def _record_robot(client: Any, robot: str, rec: Any) -> Any:
+    """Record the robot's published state (base and gripper) while a task runs."""
+    from robot_iface.service._sim import log_state
+
+    def on_sample(sample: Any) -> None:
+        # a state without base or gripper is not drawn
+        with contextlib.suppress(ValueError, KeyError, TypeError):
+            log_state(rec, json.loads(sample.payload.to_bytes()))
+
+    return client.session.declare_subscriber(f"{client.prefix}/robot/{robot}/state", on_sample)
 
 
 def run_cancel(args: argparse.Namespace) -> int:

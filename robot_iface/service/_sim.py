@@ -17,6 +17,7 @@ from robot_iface.service._tasks import TaskContext, TaskOutcome, TaskRequest
 __all__ = [
     "SimTaskExecutor",
     "attach_sim",
+    "log_state",
     "resolve_object",
     "sim_object_iri",
     "write_sim_prior",
@@ -172,6 +173,20 @@ def entity_safe(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in stem) or "kitchen"
 
 
+def log_state(recorder: Any, state: dict[str, Any]) -> None:
+    """Record a published robot state (``robot_state`` form) on the recorder's time line."""
+    from articulation import Pose
+    from robot_iface.robot import BasePose
+
+    b = state["base"]
+    g = state["gripper"]["X_world_gripper"]
+    recorder.set_time(float(state.get("time_robot", 0.0)))
+    recorder.log_robot(
+        BasePose(b["x"], b["y"], b["yaw"]),
+        Pose(np.array(g["position"]), np.array(g["quaternion"])),
+    )
+
+
 class _SimHandle:
     def __init__(self, robot: Any) -> None:
         self.robot = robot
@@ -204,7 +219,14 @@ def attach_sim(
         else:
             write_sim_prior(service.map, robot.world.prior_map(), kitchen=kitchen)
         executor = SimTaskExecutor(service.map, locked, recorder=recorder)
-        service.add_robot(robot_id, executor=executor, state=lambda: robot_state(locked))
+
+        def state() -> dict[str, Any]:
+            msg = robot_state(locked)
+            if recorder is not None and getattr(recorder, "enabled", False):
+                log_state(recorder, msg)
+            return msg
+
+        service.add_robot(robot_id, executor=executor, state=state)
     except BaseException:
         robot.close()
         raise

@@ -93,7 +93,13 @@ def main() -> int:
 
     def state() -> dict[str, object]:
         ticks[0] += 1
-        return {"base": {"x": 0.0, "y": 0.0, "yaw": 0.0}, "tick": ticks[0]}
+        pose = {"position": [0.5, 0.0, 0.9], "quaternion": [0.0, 0.0, 0.0, 1.0]}
+        return {
+            "base": {"x": 0.01 * ticks[0], "y": 0.0, "yaw": 0.0},
+            "gripper": {"width": 0.08, "X_base_gripper": pose, "X_world_gripper": pose},
+            "time_robot": 0.1 * ticks[0],
+            "tick": ticks[0],
+        }
 
     with Service(options, smap=smap) as service:
         service.add_robot(

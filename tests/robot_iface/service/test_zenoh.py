@@ -216,6 +216,73 @@ with ZenohClient([endpoint], token=token, timeout_s=10) as c, ZenohClient([endpo
     assert out["state_sample"]["robot"] == "r1"
 
 
+def test_cli_task_waits_shows_progress_and_records(server: ServerProcess, tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from rerun.chunk import RrdReader
+
+    from tests.robot_iface.service.helpers import REPO
+
+    rrd = tmp_path / "task.rrd"
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "robot_iface.cli",
+            "open",
+            "https://w3id.org/artimap/data/object/drawer7",
+            "--to",
+            "0.3",
+            "--zenoh",
+            server.endpoint,  # type: ignore[attr-defined]
+            "--robot",
+            "r1",
+            "--wait",
+            "--rrd",
+            str(rrd),
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+        env={**__import__("os").environ, "ARTIMAP_TOKEN": TOKEN},
+    )
+    assert res.returncode == 0, res.stderr
+    final = json.loads(res.stdout)
+    assert final["status"] == "succeeded" and final["request"]["to"] == 0.3
+    assert "[running]" in res.stderr and "%" in res.stderr
+    ents = {str(c.entity_path) for c in RrdReader(rrd).store().stream().to_chunks()}
+    assert {"/log", "/robot/base", "/robot/gripper"} <= ents
+    failed = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "robot_iface.cli",
+            "close",
+            "--point",
+            "5.5",
+            "1.0",
+            "0.8",
+            "--zenoh",
+            server.endpoint,  # type: ignore[attr-defined]
+            "--robot",
+            "r1",
+            "--wait",
+            "--token",
+            TOKEN,
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert failed.returncode == 1, failed.stderr  # drawer 11 fails (too heavy) in the fake robot
+    assert json.loads(failed.stdout)["failure_mode"] == "too_heavy_at_start"
+
+
 BAD_TASKS = [
     ("not json", "invalid_json"),
     ("[1, 2]", "bad_request"),
