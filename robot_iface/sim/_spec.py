@@ -132,15 +132,18 @@ class ArticulatedSpec:
         return Pose.from_xyz_rpy(self.position, (0.0, 0.0, self.yaw))
 
     def joint_frame(self) -> tuple[Vec3, Vec3]:
-        """Joint origin and unit axis in the object frame (positive q opens)."""
-        t = FRONT_THICKNESS_M
+        """Joint origin and unit axis in the object frame (positive q opens).
+
+        Hinges sit on the outer edge of the front (as real cabinet hinges do), so a door
+        swings clear of its neighbours.
+        """
         if self.hinge == "none":
             return (0.0, 0.0, 0.0), (1.0, 0.0, 0.0)
         if self.hinge == "left":
-            return (-t / 2, -self.width_m / 2, 0.0), (0.0, 0.0, -1.0)
+            return (0.0, -self.width_m / 2, 0.0), (0.0, 0.0, -1.0)
         if self.hinge == "right":
-            return (-t / 2, self.width_m / 2, 0.0), (0.0, 0.0, 1.0)
-        return (-t / 2, 0.0, -self.height_m / 2), (0.0, 1.0, 0.0)
+            return (0.0, self.width_m / 2, 0.0), (0.0, 0.0, 1.0)
+        return (0.0, 0.0, -self.height_m / 2), (0.0, 1.0, 0.0)
 
     def handle_lever_m(self) -> float:
         """Distance from the hinge axis to the handle's grasp centre (1 for drawers)."""
