@@ -203,3 +203,21 @@ def test_a_gripped_round_bar_rolls_under_a_small_twist_and_rests_without_one() -
     # A line contact on a round bar resists twisting only by (tiny) spinning friction.
     assert _twist_gripped_bar(round_bar=True, torque_nm=0.0) < 0.01
     assert _twist_gripped_bar(round_bar=True, torque_nm=0.1) > 0.3
+
+
+@pytest.mark.parametrize("name", kitchen_names())
+def test_every_object_moves_clear_of_the_rest_of_the_kitchen_over_its_range(name: str) -> None:
+    with SimWorld(load_kitchen(name)) as world:
+        c = world.client
+        for obj in world.kitchen.objects:
+            body = world.bodies[obj.object_id]
+            for q in np.linspace(obj.limits[0], obj.limits[1], 7):
+                world.set_opening(obj.object_id, float(q))
+                p.performCollisionDetection(physicsClientId=c)
+                hits = [
+                    cp
+                    for cp in p.getContactPoints(bodyA=body, physicsClientId=c)
+                    if cp[2] != body and cp[8] < -1e-3
+                ]
+                assert not hits, f"{obj.object_id} at q = {q:.2f} hits body {hits[0][2]}"
+            world.set_opening(obj.object_id, 0.0)
