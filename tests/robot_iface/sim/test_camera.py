@@ -79,3 +79,27 @@ def test_point_cloud_matches_ray_casts(robot: SimRobot) -> None:
     assert cloud_world.shape == cloud_base.shape and cloud_world.shape[0] > 1000
     back = robot.base_pose().as_pose().transform_points(cloud_base)
     assert np.allclose(back, cloud_world, atol=1e-9)
+
+
+def test_renderer_falls_back_cleanly_without_the_egl_plugin(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import importlib.util
+
+    from articulation.errors import RobotLinkError
+    from robot_iface.sim import _camera
+
+    client = p.connect(p.DIRECT)
+    try:
+        assert _camera.enable_renderer(client, "tiny") == "tiny"
+        real = importlib.util.find_spec
+        monkeypatch.setattr(
+            importlib.util,
+            "find_spec",
+            lambda name, *a: None if name == "eglRenderer" else real(name, *a),
+        )
+        assert _camera.enable_renderer(client, "auto") == "tiny"
+        with pytest.raises(RobotLinkError, match="EGL renderer plugin is not available"):
+            _camera.enable_renderer(client, "egl")
+    finally:
+        p.disconnect(physicsClientId=client)
