@@ -6,6 +6,7 @@ opening, and a prior map with realistic error. Kitchen specs are TOML files ship
 ``robot_iface/sim/kitchens/``; ``load_kitchen`` reads them into frozen dataclasses.
 """
 
+from robot_iface.sim import _quiet_import  # noqa: F401  (first: pybullet without its banner)
 from robot_iface.sim._robot import (
     SimConfig,
     SimRobot,
