@@ -1,0 +1,163 @@
+"""The evaluation framework: worker processes, crash isolation, resume, tables from records."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from articulation.errors import InvalidInputError
+from robot_iface.cli import main
+from robot_iface.eval import (
+    EvalProtocol,
+    Progress,
+    ProtocolUnavailableError,
+    Target,
+    TrialRecord,
+    TrialSpec,
+    get_protocol,
+    protocol_names,
+    rate_row,
+    read_records,
+    run_protocol,
+    write_outputs,
+)
+from robot_iface.eval._records import select_trials
+
+
+class Toy(EvalProtocol):
+    """Trial i succeeds when i is even; trial 3 raises, trial 5 kills its own process."""
+
+    name = "toy"
+    title = "Toy protocol"
+    targets = (Target("success rate", ("overall", "rate"), ">=", 0.9, "50 %"),)
+    trial_timeout_s = 30.0
+
+    def __init__(self, n: int = 8) -> None:
+        self.n = n
+
+    def trial_specs(self, seed: int) -> list[TrialSpec]:
+        return [TrialSpec(f"t{i}", i, seed * 100 + i, {"i": i}) for i in range(self.n)]
+
+    def run_trial(self, spec: TrialSpec) -> dict[str, Any]:
+        i = int(spec.params["i"])
+        if i == 3:
+            raise RuntimeError("trial three always fails")
+        if i == 5:
+            os._exit(7)  # a native crash: the process dies without a word
+        return {"success": i % 2 == 0, "pid": os.getpid(), "value": 0.5 * i}
+
+    def tables(self, records: Sequence[TrialRecord]) -> dict[str, Any]:
+        ok = sum(bool(r.result and r.result["success"]) for r in records)
+        return {"overall": rate_row(len(records), ok)}
+
+    def failure_explanation(self, target, summary, records) -> str:
+        return f"{sum(r.crashed for r in records)} trials crashed."
+
+
+def _lines(path: Path) -> list[dict[str, Any]]:
+    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+
+
+def test_trials_run_in_processes_and_crashes_are_recorded(tmp_path: Path) -> None:
+    err = io.StringIO()
+    res = run_protocol(Toy(), tmp_path / "run", workers=2, seed=1, progress_stream=err)
+    recs = {r.trial_id: r for r in res.records}
+    assert len(recs) == 8 and res.ran == 8
+    assert recs["t3"].crashed and "trial three always fails" in (recs["t3"].error or "")
+    assert recs["t5"].crashed and "exit code 7" in (recs["t5"].error or "")
+    assert all(not recs[f"t{i}"].crashed for i in (0, 1, 2, 4, 6, 7))
+    assert len({recs[f"t{i}"].result["pid"] for i in (0, 1, 2, 4)}) == 4  # one process each
+    assert os.getpid() not in {r.result["pid"] for r in res.records if r.result}
+    assert recs["t2"].seed == 102
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    # trials 0, 2, 4, 6 succeed; the two crashed trials count as failures
+    assert summary["overall"] == {"trials": 8, "successes": 4, "rate": 0.5}
+    assert summary["run"]["crashed"] == 2
+    report = (tmp_path / "run" / "report.md").read_text()
+    assert "**missed**" in report and "2 trials crashed." in report
+    assert "`t3`" in report and "| 50 % |" in report
+    bar = err.getvalue().splitlines()
+    assert bar[-1].startswith("eval toy [") and "8/8" in bar[-1] and "crashed 2" in bar[-1]
+    assert "ETA" in bar[1]
+
+
+def test_tables_come_from_the_records_only(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    run_protocol(Toy(4), out, workers=2)
+    before = json.loads((out / "summary.json").read_text())["overall"]
+    assert before == {"trials": 4, "successes": 2, "rate": 0.5}
+    lines = _lines(out / "trials.jsonl")
+    for rec in lines:
+        if rec["trial"] == "t1":
+            rec["result"]["success"] = True  # change one trial by hand
+    (out / "trials.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
+    summary, files = write_outputs(Toy(4), out)
+    assert summary["overall"] == {"trials": 4, "successes": 3, "rate": 0.75}
+    assert json.loads((out / "summary.json").read_text())["overall"]["successes"] == 3
+    assert out / "report.md" in files
+
+
+def test_resume_runs_only_what_is_missing(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    run_protocol(Toy(6), out, workers=2, seed=2)
+    lines = _lines(out / "trials.jsonl")
+    kept = [x for x in lines if x["trial"] not in ("t0", "t4")]
+    # an interrupted run: two trials never recorded, the last line cut off mid-write
+    text = "".join(json.dumps(x) + "\n" for x in kept) + '{"trial": "t4", "ind'
+    (out / "trials.jsonl").write_text(text)
+    with pytest.raises(InvalidInputError, match="--resume"):
+        run_protocol(Toy(6), out, seed=2)
+    with pytest.raises(InvalidInputError, match="same protocol, seed"):
+        run_protocol(Toy(6), out, seed=3, resume=True)
+    res = run_protocol(Toy(6), out, seed=2, resume=True, progress_stream=io.StringIO())
+    assert res.ran == 2
+    after = {x["trial"]: x for x in _lines(out / "trials.jsonl")}
+    assert sorted(after) == [f"t{i}" for i in range(6)]
+    old = {x["trial"]: x for x in kept}
+    assert all(after[k]["result"] == old[k]["result"] for k in old)  # not run again
+    again = run_protocol(Toy(6), out, seed=2, resume=True, progress_stream=io.StringIO())
+    assert again.ran == 0 and again.summary["overall"]["trials"] == 6
+
+
+def test_trial_selection_and_records(tmp_path: Path) -> None:
+    specs = [TrialSpec(f"s{i}", i, i) for i in range(10)]
+    assert [s.index for s in select_trials(specs, 3)] == [0, 3, 6]
+    assert len(select_trials(specs, None)) == 10 and len(select_trials(specs, 50)) == 10
+    with pytest.raises(InvalidInputError, match=">= 1"):
+        select_trials(specs, 0)
+    bad = tmp_path / "trials.jsonl"
+    bad.write_text('{"trial": "a"}\n{"trial": "b", "index": 1}\n')
+    with pytest.raises(InvalidInputError, match="line 1"):
+        read_records(bad)
+    with pytest.raises(InvalidInputError, match="workers"):
+        run_protocol(Toy(2), tmp_path / "x", workers=0)
+
+
+def test_progress_line_has_an_eta() -> None:
+    out = io.StringIO()
+    p = Progress(4, label="eval x", stream=out)
+    assert "ETA --:--" in p.line()
+    p.update()
+    p.update(crashed=True)
+    assert "2/4" in out.getvalue().splitlines()[-1] and "crashed 1" in p.line()
+    assert p.eta_s() is not None and p.eta_s() >= 0
+
+
+def test_registry_and_unavailable_protocols(tmp_path: Path, capsys) -> None:
+    assert protocol_names() == ("cabinets", "doors", "handles", "teach-repeat")
+    with pytest.raises(InvalidInputError, match="unknown protocol"):
+        get_protocol("nope")
+    with pytest.raises(ProtocolUnavailableError, match="room doors are not available"):
+        run_protocol("doors", tmp_path / "d")
+    assert "room doors are not available" in (tmp_path / "d" / "report.md").read_text()
+    assert not (tmp_path / "d" / "summary.json").exists()  # no numbers made up
+    code = main(["eval", "--protocol", "doors", "--out", str(tmp_path / "d2")])
+    err = capsys.readouterr().err
+    assert code == 2 and "room doors are not available in this build" in err
+    assert err.count("\n") == 1
