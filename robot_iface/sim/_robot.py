@@ -83,6 +83,8 @@ IK_SEEDS = (
     np.array([0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785]),
 )
 IK_RANDOM_SEEDS = 10
+#: Seeds drawn close to ``q_seed`` (0.25 rad) before any far one, to stay in its configuration.
+IK_NEAR_SEEDS = 3
 #: The shoulder (joint 2) in the arm mount frame, and an upper bound of the distance from it
 #: to the tool point (the sum of the link lengths), metres.
 SHOULDER_IN_ARM = np.array([0.0, 0.0, 0.333])
@@ -535,8 +537,9 @@ class SimRobot:
     ) -> FloatArray | None:
         """Arm joints reaching ``X_base_gripper`` within 1 mm and 0.01 rad, or None.
 
-        Seeds: ``q_seed`` (default: the current joints), the home pose, then a few fixed
-        pseudo-random ones. Runs on a separate kinematic model; the simulation is untouched.
+        Seeds: ``q_seed`` (default: the current joints), three fixed perturbations of it, the
+        home pose, four forward-pointing postures, then ten fixed pseudo-random ones. Runs
+        on a separate kinematic model; the simulation is untouched.
         """
         target = self.X_base_arm().inverse() @ X_base_gripper
         if np.linalg.norm(target.position - SHOULDER_IN_ARM) > MAX_REACH_M:
@@ -545,7 +548,11 @@ class SimRobot:
             self.arm_state().positions if q_seed is None else readonly(q_seed, (7,), name="q_seed")
         )
         rng = np.random.default_rng(20240611)
-        seeds = [np.array(seed0), ARM_HOME.copy(), *IK_SEEDS] + [
+        near = [
+            np.clip(seed0 + rng.normal(0.0, 0.25, 7), ARM_LOWER, ARM_UPPER)
+            for _ in range(IK_NEAR_SEEDS)
+        ]
+        seeds = [np.array(seed0), *near, ARM_HOME.copy(), *IK_SEEDS] + [
             rng.uniform(ARM_LOWER, ARM_UPPER) for _ in range(IK_RANDOM_SEEDS)
         ]
         ranges = (ARM_UPPER - ARM_LOWER).tolist()
