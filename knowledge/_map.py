@@ -748,6 +748,14 @@ class SemanticMap:
             )
         return out
 
+    def handles_not_cleaned_since(self, since: datetime) -> list[str]:
+        """Handles with no succeeded ``clean`` episode that ended at or after ``since``
+        (timezone-aware), by IRI."""
+        if not isinstance(since, datetime) or since.tzinfo is None:
+            raise InvalidInputError(f"since must be a timezone-aware datetime (got {since!r})")
+        rows = self._backend.select(Q.HANDLES_NOT_CLEANED_SINCE, {"since": dt_literal(since)}).rows
+        return [r["handle"]["value"] for r in rows]
+
     def objects_by_kind(
         self, kind: ObjectKind | None = None, *, kitchen: str | None = None
     ) -> list[str]:

@@ -136,6 +136,20 @@ OBJECTS_BY_KIND_IN_KITCHEN = (
 } ORDER BY ?object"""
 )
 
+#: Parameter ``?since`` (xsd:dateTime): handles with no succeeded clean episode that ended
+#: at or after it. (NOT EXISTS, not MINUS: the filter needs the outer binding of ?since.)
+HANDLES_NOT_CLEANED_SINCE = (
+    PREFIX
+    + """SELECT ?handle ?since WHERE {
+  #BINDINGS
+  ?handle a am:Handle .
+  FILTER NOT EXISTS {
+    ?episode am:actedOn ?handle ; am:action am:Clean ; am:outcome am:Succeeded ; am:endTime ?end .
+    FILTER (?end >= ?since)
+  }
+} ORDER BY ?handle"""
+)
+
 #: All object positions (for the in-memory spatial index).
 OBJECT_POSITIONS = (
     PREFIX
@@ -156,4 +170,5 @@ NAMED_QUERIES: dict[str, tuple[str, tuple[str, ...]]] = {
     "last_attempt_failed_in_kitchen": (LAST_ATTEMPT_FAILED_IN_KITCHEN, ("kitchen",)),
     "objects_by_kind": (OBJECTS_BY_KIND, ("class",)),
     "objects_by_kind_in_kitchen": (OBJECTS_BY_KIND_IN_KITCHEN, ("class", "kitchen")),
+    "handles_not_cleaned_since": (HANDLES_NOT_CLEANED_SINCE, ("since",)),
 }

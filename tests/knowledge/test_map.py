@@ -439,6 +439,7 @@ def test_every_named_query_runs_with_its_parameters(smap: SemanticMap, name: str
         "object": URIRef(EX + "d1"),
         "kitchen": URIRef(KITCHEN),
         "class": ARTIMAP.Drawer,
+        "since": Literal("2026-01-01T00:00:00+00:00", datatype=XSD.dateTime),
     }
     res = smap.query(text, {p: values[p] for p in params})
     assert isinstance(res, dict) and "results" in res
@@ -486,3 +487,27 @@ def test_model_from_learned_selection(smap: SemanticMap, rng: np.random.Generato
     assert got.quality is not None and got.quality.n_poses == sel["n_poses"]
     with pytest.raises(InvalidInputError, match="model selection"):
         model_from_selection(EX + "m", EX + "door1", {"model": "revolute"})
+
+
+def test_handles_not_cleaned_since(smap: SemanticMap) -> None:
+    _kitchen(smap)
+    h1, h2 = EX + "d1/handle", EX + "c1/handle"
+    clean = EpisodeRecord(
+        EX + "clean/1",
+        h1,
+        "clean",
+        "r1",
+        T0,
+        T0 + timedelta(minutes=2),
+        "succeeded",
+        note="3 passes",
+    )
+    failed = EpisodeRecord(
+        EX + "clean/2", h2, "clean", "r1", T0, T0 + timedelta(minutes=2), "failed", "grasp_failed"
+    )
+    smap.add(clean, failed)
+    assert smap.handles_not_cleaned_since(T0) == [h2]
+    assert smap.handles_not_cleaned_since(T0 + timedelta(hours=1)) == [h2, h1]
+    assert smap.get_episode(EX + "clean/1").note == "3 passes"
+    with pytest.raises(InvalidInputError, match="timezone-aware"):
+        smap.handles_not_cleaned_since(T0.replace(tzinfo=None))

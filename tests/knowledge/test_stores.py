@@ -16,7 +16,7 @@ from rdflib import URIRef
 from articulation.errors import InvalidInputError, NotFoundError, ShapeViolationError, StoreError
 from knowledge import SemanticMap
 from knowledge._store import RemoteBackend, _remote_urls, open_backend
-from tests.knowledge.conftest import EX, KITCHEN, door, drawer, episode, handle, revolute
+from tests.knowledge.conftest import EX, KITCHEN, T0, door, drawer, episode, handle, revolute
 
 OXIGRAPH = Path(sys.executable).parent / "oxigraph"
 
@@ -149,6 +149,8 @@ def test_remote_map_round_trip_and_named_queries(remote: SemanticMap) -> None:
     assert remote.objects_never_opened(kitchen=KITCHEN) == [EX + "d1", EX + "d2", EX + "door1"]
     assert [f.failure_mode for f in remote.objects_last_failed()] == ["grasp_failed"]
     assert remote.objects_by_kind("drawer", kitchen=KITCHEN) == [EX + "d1", EX + "d2"]
+    assert [f.object for f in remote.objects_last_failed(kitchen=KITCHEN)] == [EX + "d1"]
+    assert remote.handles_not_cleaned_since(T0) == [EX + "door1/handle"]
     assert remote.validate() == []
     res = remote.query("SELECT ?o ?k WHERE { ?o a ?k }", {"o": URIRef(EX + "d1")})
     assert isinstance(res, dict) and len(res["results"]["bindings"]) >= 2
