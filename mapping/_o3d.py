@@ -18,8 +18,6 @@ import numpy.typing as npt
 from articulation import FloatArray
 from articulation.errors import ArtimapError
 
-_UP = np.array([0.0, 0.0, 1.0])
-
 
 @cache
 def open3d() -> Any:
@@ -64,9 +62,11 @@ def estimate_normals(points: FloatArray, *, radius_m: float, max_nn: int = 30) -
 
 
 def mesh_from_points(
-    points: FloatArray, *, radius_m: float
+    points: FloatArray, *, radius_m: float, viewpoint: FloatArray
 ) -> tuple[FloatArray, npt.NDArray[np.int64]]:
     """Triangle mesh over ``points`` (N, 3) by ball pivoting at 1, 2 and 4 x ``radius_m``.
+
+    Normals (local PCA over 3 x ``radius_m``) are turned to face ``viewpoint`` (3,).
 
     Returns
     -------
@@ -75,7 +75,7 @@ def mesh_from_points(
     o3d = open3d()
     cloud = point_cloud(points)
     cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=3 * radius_m, max_nn=30))
-    cloud.orient_normals_towards_camera_location(np.asarray(points).mean(axis=0) + 10.0 * _UP)
+    cloud.orient_normals_towards_camera_location(np.asarray(viewpoint, dtype=np.float64))
     radii = o3d.utility.DoubleVector([radius_m, 2 * radius_m, 4 * radius_m])
     mesh = o3d.geometry.TriangleMesh.create_from_point_cloud_ball_pivoting(cloud, radii)
     return (
