@@ -18,7 +18,7 @@ from articulation.errors import ArtimapError
 __all__ = ["build_parser", "main"]
 
 #: The command modules, in the order their commands appear in ``--help``.
-COMMAND_MODULES: tuple[str, ...] = ("learn", "map", "sim", "serve", "client", "viz", "eval")
+COMMAND_MODULES: tuple[str, ...] = ("learn", "map", "sim", "serve", "client", "viz", "eval", "demo")
 
 Handler = Callable[[argparse.Namespace], int]
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -89,14 +89,20 @@ class EpisodeConfig:
     Attributes
     ----------
     pull_out_m : length of the straight pull assumed when placing the base for exploring a
-        drawer (``pull_out_door_m`` for any other kind: a door's path bends away soon).
+        drawer.
+    door_prior_angle_rad : opening angle of the guessed hinge path when placing the base for
+        exploring a door.
+    door_done_rad, drawer_done_m : reaching the workspace limit beyond this opening ends the
+        exploration as a success (the seed's success bar), without re-placing the base.
     max_base_replacements : how often the base may be re-placed when the arm reaches its
         workspace limit during an opening.
     front_clearance_m : the base keeps out of this depth in front of the object's front.
     base_backoff_m : before driving to a new base pose the base first backs away this far
         from the handle (clear of open doors and drawers).
     replay_step_m : sampling step of the learned trajectory for joint-space replay.
-    noise : the tracking noise assumed by the articulation estimator.
+    noise : the tracking noise assumed by the articulation estimator. Its orientation part
+        is off by default: the grasp can turn on the handle while pulling, so the gripper's
+        orientation is weak evidence of the part's; positions decide the model.
     """
 
     grasp: GraspConfig = field(default_factory=GraspConfig)
@@ -106,11 +112,13 @@ class EpisodeConfig:
     motion: MotionConfig = field(default_factory=MotionConfig)
     placement: BasePlacementConfig = field(default_factory=BasePlacementConfig)
     pull_out_m: float = 0.3
-    pull_out_door_m: float = 0.15
+    door_prior_angle_rad: float = 1.25
+    door_done_rad: float = 1.1
+    drawer_done_m: float = 0.42
     max_base_replacements: int = 2
     front_clearance_m: float = 0.3
     base_backoff_m: float = 0.25
-    noise: NoiseModel = field(default_factory=lambda: NoiseModel(0.005, 0.035))
+    noise: NoiseModel = field(default_factory=lambda: NoiseModel(0.005, 0.035, orientation=False))
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -198,12 +206,65 @@ def _swept_by_model(
         return np.concatenate([front + d for d in shift])
     axis = np.asarray(model.parameters()["axis_point"])
     direction = np.asarray(model.parameters()["axis_direction"])
+    half = prior.size[1] / 2
     pts = []
     for p in path:
         foot = axis + direction * float(np.dot(p - axis, direction))
         for t in np.linspace(0.0, 1.15, 8):
-            pts.append(foot + t * (p - foot))
+            for dz in np.linspace(-half, half, 5):
+                pts.append(foot + t * (p - foot) + dz * direction)
     return np.array(pts)
+
+
+def _expected_path(
+    prior: ObjectPrior, X_grasp: Pose, cfg: EpisodeConfig, frac: float
+) -> tuple[list[Pose], FloatArray]:
+    """A guess of the opening path from the map's facts alone, for placing the base.
+
+    Drawers pull straight out. Doors turn about a hinge guessed at the front's edge away
+    from the handle (vertical), or at its bottom edge for dishwashers and ovens. Only the
+    base placement uses this guess; the learned model decides everything after the grasp.
+    Returns gripper targets (world frame) and the points the moving part sweeps.
+    """
+    n_world = prior.X_world_handle.rotation_matrix()[:, 0]
+    if prior.kind == "drawer":
+        length = frac * cfg.pull_out_m
+        targets = [
+            Pose(X_grasp.position + s * n_world, X_grasp.quaternion)
+            for s in np.linspace(0.0, length, 6 if length > 0 else 1)
+        ]
+        front = _front_swept_points(prior, 0.0)
+        swept = np.concatenate([front + s * n_world for s in np.linspace(0.0, cfg.pull_out_m, 6)])
+        return targets, swept
+    w, h, _ = prior.size
+    X_front_handle = prior.X_world_front.inverse() @ prior.X_world_handle
+    if prior.kind in ("dishwasher", "dishwasher_door", "oven", "oven_door"):
+        hinge_local = np.array([0.0, 0.0, -h / 2])
+        axis_local = np.array([0.0, 1.0, 0.0])
+    else:
+        side = 1.0 if X_front_handle.position[1] >= 0 else -1.0
+        hinge_local = np.array([0.0, -side * w / 2, 0.0])
+        axis_local = np.array([0.0, 0.0, 1.0])
+    X_wf = prior.X_world_front
+    hinge = X_wf.transform_points([hinge_local])[0]
+    axis = X_wf.rotation_matrix() @ axis_local
+    angle = frac * cfg.door_prior_angle_rad
+    # turn the way that moves the handle out of the front
+    probe = Rotation.from_rotvec(axis * 0.1).apply(X_grasp.position - hinge) + hinge
+    sign = 1.0 if float(np.dot(probe - X_grasp.position, n_world)) > 0 else -1.0
+    targets = []
+    leaf: list[FloatArray] = []
+    for a in np.linspace(0.0, angle, 6 if angle > 0 else 1):
+        rot = Rotation.from_rotvec(axis * sign * a)
+        X_rot = Pose(
+            rot.apply(X_grasp.position - hinge) + hinge, (rot * X_grasp.rotation).as_quat()
+        )
+        targets.append(X_rot)
+    for a in np.linspace(0.0, cfg.door_prior_angle_rad, 8):
+        rot = Rotation.from_rotvec(axis * sign * a)
+        for t in np.linspace(0.0, 1.1, 8):
+            leaf.append(rot.apply((X_grasp.position - hinge) * t) + hinge)
+    return targets, np.array(leaf)
 
 
 class _Phases:
@@ -232,10 +293,11 @@ def _choose_base(  # noqa: PLR0917
     world: CollisionWorld,
     swept: FloatArray | None,
     cfg: EpisodeConfig,
-) -> BasePose | None:
+) -> tuple[BasePose, FloatArray] | None:
+    """The best verified base pose and the joint solution of the first target."""
     cands = place_base(rmap, targets, world=world, swept_points_world=swept, config=cfg.placement)
     verified = verified_base_poses(robot, cands, targets)
-    return verified[0][0].base if verified else None
+    return (verified[0][0].base, verified[0][1][0]) if verified else None
 
 
 def explore_object(
@@ -280,22 +342,19 @@ def explore_object(
     X_grasp_nominal = prior.X_world_handle @ Pose(
         np.zeros(3), Rotation.from_matrix(_R_HANDLE_GRIPPER).as_quat()
     )
-    pull = cfg.pull_out_m if prior.kind == "drawer" else cfg.pull_out_door_m
     X_pre = X_grasp_nominal @ Pose(np.array([0.0, 0.0, -cfg.grasp.pregrasp_distance_m]))
-    swept = _front_swept_points(prior, cfg.front_clearance_m)
-    base = None
-    # the longest straight pull that some base pose reaches; the rest by re-placement
-    for frac in (1.0, 0.6, 0.3, 0.0):
-        targets = [X_pre] + [
-            Pose(X_grasp_nominal.position + s * n_world, X_grasp_nominal.quaternion)
-            for s in np.linspace(0.0, frac * pull, 6 if frac > 0 else 1)
-        ]
-        base = _choose_base(robot, rmap, targets, world, swept, cfg)
-        if base is not None:
+    chosen = None
+    # the longest expected path that some base pose reaches; the rest by re-placement
+    for frac in (1.0, 0.85, 0.7, 0.5, 0.3, 0.0):
+        targets, swept = _expected_path(prior, X_grasp_nominal, cfg, frac)
+        chosen = _choose_base(robot, rmap, [X_pre, *targets], world, swept, cfg)
+        if chosen is not None:
+            _log.info("base placed for %.0f %% of the expected path", 100 * frac)
             break
-    if base is None:
+    if chosen is None:
         phases.end("explore", FailureMode.WORKSPACE_LIMIT, None, "no base pose reaches the handle")
         return finish(FailureMode.WORKSPACE_LIMIT, reachable=False)
+    base, q_pre = chosen
     if not _drive(robot, base, prior.X_world_handle.position, cfg, world):
         phases.end("explore", FailureMode.BLOCKED, None, "the base could not drive there")
         return finish(FailureMode.BLOCKED)
@@ -303,7 +362,7 @@ def explore_object(
     robot.point_head(prior.X_world_handle.position)
 
     # 3. grasp --------------------------------------------------------------------------------
-    g = grasp_handle(motion, prior.X_world_handle, cfg.grasp)
+    g = grasp_handle(motion, prior.X_world_handle, cfg.grasp, q_seed=q_pre)
     if g.failure is not None or g.X_world_grasp is None:
         phases.end("explore", g.failure, None, g.detail)
         return finish(g.failure)
@@ -317,10 +376,13 @@ def explore_object(
         res = open_while_learning(
             motion, estimator, pull_direction_world=n_world, config=cfg.open, opening_offset=offset
         )
-        if (
-            res.failure is not FailureMode.WORKSPACE_LIMIT
-            or replacements >= cfg.max_base_replacements
-        ):
+        if res.failure is not FailureMode.WORKSPACE_LIMIT:
+            break
+        done = cfg.door_done_rad if res.opening_kind == "revolute" else cfg.drawer_done_m
+        if res.opening_kind != "displacement" and res.opening >= done:
+            res = replace(res, failure=None, detail=res.detail + "; far enough")
+            break
+        if replacements >= cfg.max_base_replacements:
             break
         replacements += 1
         traj_now = np.asarray(estimator.trajectory())
@@ -376,31 +438,49 @@ def _replace_base(  # noqa: PLR0917
 ) -> BasePose | None:
     """Release, retreat, move the base so the rest of the opening is reachable, re-grasp."""
     X_now = motion.X_world_gripper()
+    X_pre = X_now @ Pose(np.array([0.0, 0.0, -cfg.grasp.pregrasp_distance_m]))
+    chosen = None
     if len(traj) >= 10:
         sel = select_model(traj, noise=cfg.noise, rng=rng)
         model = sel.best
         q0, q1 = float(model.inverse(traj[0])), float(model.inverse(traj[-1]))
         sign = 1.0 if q1 >= q0 else -1.0
         speed = max(float(np.linalg.norm(np.asarray(model.tangent(q1))[:3])), 1e-6)
-        limit = cfg.open.max_opening_rad if model.kind == "revolute" else cfg.open.max_opening_m
-        q_end = q0 + sign * limit
-        n = max(2, int(abs(q_end - q1) * speed / 0.05) + 1)
+        if model.kind == "revolute":
+            goals = (cfg.open.max_opening_rad, cfg.door_done_rad + 0.15, cfg.door_done_rad)
+        else:
+            goals = (cfg.open.max_opening_m, cfg.drawer_done_m + 0.02, cfg.drawer_done_m)
         X_off = model.forward(q1).inverse() @ X_now
-        targets = [model.forward(float(q)) @ X_off for q in np.linspace(q1, q_end, n)]
-        swept = _swept_by_model(model, q0, q_end, prior)
+        # the furthest goal some base pose reaches from here
+        for goal in goals:
+            q_end = q0 + sign * goal
+            if (q_end - q1) * sign <= 0:
+                continue
+            n = max(2, int(abs(q_end - q1) * speed / 0.05) + 1)
+            targets = [model.forward(float(q)) @ X_off for q in np.linspace(q1, q_end, n)]
+            swept = _swept_by_model(model, q0, q_end, prior)
+            chosen = _choose_base(robot, rmap, [X_pre, *targets], world, swept, cfg)
+            if chosen is not None:
+                break
     else:
-        targets = [X_now]
         swept = _front_swept_points(prior, cfg.front_clearance_m)
-    X_pre = X_now @ Pose(np.array([0.0, 0.0, -cfg.grasp.pregrasp_distance_m]))
-    base = _choose_base(robot, rmap, [X_pre, *targets], world, swept, cfg)
-    if base is None:
+        chosen = _choose_base(robot, rmap, [X_pre, X_now], world, swept, cfg)
+    if chosen is None:
         _log.info("no base pose reaches the rest of the opening")
         return None
+    base, q_pre = chosen
+    # the open part is an obstacle now (the map's box is the closed object)
+    if len(traj) >= 10:
+        part = _swept_by_model(model, q1, q1, prior)
+        motion.world = CollisionWorld(
+            world.boxes, np.concatenate([world.points_world, part]), world.margin_m
+        )
     motion.safe_stop(q_home)
+    motion.world = world
     if not _drive(robot, base, X_now.position, cfg, world):
         _log.info("the base could not drive to %s", base.as_array())
         return None
-    g = grasp_handle(motion, handle_pose_from_gripper(X_now), cfg.grasp)
+    g = grasp_handle(motion, handle_pose_from_gripper(X_now), cfg.grasp, q_seed=q_pre)
     if g.failure is not None:
         _log.info("re-grasp after base re-placement failed: %s", g.detail)
         return None
@@ -464,19 +544,20 @@ def operate_known_object(
     targets = [model.forward(float(q)) @ X_off for q in np.linspace(q_from, q_to, n)]
     X_pre = targets[0] @ Pose(np.array([0.0, 0.0, -cfg.grasp.pregrasp_distance_m]))
     swept = _swept_by_model(model, q_from, q_to, prior)
-    base = _choose_base(robot, rmap, [X_pre, *targets], world, swept, cfg)
-    if base is None:
+    chosen = _choose_base(robot, rmap, [X_pre, *targets], world, swept, cfg)
+    if chosen is None:
         ph = phases.end(
             name, FailureMode.WORKSPACE_LIMIT, q_from, "no base pose reaches the trajectory"
         )
         motion.safe_stop(q_home)
         return ReplayOutcome(ph, False, None, False)
+    base, q_pre = chosen
     if not _drive(robot, base, X_world_handle.position, cfg, world):
         ph = phases.end(name, FailureMode.BLOCKED, q_from, "the base could not drive there")
         motion.safe_stop(q_home)
         return ReplayOutcome(ph, False, None, True)
     robot.point_head(X_world_handle.position)
-    g = grasp_handle(motion, X_world_handle, cfg.grasp)
+    g = grasp_handle(motion, X_world_handle, cfg.grasp, q_seed=q_pre)
     if g.failure is not None:
         ph = phases.end(name, g.failure, q_from, g.detail)
         motion.safe_stop(q_home)

@@ -81,20 +81,38 @@ class GraspResult:
     detail: str
 
 
-def _solve(motion: Motion, X_world: Pose, seed: FloatArray | None = None) -> FloatArray | None:
-    q = motion.robot.inverse_kinematics(motion.to_base(X_world), q_seed=seed)
-    if q is None:
-        return None
-    got = motion.robot.base_pose().as_pose() @ motion.robot.forward_kinematics(np.asarray(q))
-    return np.asarray(q) if got.isclose(X_world, atol_m=0.01, atol_rad=0.05) else None
+def _solve(
+    motion: Motion, X_world: Pose, seed: FloatArray | None = None, margin_rad: float = 0.1
+) -> FloatArray | None:
+    """IK for a world pose, refusing solutions within ``margin_rad`` of a joint limit."""
+    lower, upper = (np.asarray(a, dtype=np.float64) for a in motion.robot.arm_joint_limits())
+    seeds: list[FloatArray | None] = [seed, (lower + upper) / 2] if seed is not None else [None]
+    if seed is None:
+        seeds.append((lower + upper) / 2)
+    for s in seeds:
+        q = motion.robot.inverse_kinematics(motion.to_base(X_world), q_seed=s)
+        if q is None:
+            continue
+        q = np.asarray(q, dtype=np.float64)
+        if np.any(q < lower + margin_rad) or np.any(q > upper - margin_rad):
+            continue
+        got = motion.robot.base_pose().as_pose() @ motion.robot.forward_kinematics(q)
+        if got.isclose(X_world, atol_m=0.01, atol_rad=0.05):
+            return q
+    return None
 
 
 def grasp_handle(
-    motion: Motion, X_world_handle: Pose, config: GraspConfig | None = None
+    motion: Motion,
+    X_world_handle: Pose,
+    config: GraspConfig | None = None,
+    *,
+    q_seed: FloatArray | None = None,
 ) -> GraspResult:
     """Grasp the handle at ``X_world_handle`` (map estimate). Leaves the gripper closed on it.
 
-    On failure the arm is left where it stopped; the caller brings it to the safe state.
+    ``q_seed`` (e.g. the joint solution found when placing the base) seeds the pre-grasp
+    IK. On failure the arm is left where it stopped; the caller brings it to the safe state.
     """
     cfg = config or GraspConfig()
     robot = motion.robot
@@ -103,7 +121,7 @@ def grasp_handle(
     for flip in (False, True):
         X_grasp = gripper_pose_for_handle(X_world_handle, flip=flip)
         X_pre = X_grasp @ Pose(np.array([0.0, 0.0, -cfg.pregrasp_distance_m]))
-        q_pre = _solve(motion, X_pre)
+        q_pre = _solve(motion, X_pre, q_seed)
         if q_pre is None:
             continue
         q_in = _solve(motion, X_grasp, q_pre)

@@ -68,6 +68,12 @@ class OpenConfig:
     timeout_s : the whole opening may take at most this long.
     settle_s : hold still this long after the grasp, then tare the wrist force.
     force_filter : smoothing factor (0..1] of the first-order filter on the pulling force.
+    record_min_step_m : the estimator is updated in a cycle only if the gripper moved this
+        far since the last pose it received (poses at standstill carry no information and
+        would only slow the estimator down).
+    turn_with_model : turn the hand's equilibrium orientation as the model predicts; off by
+        default: the equilibrium orientation is the measured one, so the wrist is compliant
+        in rotation and the handle turns the hand (no torque that would twist the grasp).
     """
 
     dt_s: float = 0.01
@@ -92,6 +98,8 @@ class OpenConfig:
     timeout_s: float = 60.0
     settle_s: float = 0.3
     force_filter: float = 0.2
+    record_min_step_m: float = 0.002
+    turn_with_model: bool = False
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -184,6 +192,7 @@ def open_while_learning(
     opening, kind = 0.0, "displacement"
     max_force = 0.0
     state: EstimatorState | None = None
+    last_fed = X0.position.copy()
 
     def result(failure: FailureMode | None, detail: str) -> OpenResult:
         ctrl.reset()
@@ -206,7 +215,9 @@ def open_while_learning(
         row = X.as_array()
         poses.append(row)
         stamps.append(now)
-        state = estimator.update(X)
+        if state is None or float(np.linalg.norm(X.position - last_fed)) >= cfg.record_min_step_m:
+            state = estimator.update(X)
+            last_fed = X.position.copy()
         wrench = robot.wrist_wrench()
         f_world = X.rotation.apply(np.array(wrench.force)) - f_tare_world
 
@@ -225,11 +236,15 @@ def open_while_learning(
             q_now = float(model.inverse(row))
             speed_per_q = float(np.linalg.norm(np.asarray(model.tangent(q_now))[:3]))
             step_q = cfg.lookahead_m / max(speed_per_q, 1e-6)
+            X_here = model.forward(q_now)
             X_ahead = model.forward(q_now + sign * step_q)
             d = _unit(X_ahead.position - X.position)
             if d is not None:
                 direction = d
-                target_rot = X_ahead.quaternion
+                if cfg.turn_with_model:
+                    # turn the hand as the model turns between here and ahead
+                    delta = X_ahead.rotation * X_here.rotation.inv()
+                    target_rot = (delta * X.rotation).as_quat()
             kind = str(model.kind)
             opening = abs(q_now - q_first)
         else:

@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import logging
+
 import numpy as np
 
 from articulation import FloatArray, Pose
@@ -20,6 +22,8 @@ from robot_iface.skills._planner import PlannerConfig, arm_state_checker, plan_j
 
 __all__ = ["Motion", "MotionConfig"]
 
+_log = logging.getLogger(__name__)
+
 
 @dataclass(frozen=True, slots=True)
 class MotionConfig:
@@ -31,6 +35,8 @@ class MotionConfig:
     cartesian_speed_m_s : speed of straight-line equilibrium moves.
     retreat_m : how far the gripper backs off along its approach axis before a transfer.
     settle_s : time to let the arm settle after a straight move.
+    goal_tolerance_rad : a planned move that ends within this of its goal (every joint)
+        counts as done even if the follower did not settle within its own tolerance.
     planner : the joint-space planner's parameters.
     pid : the joint-space follower's parameters.
     impedance : gains of the equilibrium-point controller.
@@ -40,6 +46,7 @@ class MotionConfig:
     cartesian_speed_m_s: float = 0.1
     retreat_m: float = 0.12
     settle_s: float = 0.3
+    goal_tolerance_rad: float = 0.06
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     pid: PidConfig = field(default_factory=PidConfig)
     impedance: ImpedanceConfig = field(default_factory=ImpedanceConfig)
@@ -96,7 +103,21 @@ class Motion:
         """
         q0 = np.asarray(self.robot.arm_state().positions, dtype=np.float64)
         lo, hi = self.robot.arm_joint_limits()
-        free = self.free_checker(world)
+        w = world or self.world
+        X_wb = self.robot.base_pose().as_pose()
+
+        def clearance(q: FloatArray) -> float:
+            sph = np.array(self.geometry.spheres_base(q))
+            sph[:, :3] = X_wb.transform_points(sph[:, :3])
+            return w.clearance(sph)
+
+        # a start or goal already closer than the margin (the hand beside a front) may still
+        # move: the allowed clearance is relaxed to what the worse of the two has, less 1 cm
+        need = min(w.margin_m, clearance(q0) - 0.01, clearance(np.asarray(q_goal)) - 0.01)
+
+        def free(q: FloatArray) -> bool:
+            return clearance(q) >= need
+
         path = plan_joint_path(
             q0,
             np.asarray(q_goal),
@@ -107,11 +128,21 @@ class Motion:
             config=self.config.planner,
         )
         if path is None:
+            _log.info("no collision-free joint path (start clearance %.3f m)", clearance(q0))
             return False
         result = self.follower.follow(path, dt_s=self.config.dt_s)
         self.controller.reset(np.asarray(self.robot.arm_state().positions))
         self.controller.command_joints(path[-1])
-        return result.completed
+        err = float(np.max(np.abs(np.asarray(self.robot.arm_state().positions) - path[-1])))
+        if not result.completed:
+            _log.info(
+                "joint path not completed: %s, error %.3f rad, q %s goal %s",
+                result.stop_reason,
+                err,
+                np.round(self.robot.arm_state().positions, 2),
+                np.round(path[-1], 2),
+            )
+        return result.completed or err < self.config.goal_tolerance_rad
 
     def move_straight(
         self,

@@ -335,7 +335,8 @@ class BasePlacementConfig:
     step_m : grid spacing of candidate positions.
     yaw_offsets_rad : candidate headings relative to facing the targets' centroid.
     footprint_radius_m : the base as a vertical cylinder of this radius ...
-    footprint_height_m : ... and this height, checked against the map's boxes.
+    footprint_height_m : ... and this height (the robot below its arm: up to just under a
+        counter top), checked against the map's boxes and the cloud.
     clearance_m : extra gap to obstacles and to the swept volume of the moving part.
     min_score : every target must score at least this.
     max_candidates : how many to return, best first.
@@ -345,7 +346,7 @@ class BasePlacementConfig:
     step_m: float = 0.05
     yaw_offsets_rad: tuple[float, ...] = tuple(np.deg2rad([-60, -40, -20, 0, 20, 40, 60]).tolist())
     footprint_radius_m: float = 0.4
-    footprint_height_m: float = 0.4
+    footprint_height_m: float = 0.85
     clearance_m: float = 0.05
     min_score: float = 0.3
     max_candidates: int = 10
@@ -463,14 +464,18 @@ def verified_base_poses(
     *,
     max_checks: int = 6,
     max_joint_jump_rad: float = 0.6,
+    joint_margin_rad: float = 0.1,
 ) -> list[tuple[BaseCandidate, FloatArray]]:
     """The candidates (in order) from which IK reaches every target, with the joint path.
 
     IK is solved along the targets in order, each seeded by the previous solution, so the
     returned (T, n) joint path has no branch flips larger than ``max_joint_jump_rad``.
-    At most ``max_checks`` candidates are tried (IK failures are slow).
+    At most ``max_checks`` candidates are tried (IK failures are slow). Solutions closer
+    than ``joint_margin_rad`` to a joint limit are refused (the arm cannot hold them against
+    gravity with torque to spare, nor move on from them).
     """
     out: list[tuple[BaseCandidate, FloatArray]] = []
+    lower, upper = (np.asarray(a, dtype=np.float64) for a in robot.arm_joint_limits())
     for cand in list(candidates)[:max_checks]:
         X_base_world = cand.base.as_pose().inverse()
         seed: FloatArray | None = None
@@ -481,6 +486,8 @@ def verified_base_poses(
                 break
             q = np.asarray(q, dtype=np.float64)
             if seed is not None and float(np.max(np.abs(q - seed))) > max_joint_jump_rad:
+                break
+            if np.any(q < lower + joint_margin_rad) or np.any(q > upper - joint_margin_rad):
                 break
             path.append(q)
             seed = q

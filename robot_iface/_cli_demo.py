@@ -1,0 +1,228 @@
+"""``artimap demo``: the whole loop in a simulated seed kitchen.
+
+Explores every reachable object the map does not know yet (grasp, open while learning,
+close, re-open in joint space, close), then closes and re-opens each learned one from the
+map alone. Prints a table per object with the error against the simulator's ground truth
+(evaluation only: the skills never see it). The map persists, so a second run on the same
+store re-opens from memory without learning.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from knowledge import DEFAULT_STORE, ArticulatedObjectRecord, HandleRecord, SemanticMap
+from robot_iface.tasks import TaskConfig, TaskResult, close, explore, open
+
+__all__ = ["register", "run_demo", "write_prior_map"]
+
+#: Simulator kinds -> map kinds (objects and handles).
+OBJECT_KIND = {
+    "drawer": "drawer",
+    "cabinet_door": "cabinet_door",
+    "fridge_door": "refrigerator",
+    "dishwasher_door": "dishwasher",
+    "oven_door": "oven",
+}
+HANDLE_KIND = {"bar": "bar", "round_bar": "bar", "knob": "knob", "lever": "lever"}
+#: Instance IRIs of the demo's kitchens.
+BASE_IRI = "https://w3id.org/artimap/data/"
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``demo`` command."""
+    p = subparsers.add_parser(
+        "demo",
+        help="explore a simulated kitchen, then re-open what was learned from the map",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--kitchen", default="kitchen1", metavar="NAME", help="default: kitchen1")
+    p.add_argument(
+        "--map",
+        default=DEFAULT_STORE,
+        metavar="STORE",
+        help=f"the map: a directory, 'memory:' or a SPARQL endpoint (default {DEFAULT_STORE})",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--seed", type=int, default=0, help="seed of the simulator and the skills")
+    p.add_argument(
+        "--objects", nargs="*", default=None, metavar="NAME", help="only these objects (names)"
+    )
+    p.set_defaults(handler=run_demo)
+
+
+def object_iri(object_id: str) -> str:
+    """The map IRI of a simulated object ``"<kitchen>/<name>"``."""
+    return BASE_IRI + object_id
+
+
+def write_prior_map(smap: SemanticMap, robot: Any) -> list[str]:
+    """Write the simulator's prior map (coarse poses with a few cm of error) for every object
+    the map does not have yet, in one transaction. Returns every object's IRI."""
+    kitchen = BASE_IRI + robot.world.kitchen.name
+    known = {rec.iri for rec in smap.list_objects()}
+    records: list[Any] = []
+    iris = []
+    for prior in robot.world.prior_map():
+        iri = object_iri(prior.object_id)
+        iris.append(iri)
+        if iri in known:
+            continue
+        records.append(
+            ArticulatedObjectRecord(
+                iri,
+                OBJECT_KIND[prior.kind],  # type: ignore[arg-type]
+                kitchen,
+                prior.X_world_object,
+                np.array(prior.size),
+                label=prior.object_id.split("/")[-1],
+            )
+        )
+        records.append(
+            HandleRecord(
+                iri + "/handle",
+                iri,
+                HANDLE_KIND[prior.handle_kind],  # type: ignore[arg-type]
+                prior.X_world_handle,
+                prior.specular,
+            )
+        )
+    if records:
+        smap.put(*records, robot="prior-map")
+    return iris
+
+
+@dataclass
+class _Row:
+    object: str
+    kind: str
+    reachable: bool = True
+    from_memory: bool = False
+    learned_model: str | None = None
+    true_model: str | None = None
+    model_correct: bool = False
+    size_error_pct: float | None = None
+    opening: float | None = None
+    range_max: float | None = None
+    explore: str = "skipped"
+    reopen: str = "skipped"
+    close: str = "skipped"
+    failure_mode: str | None = None
+    seconds: float = 0.0
+
+    def as_json(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+def _status(result: TaskResult | None) -> str:
+    if result is None:
+        return "skipped"
+    return "succeeded" if result.succeeded else "failed"
+
+
+def _evaluate(row: _Row, robot: Any, sim_id: str, smap: SemanticMap, iri: str) -> None:
+    """Error against ground truth (evaluation only)."""
+    gt = robot.world.ground_truth(sim_id)
+    row.true_model = gt.joint_type
+    rec = smap.current_model(iri)
+    if rec is None or rec.range is None:
+        return
+    row.learned_model = rec.kind
+    row.model_correct = rec.kind == gt.joint_type
+    row.range_max = rec.range[1]
+    p: Any = rec.parameters
+    if rec.kind == "revolute" and row.model_correct:
+        row.size_error_pct = 100.0 * (float(p.radius) - gt.handle_lever_m) / gt.handle_lever_m
+    elif rec.kind == "prismatic" and row.model_correct:
+        true_stroke = gt.limits[1] - gt.limits[0]
+        row.size_error_pct = 100.0 * (rec.range[1] - rec.range[0] - true_stroke) / true_stroke
+
+
+def run_demo(args: argparse.Namespace) -> int:
+    """The demo's handler."""
+    from robot_iface.sim import SimConfig, SimRobot
+
+    cfg = TaskConfig(seed=args.seed)
+    smap = SemanticMap.open(args.map)
+    try:
+        if not smap.initialized():
+            smap.init()
+        rows = []
+        with SimRobot(SimConfig(kitchen=args.kitchen, seed=args.seed)) as robot:
+            iris = write_prior_map(smap, robot)
+            names = {iri.rsplit("/", 1)[-1]: iri for iri in iris}
+            chosen = args.objects or list(names)
+            for name in chosen:
+                if name not in names:
+                    print(f"artimap demo: no object {name!r} in {args.kitchen}", file=sys.stderr)
+                    return 2
+            for k, name in enumerate(chosen, 1):
+                iri = names[name]
+                sim_id = f"{robot.world.kitchen.name}/{name}"
+                print(f"[{k}/{len(chosen)}] {name} ...", file=sys.stderr, flush=True)
+                t0 = time.monotonic()
+                row = _Row(iri, smap.get_object(iri).kind)
+                known = smap.current_model(iri) is not None
+                if known:
+                    row.from_memory = True
+                    op = open(smap, robot, iri, config=cfg)
+                    row.reopen = _status(op)
+                    row.reachable = op.reachable
+                    cl = close(smap, robot, iri, config=cfg) if op.succeeded else None
+                    row.close = _status(cl)
+                    failed = [r for r in (op, cl) if r is not None and not r.succeeded]
+                    row.failure_mode = failed[0].episode.failure_mode if failed else None
+                else:
+                    ex = explore(smap, robot, iri, config=cfg)
+                    row.reachable = ex.reachable
+                    row.explore = _status(ex)
+                    opens = [e for e in ex.episodes if e.action == "open"]
+                    closes = [e for e in ex.episodes if e.action == "close"]
+                    row.reopen = opens[-1].outcome if opens else "skipped"
+                    row.close = closes[-1].outcome if closes else "skipped"
+                    bad = [e for e in ex.episodes if e.outcome == "failed"]
+                    row.failure_mode = bad[0].failure_mode if bad else None
+                    row.opening = ex.episode.configuration_reached
+                    if not ex.reachable:
+                        row.explore = "skipped"
+                _evaluate(row, robot, sim_id, smap, iri)
+                row.seconds = round(time.monotonic() - t0, 1)
+                rows.append(row)
+                print(
+                    f"    {row.explore}/{row.reopen}/{row.close} {row.failure_mode or ''}",
+                    file=sys.stderr,
+                    flush=True,
+                )
+        if args.json:
+            print(json.dumps({"kitchen": args.kitchen, "objects": [r.as_json() for r in rows]}))
+        else:
+            _print_table(args.kitchen, rows)
+    finally:
+        smap.close()
+    return 0
+
+
+def _print_table(kitchen: str, rows: list[_Row]) -> None:
+    head = (
+        f"{'object':26} {'kind':12} {'memory':6} {'model':9} {'truth':9} {'range':>7} "
+        f"{'err %':>6} {'explore':9} {'reopen':9} {'close':9} {'failure':22} {'s':>6}"
+    )
+    print(f"kitchen {kitchen}")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        rng = f"{r.range_max:.3f}" if r.range_max is not None else "-"
+        err = f"{r.size_error_pct:+.1f}" if r.size_error_pct is not None else "-"
+        print(
+            f"{r.object.rsplit('/', 1)[-1]:26} {r.kind:12} {'yes' if r.from_memory else 'no':6} "
+            f"{r.learned_model or '-':9} {r.true_model or '-':9} {rng:>7} {err:>6} "
+            f"{r.explore:9} {r.reopen:9} {r.close:9} {r.failure_mode or '-':22} {r.seconds:6.1f}"
+        )

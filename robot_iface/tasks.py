@@ -1,0 +1,482 @@
+"""Tasks: the skills composed with the semantic map.
+
+``explore(map, robot, object)`` learns an object the map does not know how to open;
+``open(map, robot, object, to=...)`` and ``close(map, robot, object)`` operate a known one
+from its stored model alone. Each reads what it needs from the map, runs the skills on the
+``Robot`` protocol, and writes everything it learned and every attempt (``am:Episode``) to
+the map in one transaction. Each returns a ``TaskResult`` holding the task's episode.
+"""
+
+from __future__ import annotations
+
+import uuid
+from dataclasses import dataclass, field
+from datetime import UTC, datetime, timedelta
+from pathlib import Path
+
+import numpy as np
+
+from articulation import ArticulationModel, FloatArray, Pose, PrismaticModel, RevoluteModel
+from articulation.errors import InvalidInputError, NotFoundError
+from knowledge import (
+    DoorFeaturesRecord,
+    EpisodeRecord,
+    FitQuality,
+    HandleRecord,
+    ModelRecord,
+    PrismaticParameters,
+    Record,
+    RevoluteParameters,
+    SemanticMap,
+)
+from robot_iface.robot import Robot
+from robot_iface.skills import (
+    Box,
+    CollisionWorld,
+    ReachabilityConfig,
+    ReachabilityMap,
+    load_or_build_reachability_map,
+    scan_points,
+)
+from robot_iface.skills._episode import (
+    EpisodeConfig,
+    ExploreOutcome,
+    ObjectPrior,
+    PhaseResult,
+    explore_object,
+    handle_pose_from_gripper,
+    operate_known_object,
+)
+from robot_iface.skills._failure import SkillOutcome
+from robot_iface.skills._replay import ObservationHook
+
+__all__ = ["TaskConfig", "TaskResult", "close", "explore", "open"]
+
+_DOOR_KINDS = ("cabinet_door", "refrigerator", "dishwasher", "oven", "room_door")
+
+
+@dataclass(frozen=True, slots=True)
+class TaskConfig:
+    """Parameters of the tasks.
+
+    Attributes
+    ----------
+    episode : the skills' parameters.
+    reachability : the reachability map's grid (cached on disk, see ``cache_dir``).
+    cache_dir : where the reachability map is cached (default: the user cache directory).
+    scan : look around with the head camera for obstacles before acting.
+    seed : seeds the planners and the articulation estimator.
+    """
+
+    episode: EpisodeConfig = field(default_factory=EpisodeConfig)
+    reachability: ReachabilityConfig = field(default_factory=ReachabilityConfig)
+    cache_dir: Path | None = None
+    scan: bool = True
+    seed: int = 0
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class TaskResult:
+    """What a task did.
+
+    Attributes
+    ----------
+    episode : the task's own episode (explore, open or close), as written to the map.
+    episodes : every episode written (explore also writes close / open / close episodes of
+        its later phases).
+    model : the model written (explore) or followed (open / close); None if none.
+    phases : the skill phases, in order.
+    from_memory : True if the task used a stored model without learning.
+    reachable : False if no base pose reached the handle.
+    trajectory : (N, 7) observed gripper trajectory while learning (world frame).
+    disagrees : True if execution disagreed with the stored model.
+    """
+
+    episode: EpisodeRecord
+    episodes: tuple[EpisodeRecord, ...]
+    model: ModelRecord | None
+    phases: tuple[PhaseResult, ...]
+    from_memory: bool
+    reachable: bool
+    trajectory: FloatArray = field(default_factory=lambda: np.zeros((0, 7)))
+    disagrees: bool = False
+
+    @property
+    def succeeded(self) -> bool:
+        """True if the task's own episode succeeded."""
+        return self.episode.outcome == "succeeded"
+
+
+# map access --------------------------------------------------------------------------------------
+
+
+def _object_prior(smap: SemanticMap, obj: str) -> tuple[ObjectPrior, HandleRecord]:
+    rec = smap.get_object(obj)
+    handle = smap.handle_of(obj)
+    if rec.pose is None or rec.size is None or handle.pose is None:
+        raise InvalidInputError(
+            f"object {obj} needs a front pose, a size and a handle pose in the map to be operated"
+        )
+    w, h, d = (float(v) for v in rec.size)
+    return ObjectPrior(obj, rec.kind, rec.pose, (w, h, d), handle.pose), handle
+
+
+def _world(smap: SemanticMap, robot: Robot, cfg: TaskConfig) -> CollisionWorld:
+    """The kitchen as the robot perceives it: the map's boxes and (optionally) a head scan."""
+    boxes = []
+    for rec in smap.list_objects():
+        if rec.pose is None or rec.size is None:
+            continue
+        w, h, d = (float(v) for v in rec.size)
+        centre = rec.pose @ Pose(np.array([-d / 2, 0.0, 0.0]))
+        boxes.append(Box(centre, np.array([d / 2, w / 2, h / 2]), name=rec.iri))
+    points = scan_points(robot) if cfg.scan else np.zeros((0, 3))
+    return CollisionWorld(boxes, points)
+
+
+def _rmap(robot: Robot, cfg: TaskConfig) -> ReachabilityMap:
+    return load_or_build_reachability_map(robot, cfg.reachability, cache_dir=cfg.cache_dir)
+
+
+def _iri(obj: str, what: str) -> str:
+    return f"{obj}/{what}/{uuid.uuid4().hex[:12]}"
+
+
+def _now() -> datetime:
+    return datetime.now(UTC)
+
+
+def model_to_record(model: ArticulationModel, iri: str, obj: str, **kw: object) -> ModelRecord:
+    """A canonical ``ModelRecord`` (q = 0 closed, growing while opening) of a model."""
+    params: PrismaticParameters | RevoluteParameters
+    if isinstance(model, PrismaticModel):
+        params = PrismaticParameters(model.origin, model.direction, model.rotation)
+    elif isinstance(model, RevoluteModel):
+        params = RevoluteParameters(
+            model.axis_point,
+            model.axis_direction,
+            model.radius,
+            model.rotation_offset,
+            model.reference_direction,
+        )
+    else:
+        raise InvalidInputError(f"only prismatic and revolute models are stored (got {model.kind})")
+    return ModelRecord(iri, obj, model.kind, params, **kw)  # type: ignore[arg-type]
+
+
+def record_to_model(rec: ModelRecord) -> ArticulationModel:
+    """The articulation model of a stored ``ModelRecord``."""
+    p = rec.parameters
+    if isinstance(p, PrismaticParameters):
+        return PrismaticModel(p.origin, p.direction, p.rotation, has_orientation=False)
+    if isinstance(p, RevoluteParameters):
+        return RevoluteModel(
+            p.axis_point,
+            p.axis_direction,
+            p.radius,
+            p.reference_direction,
+            p.grasp_rotation,
+            has_orientation=False,
+        )
+    raise InvalidInputError(f"model {rec.iri} has no prismatic or revolute parameters")
+
+
+def canonical_model(
+    model: ArticulationModel, q_closed: float, q_open: float
+) -> tuple[ArticulationModel, float]:
+    """The same mechanism re-parametrised so q = 0 is closed and q grows while opening.
+
+    Returns the model and the opening ``q_open`` in the new parametrisation (>= 0).
+    """
+    sign = 1.0 if q_open >= q_closed else -1.0
+    if isinstance(model, PrismaticModel):
+        origin = model.forward(q_closed).position
+        out: ArticulationModel = PrismaticModel(
+            origin, sign * model.direction, model.rotation, model.noise, has_orientation=False
+        )
+    elif isinstance(model, RevoluteModel):
+        closed = model.forward(q_closed).position
+        axis = sign * model.axis_direction
+        radial = closed - model.axis_point
+        radial = radial - axis * float(np.dot(radial, axis))
+        out = RevoluteModel(
+            model.axis_point, axis, model.radius, radial, noise=model.noise, has_orientation=False
+        )
+    else:
+        raise InvalidInputError(f"a {model.kind} model has no opening direction")
+    return out, abs(q_open - q_closed)
+
+
+def _door_features(prior: ObjectPrior, X_world_handle: Pose) -> DoorFeaturesRecord | None:
+    if prior.kind not in _DOOR_KINDS:
+        return None
+    w, h, _ = prior.size
+    local = (prior.X_world_front.inverse() @ X_world_handle).position
+    return DoorFeaturesRecord(
+        prior.object_id,
+        door_height=h,
+        door_width=w,
+        centre_height=float(prior.X_world_front.position[2]),
+        handle_offset_y=float(local[1]),
+        handle_offset_z=float(local[2]),
+    )
+
+
+def _episode(  # noqa: PLR0917
+    obj: str,
+    action: str,
+    robot: Robot,
+    phase: PhaseResult,
+    start: datetime,
+    end: datetime,
+    model: str | None,
+    note: str | None = None,
+) -> EpisodeRecord:
+    ok = phase.outcome is SkillOutcome.SUCCEEDED
+    return EpisodeRecord(
+        _iri(obj, "episode"),
+        obj,
+        action,  # type: ignore[arg-type]
+        robot.robot_id,
+        start,
+        end,
+        "succeeded" if ok else "failed",
+        None if ok or phase.failure is None else phase.failure.value,  # type: ignore[arg-type]
+        phase.q_reached,
+        model,
+        note or phase.detail or None,
+    )
+
+
+# tasks ------------------------------------------------------------------------------------------
+
+
+def explore(
+    smap: SemanticMap,
+    robot: Robot,
+    obj: str,
+    *,
+    config: TaskConfig | None = None,
+    on_observation: ObservationHook | None = None,
+) -> TaskResult:
+    """Explore ``obj``: grasp, open while learning, close, re-open in joint space, close.
+
+    Writes in one transaction: the handle pose as grasped, the learned model (``learned``,
+    canonical: q = 0 closed) with its range, door features (doors), and one episode per
+    phase (explore, close, open, close), or the explore episode with its failure mode.
+    """
+    cfg = config or TaskConfig()
+    prior, handle = _object_prior(smap, obj)
+    rng = np.random.default_rng(cfg.seed)
+    world = _world(smap, robot, cfg)
+    rmap = _rmap(robot, cfg)
+    wall_start = _now()
+    t0 = robot.now()
+    out = explore_object(
+        robot,
+        prior,
+        rmap=rmap,
+        world=world,
+        rng=rng,
+        config=cfg.episode,
+        on_observation=on_observation,
+    )
+    return _write_explore(smap, robot, prior, handle, out, wall_start, t0)
+
+
+def _wall(wall_start: datetime, t0: float, t: float) -> datetime:
+    """Wall-clock time of robot time ``t`` (robot clocks may run faster than real time)."""
+    return wall_start + timedelta(seconds=max(0.0, t - t0))
+
+
+def _write_explore(  # noqa: PLR0917
+    smap: SemanticMap,
+    robot: Robot,
+    prior: ObjectPrior,
+    handle: HandleRecord,
+    out: ExploreOutcome,
+    wall_start: datetime,
+    t0: float,
+) -> TaskResult:
+    obj = prior.object_id
+    records: list[Record] = []
+    model_rec: ModelRecord | None = None
+    canon: ArticulationModel | None = None
+    q_open_c = 0.0
+    if (
+        out.selection is not None
+        and out.q_closed is not None
+        and out.q_open is not None
+        and out.selection.best.kind != "rigid"
+    ):
+        canon, q_open_c = canonical_model(out.selection.best, out.q_closed, out.q_open)
+        model_rec = model_to_record(
+            canon,
+            _iri(obj, "model"),
+            obj,
+            range=(0.0, q_open_c),
+            source="learned",
+            quality=FitQuality(
+                out.selection.confidence, out.selection.inlier_ratio, out.selection.n_poses
+            ),
+        )
+        records.append(model_rec)
+    if out.X_world_grasp is not None and out.succeeded:
+        X_handle = handle_pose_from_gripper(out.X_world_grasp)
+        records.append(
+            HandleRecord(
+                handle.iri, obj, handle.kind, X_handle, handle.specular, handle.length, handle.frame
+            )
+        )
+        feats = _door_features(prior, X_handle)
+        if feats is not None:
+            records.append(feats)
+    actions = {"explore": "explore", "close": "close", "reopen": "open", "close_again": "close"}
+    episodes = []
+    model_iri = model_rec.iri if model_rec is not None else None
+    for ph in out.phases:
+        q = ph.q_reached
+        if (
+            canon is not None
+            and q is not None
+            and out.q_closed is not None
+            and ph.name != "explore"
+        ):
+            # phases after learning report the configuration in the canonical parametrisation
+            q = abs(q - out.q_closed)
+        elif ph.name == "explore" and ph.q_reached is not None and out.q_closed is not None:
+            q = abs(ph.q_reached - out.q_closed)
+        ph_c = PhaseResult(ph.name, ph.outcome, ph.failure, q, ph.start_s, ph.end_s, ph.detail)
+        episodes.append(
+            _episode(
+                obj,
+                actions[ph.name],
+                robot,
+                ph_c,
+                _wall(wall_start, t0, ph.start_s),
+                _wall(wall_start, t0, ph.end_s),
+                model_iri,
+            )
+        )
+    records.extend(episodes)
+    smap.put(*records, robot=robot.robot_id)
+    return TaskResult(
+        episodes[0],
+        tuple(episodes),
+        model_rec,
+        tuple(out.phases),
+        False,
+        out.reachable,
+        out.trajectory,
+    )
+
+
+def _last_configuration(smap: SemanticMap, obj: str) -> float | None:
+    eps = [e for e in smap.episodes(obj) if e.configuration_reached is not None]
+    return eps[-1].configuration_reached if eps else None
+
+
+def open(
+    smap: SemanticMap,
+    robot: Robot,
+    obj: str,
+    *,
+    to: float = 1.0,
+    absolute: bool = False,
+    config: TaskConfig | None = None,
+    on_observation: ObservationHook | None = None,
+) -> TaskResult:
+    """Open ``obj`` from its stored model, in joint space, to ``to``.
+
+    ``to`` is a fraction of the stored range (default: all of it), or with ``absolute`` a
+    configuration in metres or radians. Without a stored model the object is explored
+    instead. If execution disagrees with the model (force limit, the hand leaving the
+    path), the object is explored again and the new model stored (the old one stays as
+    history).
+    """
+    cfg = config or TaskConfig()
+    rec = smap.current_model(obj)
+    if rec is None or rec.range is None or rec.parameters is None:
+        return explore(smap, robot, obj, config=cfg, on_observation=on_observation)
+    lo, hi = rec.range
+    q_to = float(to) if absolute else lo + float(to) * (hi - lo)
+    if not (lo - 1e-9 <= q_to <= hi + 1e-9):
+        raise InvalidInputError(
+            f"the opening must lie within the stored range {rec.range} (got {q_to})"
+        )
+    q_from = _current(smap, obj, rec)
+    result = _operate(smap, robot, obj, rec, q_from, q_to, "open", cfg, on_observation)
+    if not result.succeeded and result.disagrees:
+        relearned = explore(smap, robot, obj, config=cfg, on_observation=on_observation)
+        return relearned
+    return result
+
+
+def close(
+    smap: SemanticMap,
+    robot: Robot,
+    obj: str,
+    *,
+    config: TaskConfig | None = None,
+) -> TaskResult:
+    """Close ``obj`` along its stored model (joint space), from where it was left."""
+    cfg = config or TaskConfig()
+    rec = smap.current_model(obj)
+    if rec is None or rec.range is None or rec.parameters is None:
+        raise NotFoundError(f"object {obj} has no stored model to close along")
+    q_from = _current(smap, obj, rec)
+    return _operate(smap, robot, obj, rec, q_from, rec.range[0], "close", cfg, None)
+
+
+def _current(smap: SemanticMap, obj: str, rec: ModelRecord) -> float:
+    """Where the object was left: the last episode's configuration, within the range."""
+    assert rec.range is not None
+    q = _last_configuration(smap, obj)
+    lo, hi = rec.range
+    return float(np.clip(q if q is not None else lo, lo, hi))
+
+
+def _operate(  # noqa: PLR0917
+    smap: SemanticMap,
+    robot: Robot,
+    obj: str,
+    rec: ModelRecord,
+    q_from: float,
+    q_to: float,
+    action: str,
+    cfg: TaskConfig,
+    on_observation: ObservationHook | None,
+) -> TaskResult:
+    prior, _ = _object_prior(smap, obj)
+    model = record_to_model(rec)
+    assert rec.range is not None
+    rng = np.random.default_rng(cfg.seed)
+    world = _world(smap, robot, cfg)
+    rmap = _rmap(robot, cfg)
+    wall_start = _now()
+    t0 = robot.now()
+    out = operate_known_object(
+        robot,
+        model,
+        prior=prior,
+        q_closed=rec.range[0],
+        q_from=q_from,
+        q_to=q_to,
+        rmap=rmap,
+        world=world,
+        rng=rng,
+        config=cfg.episode,
+        on_observation=on_observation,
+        name=action,
+    )
+    ep = _episode(
+        obj,
+        action,
+        robot,
+        out.phase,
+        _wall(wall_start, t0, out.phase.start_s),
+        _wall(wall_start, t0, out.phase.end_s),
+        rec.iri,
+    )
+    smap.put(ep, robot=robot.robot_id)
+    return TaskResult(ep, (ep,), rec, (out.phase,), True, out.reachable, disagrees=out.disagrees)
