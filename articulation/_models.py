@@ -9,7 +9,7 @@ inlier of the fitted trajectory and increasing in the direction the object moved
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal, Self
 
@@ -565,6 +565,34 @@ def _circle_through(
     return centre, axb / math.sqrt(n2), float(np.linalg.norm(p1 - centre))
 
 
+def _damped_gauss_newton_step(
+    residuals: Callable[[FloatArray], FloatArray], p0: FloatArray
+) -> FloatArray:
+    """One Levenberg-Marquardt step from ``p0`` (forward-difference Jacobian)."""
+    r0 = residuals(p0)
+    cost = float(r0 @ r0)
+    jac = np.empty((len(r0), len(p0)))
+    for j in range(len(p0)):
+        h = 1e-6 * max(1.0, abs(float(p0[j])))
+        pj = p0.copy()
+        pj[j] += h
+        jac[:, j] = (residuals(pj) - r0) / h
+    a = jac.T @ jac
+    g = jac.T @ r0
+    damping = 1e-3
+    for _ in range(4):
+        try:
+            dp = -np.linalg.solve(a + damping * np.diag(np.diag(a)) + 1e-12 * np.eye(len(p0)), g)
+        except np.linalg.LinAlgError:
+            return p0
+        p1 = p0 + dp
+        r1 = residuals(p1)
+        if float(r1 @ r1) < cost:
+            return p1
+        damping *= 10.0
+    return p0
+
+
 def _rev_eval(  # noqa: PLR0917
     c: FloatArray, rc: FloatArray, r: float, roff: FloatArray, data: Data, noise: NoiseModel
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -871,13 +899,16 @@ class RevoluteModel(_ModelBase):
         n_par = 9 if ori else 6
         p0 = np.zeros(n_par)
         p0[5] = math.log(frac / (1.0 - frac))
-        try:
-            sol = least_squares(
-                residuals, p0, method="lm", x_scale="jac", max_nfev=max_nfev * (n_par + 1)
-            )
-        except (ValueError, np.linalg.LinAlgError):
-            return self
-        c, rc, r, off = unpack(sol.x)
+        if kw.get("one_step"):
+            # The online estimator's per-cycle warm refinement: one damped Gauss-Newton
+            # step, without scipy's per-call set-up cost (about a millisecond).
+            x = _damped_gauss_newton_step(residuals, p0)
+        else:
+            try:
+                x = least_squares(residuals, p0, method="lm", x_scale="jac", max_nfev=max_nfev).x
+            except (ValueError, np.linalg.LinAlgError):
+                return self
+        c, rc, r, off = unpack(x)
         z = qrotate(rc, np.array([0.0, 0.0, 1.0]))
         ref = qrotate(rc, np.array([1.0, 0.0, 0.0]))
         return RevoluteModel(

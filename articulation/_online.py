@@ -74,9 +74,9 @@ class OnlineEstimator:
         min_poses: int = 10,
         stop_window: int = 20,
         growth: float = 1.25,
-        refine_subsample: int = 120,
+        refine_subsample: int = 60,
         max_radius_m: float = MAX_RADIUS_M,
-        sample_every: int = 5,
+        sample_every: int = 10,
     ) -> None:
         if min_poses < MIN_POSES:
             raise InvalidInputError(f"min_poses must be >= {MIN_POSES} (got {min_poses})")
@@ -159,7 +159,7 @@ class OnlineEstimator:
             # the data allow, even when the warm start sits in a poor local optimum.
             self._models = self._refine(data, hyp_scale=0.05, rounds=1, max_nfev=4)
         else:
-            self._models = self._refine(data, hyp_scale=0.0, rounds=1, max_nfev=2)
+            self._models = self._refine(data, hyp_scale=0.0, rounds=1, max_nfev=1, one_step=True)
         sel = compare(self._models, data)
         best = sel.best
         q_now = float(best._configurations(data.subset(slice(self._n - 1, self._n)))[0])
@@ -176,7 +176,7 @@ class OnlineEstimator:
         return self._state
 
     def _refine(
-        self, data: Data, *, hyp_scale: float, rounds: int, max_nfev: int
+        self, data: Data, *, hyp_scale: float, rounds: int, max_nfev: int, one_step: bool = False
     ) -> dict[str, ArticulationModel]:
         n = data.n
         # The newest poses matter most for a controller; keep them all, thin the rest.
@@ -194,6 +194,7 @@ class OnlineEstimator:
             rounds=rounds,
             max_nfev=max_nfev,
             hyp_scale=hyp_scale,
+            one_step=one_step,
         )
 
     def _moving(self) -> bool:

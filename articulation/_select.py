@@ -115,6 +115,7 @@ def fit_all(
     rounds: int = 3,
     max_nfev: int = 25,
     hyp_scale: float = 1.0,
+    one_step: bool = False,
 ) -> dict[str, ArticulationModel]:
     """Fit every model kind to ``data`` (warm-started from ``warm`` when given)."""
     warm = warm or {}
@@ -154,6 +155,7 @@ def fit_all(
         max_radius_m=max_radius_m,
         max_nfev=max_nfev,
         hyp_scale=hyp_scale,
+        one_step=one_step,
     )
     return models
 
