@@ -102,7 +102,7 @@ def test_place_base_reaches_a_handle_and_avoids_the_cabinet(rmap: ReachabilityMa
     assert cands
     for cand in cands:
         assert cabinet.distance([[cand.base.x, cand.base.y, 0.2]])[0] >= 0.33
-    verified = verified_base_poses(robot, cands, [handle], max_checks=10)
+    verified = verified_base_poses(robot, cands, [handle], max_checks=10, joint_margin_rad=0.0)
     assert verified, "no candidate is reachable by IK"
     best, path = verified[0]
     assert robot.inverse_kinematics(best.base.as_pose().inverse() @ handle) is not None
@@ -126,7 +126,7 @@ def test_place_base_for_a_whole_trajectory_and_swept_volume(rmap: ReachabilityMa
     assert cands
     for cand in cands:
         assert np.min(np.hypot(swept[:, 0] - cand.base.x, swept[:, 1] - cand.base.y)) >= 0.38 - 1e-9
-    verified = verified_base_poses(robot, cands, traj)
+    verified = verified_base_poses(robot, cands, traj, joint_margin_rad=0.0)
     assert verified
     assert verified[0][1].shape == (len(traj), 6)
 
