@@ -12,6 +12,7 @@ from robot_iface.service._results import QueryAnswer
 from robot_iface.service._serve import (
     SERVICE_FILE,
     LockedRobot,
+    RobotThread,
     ServeOptions,
     Service,
     find_service,
@@ -37,6 +38,7 @@ __all__ = [  # noqa: RUF022 (plain sorted(), like the other packages)
     "LockedRobot",
     "QueryAnswer",
     "Reply",
+    "RobotThread",
     "SCOPES",
     "SERVICE_FILE",
     "ServeOptions",

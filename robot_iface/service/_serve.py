@@ -11,15 +11,17 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import queue
 import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from articulation.errors import InvalidInputError
+from articulation.errors import InvalidInputError, RobotLinkError
 from knowledge import SemanticMap
 from robot_iface.service._config import ServiceConfig
 from robot_iface.service._events import watch_map
@@ -28,7 +30,15 @@ from robot_iface.service._sparql import SparqlEngine
 from robot_iface.service._tasks import TaskExecutor, TaskQueue
 from robot_iface.service._zenoh import ZenohService, zenoh_config
 
-__all__ = ["SERVICE_FILE", "LockedRobot", "ServeOptions", "Service", "find_service", "robot_state"]
+__all__ = [
+    "SERVICE_FILE",
+    "LockedRobot",
+    "RobotThread",
+    "ServeOptions",
+    "Service",
+    "find_service",
+    "robot_state",
+]
 
 #: Name of the file a running service writes into the embedded store's directory.
 SERVICE_FILE = "artimap-service.json"
@@ -106,6 +116,91 @@ def _pose_json(pose: Any) -> dict[str, list[float]]:
         "position": [float(v) for v in pose.position],
         "quaternion": [float(v) for v in pose.quaternion],
     }
+
+
+class RobotThread:
+    """A robot that lives in one thread of its own; calls from any thread run there.
+
+    PyBullet clients (and the EGL renderer's context) belong to the thread that made them,
+    so the simulated robot is created, used and closed in this thread: a task's calls and
+    the state publisher's reads are queued to it one at a time (properties too). Use as a
+    context manager or call ``close``.
+
+    Parameters
+    ----------
+    factory : builds the robot (called in the robot's thread).
+    """
+
+    def __init__(self, factory: Callable[[], Any]) -> None:
+        self._jobs: queue.Queue[tuple[Callable[[], Any], Future[Any]] | None] = queue.Queue()
+        self._ready: Future[Any] = Future()
+        self._thread = threading.Thread(
+            target=self._run, args=(factory,), name="robot", daemon=True
+        )
+        self._thread.start()
+        self._robot = self._ready.result()
+
+    def _run(self, factory: Callable[[], Any]) -> None:
+        try:
+            robot = factory()
+        except BaseException as exc:
+            self._ready.set_exception(exc)
+            return
+        self._ready.set_result(robot)
+        try:
+            while True:
+                job = self._jobs.get()
+                if job is None:
+                    return
+                fn, fut = job
+                if not fut.set_running_or_notify_cancel():
+                    continue
+                try:
+                    fut.set_result(fn())
+                except BaseException as exc:
+                    fut.set_exception(exc)
+        finally:
+            with contextlib.suppress(Exception):
+                robot.close()
+
+    def run(self, fn: Callable[[Any], Any]) -> Any:
+        """``fn(robot)`` in the robot's thread; its result (or exception)."""
+        if threading.current_thread() is self._thread:
+            return fn(self._robot)
+        fut: Future[Any] = Future()
+        if not self._thread.is_alive():
+            raise RobotLinkError("the robot's thread has stopped")
+        self._jobs.put((lambda: fn(self._robot), fut))
+        return fut.result()
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("_"):
+            raise AttributeError(name)
+        value = self.run(lambda robot: getattr(robot, name))
+        if not callable(value):
+            return value
+
+        def call(*args: Any, **kwargs: Any) -> Any:
+            return self.run(lambda _robot: value(*args, **kwargs))
+
+        return call
+
+    def close(self) -> None:
+        """Close the robot (in its thread) and end the thread."""
+        if self._thread.is_alive():
+            self._jobs.put(None)
+            self._thread.join(timeout=30)
+
+    def __enter__(self) -> RobotThread:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
 
 
 def robot_state(robot: Any) -> dict[str, Any]:

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from articulation.errors import NotFoundError
+from articulation.errors import ArtimapError, NotFoundError
 from knowledge import DATA, HANDLE_KINDS, SemanticMap
 from robot_iface.service._sparql import ServiceError
 from robot_iface.service._tasks import TaskContext, TaskOutcome, TaskRequest
@@ -99,8 +99,15 @@ class SimTaskExecutor:
         ):
             if name in params and value is not None:
                 kwargs[name] = value
+        if "on_observation" in params:
+            kwargs["on_observation"] = self._observer(context)
         context.progress(0.0, f"{request.action} {object_iri}")
-        episode = fn(self.map, self.robot, object_iri, **kwargs)
+        try:
+            result = fn(self.map, self.robot, object_iri, **kwargs)
+        except ArtimapError as exc:
+            return TaskOutcome(False, object=object_iri, message=f"{type(exc).__name__}: {exc}")
+        # robot_iface.tasks returns a TaskResult holding the episode (or the episode itself)
+        episode = getattr(result, "episode", result)
         outcome = getattr(episode, "outcome", None)
         return TaskOutcome(
             succeeded=outcome == "succeeded",
@@ -110,6 +117,18 @@ class SimTaskExecutor:
             message=getattr(episode, "note", None),
             cancelled=outcome == "cancelled",
         )
+
+    def _observer(self, context: TaskContext) -> Any:
+        """The skills' observation hook: progress messages and the gripper in the recording."""
+        recorder = self.recorder
+
+        def on_observation(obs: Any) -> None:
+            context.progress(None, f"step {obs.index}: q = {obs.configuration:.3f}")
+            if recorder is not None and getattr(recorder, "enabled", False):
+                recorder.set_time(float(obs.stamp_s))
+                recorder.log_robot(None, obs.X_world_gripper)
+
+        return on_observation
 
 
 _HANDLE_KIND = {"round_bar": "bar"}
@@ -187,41 +206,35 @@ def log_state(recorder: Any, state: dict[str, Any]) -> None:
     )
 
 
-class _SimHandle:
-    def __init__(self, robot: Any) -> None:
-        self.robot = robot
-
-    def close(self) -> None:
-        self.robot.close()
-
-
 def attach_sim(
     service: Any, kitchen: str, *, robot_id: str, seed: int = 0, recorder: Any = None
-) -> _SimHandle:
+) -> Any:
     """Start a simulated robot in ``kitchen``; serve its tasks and state through ``service``.
 
-    The kitchen's prior map (coarse poses, a few cm of error) is written into the map for
-    objects it does not hold yet, through ``robot_iface.tasks`` if it offers a writer.
+    The robot lives in its own thread (``RobotThread``: PyBullet and its EGL renderer must
+    be used from the thread that made them). The kitchen's prior map (coarse poses, a few cm
+    of error) is written into the map for objects it does not hold yet. Returns the
+    ``RobotThread``; close it after the service.
     """
-    from robot_iface.service._serve import LockedRobot, robot_state
+    from robot_iface.service._serve import RobotThread, robot_state
     from robot_iface.sim import SimConfig, SimRobot
 
-    robot = SimRobot(SimConfig(kitchen=kitchen, seed=seed, robot_id=robot_id))
+    robot = RobotThread(lambda: SimRobot(SimConfig(kitchen=kitchen, seed=seed, robot_id=robot_id)))
     try:
-        locked = LockedRobot(robot)
         try:
             tasks: Any = importlib.import_module("robot_iface.tasks")
         except ImportError:
             tasks = None
         writer = getattr(tasks, "write_prior_map", None) if tasks is not None else None
         if writer is not None:
-            writer(service.map, robot)
+            robot.run(lambda raw: writer(service.map, raw))
         else:
-            write_sim_prior(service.map, robot.world.prior_map(), kitchen=kitchen)
-        executor = SimTaskExecutor(service.map, locked, recorder=recorder)
+            prior = robot.run(lambda raw: raw.world.prior_map())
+            write_sim_prior(service.map, prior, kitchen=kitchen)
+        executor = SimTaskExecutor(service.map, robot, recorder=recorder)
 
         def state() -> dict[str, Any]:
-            msg = robot_state(locked)
+            msg: dict[str, Any] = robot.run(robot_state)
             if recorder is not None and getattr(recorder, "enabled", False):
                 log_state(recorder, msg)
             return msg
@@ -230,4 +243,4 @@ def attach_sim(
     except BaseException:
         robot.close()
         raise
-    return _SimHandle(robot)
+    return robot
