@@ -87,3 +87,57 @@ print(json.dumps({"states": got, "objects": n["results"]["bindings"][0]["n"]["va
     assert set(last["base"]) == {"x", "y", "yaw"}
     assert set(last["gripper"]) == {"width", "X_base_gripper", "X_world_gripper"}
     assert TOKEN
+
+
+def test_explore_a_drawer_over_zenoh_with_progress_state_events_and_episode(
+    sim_service: Served,
+) -> None:
+    drawer = "https://w3id.org/artimap/data/object/kitchen1/drawer_top_left"
+    proc = run_client(
+        f"""
+import json, sys, time, queue
+from robot_iface.service import ZenohClient
+out = {{}}
+with ZenohClient([sys.argv[1]], token=sys.argv[2], timeout_s=20) as c:
+    states, events = [], []
+    s1 = c.session.declare_subscriber("artimap/robot/pr2/state", lambda s: states.append(json.loads(s.payload.to_bytes())))
+    s2 = c.session.declare_subscriber("artimap/kb/events", lambda s: events.append(json.loads(s.payload.to_bytes())))
+    time.sleep(0.3)
+    acc = c.task("pr2", {{"action": "explore", "object": {drawer!r}}})
+    t0 = time.time()
+    seen = []
+    final = c.wait("pr2", acc["task"], timeout_s=300, on_status=seen.append)
+    took = time.time() - t0
+    time.sleep(0.3)
+    s1.undeclare(); s2.undeclare()
+    out["accepted"] = acc
+    out["final"] = final
+    out["statuses"] = sorted({{s["status"] for s in seen}})
+    out["state_rate"] = len(states) / max(took, 1e-9)
+    out["bases"] = len({{json.dumps(s["base"]) for s in states}})
+    out["events"] = [e for e in events if e.get("object") == {drawer!r}]
+    ep = final.get("episode")
+    if ep:
+        q = "SELECT ?o ?outcome WHERE {{ <" + ep + "> <https://w3id.org/artimap#actedOn> ?o ; <https://w3id.org/artimap#outcome> ?outcome }}"
+        out["episode"] = c.select(q)["results"]["bindings"]
+print(json.dumps(out))
+""",
+        sim_service.endpoint,
+        TOKEN,
+        timeout=400,
+    )
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["accepted"]["status"] == "accepted" and out["accepted"]["object"] == drawer
+    final = out["final"]
+    assert final["status"] in {"succeeded", "failed"}, final
+    assert "running" in out["statuses"]
+    if final["status"] == "failed":
+        assert final["failure_mode"] or final["message"]
+    # the robot's state kept coming while the task drove it, and the robot moved
+    assert out["state_rate"] > 5, out["state_rate"]
+    assert out["bases"] > 1
+    # the episode is in the map, and its write was announced on kb/events
+    assert final["episode"], final
+    assert [b["o"]["value"] for b in out["episode"]] == [drawer]
+    assert any(e["event"] == "episode_recorded" for e in out["events"]), out["events"]
