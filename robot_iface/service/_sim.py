@@ -141,8 +141,9 @@ _OBJECT_KIND = {
 
 
 def sim_object_iri(object_id: str) -> str:
-    """The map IRI of a simulated kitchen's object (``kitchen1/drawer_top_left``)."""
-    return str(DATA[f"object/{object_id}"])
+    """The map IRI of a simulated kitchen's object (``kitchen1/drawer_top_left``), as
+    ``artimap demo`` names it."""
+    return str(DATA[object_id])
 
 
 def write_sim_prior(smap: SemanticMap, prior: Sequence[Any], *, kitchen: str) -> int:
@@ -150,7 +151,7 @@ def write_sim_prior(smap: SemanticMap, prior: Sequence[Any], *, kitchen: str) ->
     map does not hold yet, in one transaction; return how many were written."""
     from knowledge import ArticulatedObjectRecord, HandleRecord
 
-    kitchen_iri = str(DATA[f"kitchen/{entity_safe(kitchen)}"])
+    kitchen_iri = str(DATA[entity_safe(kitchen)])
     records: list[Any] = []
     for p in prior:
         iri = sim_object_iri(p.object_id)
@@ -221,11 +222,12 @@ def attach_sim(
 
     robot = RobotThread(lambda: SimRobot(SimConfig(kitchen=kitchen, seed=seed, robot_id=robot_id)))
     try:
+        # the same prior map (and IRIs) as `artimap demo`, so both can share one map
         try:
-            tasks: Any = importlib.import_module("robot_iface.tasks")
+            demo: Any = importlib.import_module("robot_iface._cli_demo")
         except ImportError:
-            tasks = None
-        writer = getattr(tasks, "write_prior_map", None) if tasks is not None else None
+            demo = None
+        writer = getattr(demo, "write_prior_map", None)
         if writer is not None:
             robot.run(lambda raw: writer(service.map, raw))
         else:

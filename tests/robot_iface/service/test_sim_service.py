@@ -92,7 +92,7 @@ print(json.dumps({"states": got, "objects": n["results"]["bindings"][0]["n"]["va
 def test_explore_a_drawer_over_zenoh_with_progress_state_events_and_episode(
     sim_service: Served,
 ) -> None:
-    drawer = "https://w3id.org/artimap/data/object/kitchen1/drawer_top_left"
+    drawer = "https://w3id.org/artimap/data/kitchen1/drawer_top_left"
     proc = run_client(
         f"""
 import json, sys, time, queue
