@@ -206,6 +206,17 @@ class SemanticMap:
         """The store this map lives in (URL-like string)."""
         return self._backend.url
 
+    @property
+    def oxigraph_store(self) -> ox.Store | None:
+        """The in-process ``pyoxigraph.Store`` (embedded and memory maps), else ``None``.
+
+        For adapters that must stream query results (e.g. a SPARQL endpoint with result
+        limits). Read from it freely; never write to it directly: writes must go through
+        the map so that they are validated and recorded.
+        """
+        store = getattr(self._backend, "_store", None)
+        return store if isinstance(store, ox.Store) else None
+
     def close(self) -> None:
         """Flush and release the store (the embedded store's lock)."""
         self._backend.close()

@@ -51,6 +51,7 @@ def test_embedded_store_persists_across_reopen(tmp_path: Path) -> None:
     with SemanticMap.open(path) as smap:
         smap.add(door(), handle(EX + "door1"), revolute(EX + "door1"))
     with SemanticMap.open(path, create=False) as smap:
+        assert smap.oxigraph_store is not None
         assert smap.objects_by_kind("cabinet_door") == [EX + "door1"]
         model = smap.current_model(EX + "door1")
         assert model is not None and model.range == (0.0, 1.6)
@@ -138,6 +139,7 @@ def _remote_quads(smap: SemanticMap) -> set[tuple[object, ...]]:
 @pytest.mark.net
 def test_remote_map_round_trip_and_named_queries(remote: SemanticMap) -> None:
     assert isinstance(remote._backend, RemoteBackend)  # type: ignore[attr-defined]
+    assert remote.oxigraph_store is None
     remote.add(drawer("d1", 1.0, 0.0), drawer("d2", 1.0, 1.0), door())
     remote.add(handle(EX + "door1", "knob"), revolute(EX + "door1"))
     remote.add(episode(EX + "d1", 1, "failed", "grasp_failed"))
