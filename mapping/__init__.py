@@ -38,6 +38,7 @@ from mapping._planes import (
     SceneLayout,
     ScenePlane,
     classify_planes,
+    scan_layout,
     segment_planes,
 )
 from mapping._reconstruct import (
@@ -97,6 +98,7 @@ __all__ = [
     "recall",
     "reconstruct_part",
     "save_part",
+    "scan_layout",
     "segment_planes",
     "voxel_filter",
 ]

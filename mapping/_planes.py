@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal, cast
 
@@ -12,7 +13,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from articulation import FloatArray, Pose, readonly
 from articulation.errors import DegenerateDataError, InvalidInputError
-from mapping._cloud import estimate_normals
+from mapping._cloud import estimate_normals, fuse_frames
 from mapping._validate import check_points, check_positive
 
 PlaneKind = Literal["floor", "ceiling", "wall", "front", "surface", "vertical", "unclassified"]
@@ -391,3 +392,27 @@ def classify_planes(
         surfaces=tuple(p.with_kind("surface") for p in surfaces),
         others=tuple(others) + tuple(rest),
     )
+
+
+def scan_layout(
+    frames: Sequence[tuple[npt.ArrayLike, npt.ArrayLike, Pose]],
+    *,
+    voxel_size_m: float = 0.02,
+    max_depth_m: float = 4.0,
+    rng: np.random.Generator | None = None,
+) -> SceneLayout:
+    """Room scan -> planes by kind: fuse, segment and classify in one call.
+
+    Parameters
+    ----------
+    frames : ``(depth (H, W) metres, K (3, 3), X_world_camera)`` at several head poses.
+    voxel_size_m : resolution of the fused cloud, metres.
+    max_depth_m : returns beyond this are dropped.
+    rng : generator for RANSAC (default seeded with 0).
+
+    The viewpoint used to orient normals is the mean camera position.
+    """
+    points = fuse_frames(frames, voxel_size_m=voxel_size_m, max_depth_m=max_depth_m)
+    viewpoint = np.mean([X.position for _, _, X in frames], axis=0)
+    planes = segment_planes(points, viewpoint_world=viewpoint, voxel_size_m=voxel_size_m, rng=rng)
+    return classify_planes(planes, viewpoint_world=viewpoint)

@@ -243,8 +243,8 @@ def render(
     o = X_world_camera.position
     u, v = np.meshgrid(np.arange(W, dtype=float), np.arange(H, dtype=float))
     dirs_cam = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
-    dirs = dirs_cam.reshape(-1, 3) @ R.T  # t along these = depth along the optical axis
-    depth = np.full(H * W, np.inf)
+    dirs = (dirs_cam.reshape(-1, 3) @ R.T).astype(np.float32)  # t = depth along the axis
+    depth = np.full(H * W, np.inf, dtype=np.float32)
     label = np.full(H * W, -1, dtype=np.int64)
     shade = np.ones(H * W)
     corner_signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
@@ -265,25 +265,32 @@ def render(
             continue
         else:
             idx = np.arange(H * W)
-        ob = (o - box.X_world_box.position) @ Rb
-        db = dirs[idx] @ Rb
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv = 1.0 / db
-            t1 = (-box.half - ob) * inv
-            t2 = (box.half - ob) * inv
-        tlo = np.minimum(t1, t2)
-        thi = np.maximum(t1, t2)
-        tmin = np.nanmax(tlo, axis=1)
-        tmax = np.nanmin(thi, axis=1)
+        ob = ((o - box.X_world_box.position) @ Rb).astype(np.float32)
+        db = dirs[idx] @ Rb.astype(np.float32)
+        half = box.half.astype(np.float32)
+        tmin = np.full(len(idx), -np.inf, dtype=np.float32)
+        tmax = np.full(len(idx), np.inf, dtype=np.float32)
+        axis = np.zeros(len(idx), dtype=np.int8)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            for a in range(3):
+                inv = 1.0 / db[:, a]
+                t1 = (-half[a] - ob[a]) * inv
+                t2 = (half[a] - ob[a]) * inv
+                lo = np.fmin(t1, t2)
+                hi_t = np.fmax(t1, t2)
+                better = lo > tmin
+                axis[better] = a
+                tmin = np.where(better, lo, tmin)
+                tmax = np.fmin(tmax, hi_t)
         hit = (tmax >= tmin) & (tmin > 0) & (tmin < depth[idx])
         if not np.any(hit):
             continue
         hi_idx = idx[hit]
         depth[hi_idx] = tmin[hit]
         label[hi_idx] = bi
-        axis = np.argmax(tlo[hit], axis=1)
-        n_box = np.zeros((len(axis), 3))
-        n_box[np.arange(len(axis)), axis] = 1.0
+        ax = axis[hit]
+        n_box = np.zeros((len(ax), 3))
+        n_box[np.arange(len(ax)), ax] = 1.0
         n_world = n_box @ Rb.T
         d = dirs[hi_idx] / np.linalg.norm(dirs[hi_idx], axis=1, keepdims=True)
         shade[hi_idx] = 0.45 + 0.55 * np.abs(np.einsum("ij,ij->i", n_world, d))
@@ -298,7 +305,7 @@ def render(
     if noise:
         gen = rng if rng is not None else np.random.default_rng(0)
         rgb = rgb + gen.normal(0.0, 2.0, rgb.shape)
-        z = depth.copy()
+        z = depth.astype(np.float64)
         finite = np.isfinite(z)
         step = 0.0012 * z[finite] ** 2
         zn = z[finite] + gen.normal(0.0, 1.0, step.shape) * step

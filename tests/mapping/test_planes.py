@@ -137,3 +137,14 @@ def test_only_the_o3d_module_imports_open3d() -> None:
         p.name for p in root.glob("*.py") if "import open3d" in p.read_text(encoding="utf-8")
     )
     assert importers == ["_o3d.py"]
+
+
+def test_scan_layout_fuses_segments_and_classifies(kitchen_scan: Scan) -> None:
+    from mapping import scan_layout
+
+    frames = [(f.depth, f.K, f.X_world_camera) for f in kitchen_scan.frames]
+    layout = scan_layout(frames, rng=np.random.default_rng(7))
+    assert layout.floor is not None and len(layout.walls) == 1 and len(layout.fronts) == 1
+    np.testing.assert_allclose(
+        layout.fronts[0].extent, kitchen_scan.layout.fronts[0].extent, atol=0.03
+    )

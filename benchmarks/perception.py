@@ -1,0 +1,196 @@
+"""Perception benchmark: milliseconds per 640 x 480 frame, and the seed's handle grid test.
+
+Run: ``.venv/bin/python benchmarks/perception.py`` (``--quick`` for a smoke run).
+
+All scenes are the synthetic ray-cast kitchens of the mapping tests (``tests/mapping/
+synthetic.py``: boxes in front of a wall and floor, pinhole 640 x 480, fx = fy = 525,
+depth noise 0.0012 z^2 quantised, NaN on shiny handles). Rendering is not timed.
+
+1. Latency (median over frames) of: the geometric handle detector (including the frame's
+   back-projection), the specular detector, both merged (``detect_handles``), door
+   candidates, reconstruction of a part from 12 clouds, and opening estimation from one
+   cloud. The baseline measured in the same run is the bare back-projection of one depth
+   frame (``depth_to_points_world``): every per-frame method touches every pixel at least
+   once, so "x baseline" says how many such passes a method costs. Targets: each handle
+   detector under 50 ms a frame, reconstruction under 1 s.
+2. The seed paper's handle detection test: two handles seen from the 9 vertices of a
+   0.7 m x 0.5 m grid in front of them, 3 measurements per vertex (54 trials), specular
+   and non-specular: true-positive rate and mean position error. The paper's specular
+   detector reached 83.3 %; target 98 %.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+from mapping import (  # noqa: E402
+    depth_to_points_world,
+    detect_door_candidates,
+    detect_handles,
+    detect_handles_geometric,
+    detect_handles_specular,
+    estimate_opening,
+    link_shape_filter,
+    reconstruct_part,
+)
+from tests.mapping.conftest import scan  # noqa: E402
+from tests.mapping.synthetic import kitchen, look_at, render  # noqa: E402
+from tests.mapping.test_reconstruct import (  # noqa: E402
+    DRAWER_QS,
+    drawer_gripper,
+    record,
+)
+
+TARGETS_MS = {
+    "geometric handles": 50.0,
+    "specular handles": 50.0,
+    "handles (both, merged)": 50.0,
+    "reconstruction (12 clouds)": 1000.0,
+}
+
+
+def median_ms(fn: Callable[[], object], repeats: int) -> float:
+    fn()  # warm-up (caches, lazy imports)
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t) * 1000.0)
+    return statistics.median(times)
+
+
+def grid_test(fronts, measurements: int) -> list[tuple[str, int, int, float]]:
+    rows = []
+    for specular in (True, False):
+        scene = kitchen(specular=specular)
+        targets = [h for h in scene.handles if h.name in ("door_left", "drawer_1")]
+        gen = np.random.default_rng(2012)
+        hits, trials, errors = 0, 0, []
+        for dist in (0.95, 1.2, 1.45):
+            for lateral in (-0.5, -0.15, 0.2):
+                eye = np.array([2.4 - dist, lateral, 1.25])
+                for _ in range(measurements):
+                    f = render(scene, look_at(eye, (2.4, -0.45, 0.5)), rng=gen)
+                    dets = detect_handles(f.depth, f.rgb, f.K, f.X_world_camera, fronts)
+                    for h in targets:
+                        trials += 1
+                        near = [
+                            d for d in dets if np.linalg.norm(d.position - h.position_world) < 0.03
+                        ]
+                        if near and near[0].specular == specular:
+                            hits += 1
+                            errors.append(
+                                float(np.linalg.norm(near[0].position - h.position_world))
+                            )
+        label = "specular" if specular else "non-specular"
+        rows.append((label, trials, hits, float(np.mean(errors)) if errors else float("nan")))
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="few frames, 1 measurement/vertex")
+    args = parser.parse_args(argv)
+    repeats = 3 if args.quick else 10
+    measurements = 1 if args.quick else 3
+
+    layout = scan(kitchen(), 7).layout
+    fronts = layout.fronts
+    view = look_at((1.1, -0.2, 1.3), (2.4, -0.2, 0.5))
+    plain = render(kitchen(), view, rng=np.random.default_rng(1))
+    shiny = render(kitchen(specular=True), view, rng=np.random.default_rng(2))
+    doors = render(
+        kitchen(door_angle=0.6, drawer_open=0.2),
+        look_at((1.0, 0.1, 1.3), (2.4, -0.25, 0.5)),
+        rng=np.random.default_rng(3),
+    )
+    rec = record("drawer", DRAWER_QS, (1.35, -0.3, 1.45), (2.4, -0.85, 0.45), 51)
+    self_filter = link_shape_filter(rec.shapes)
+    part = reconstruct_part(rec.clouds, rec.grippers, self_filter=self_filter).part
+    opened = render(
+        kitchen(drawer_open=0.137),
+        look_at((1.1, -0.5, 1.3), (2.4, -0.85, 0.45)),
+        rng=np.random.default_rng(4),
+    )
+    opened_cloud = depth_to_points_world(opened.depth, opened.K, opened.X_world_camera)
+
+    def frame_args(f):
+        return f.depth, f.rgb, f.K, f.X_world_camera
+
+    baseline = median_ms(
+        lambda: depth_to_points_world(plain.depth, plain.K, plain.X_world_camera), repeats
+    )
+    rows: list[tuple[str, float]] = [
+        (
+            "geometric handles",
+            median_ms(
+                lambda: detect_handles_geometric(
+                    depth_to_points_world(plain.depth, plain.K, plain.X_world_camera), fronts
+                ),
+                repeats,
+            ),
+        ),
+        (
+            "specular handles",
+            median_ms(lambda: detect_handles_specular(*frame_args(shiny), fronts), repeats),
+        ),
+        (
+            "handles (both, merged)",
+            median_ms(lambda: detect_handles(*frame_args(shiny), fronts), repeats),
+        ),
+        (
+            "door candidates",
+            median_ms(lambda: detect_door_candidates(*frame_args(doors)), max(1, repeats // 2)),
+        ),
+        (
+            "reconstruction (12 clouds)",
+            median_ms(
+                lambda: reconstruct_part(rec.clouds, rec.grippers, self_filter=self_filter),
+                max(1, repeats // 2),
+            ),
+        ),
+        (
+            "opening estimate (1 cloud)",
+            median_ms(
+                lambda: estimate_opening(opened_cloud, part, drawer_gripper, (0.0, 0.4)),
+                max(1, repeats // 2),
+            ),
+        ),
+    ]
+    print(f"perception latency, 640 x 480 frames ({'quick' if args.quick else 'full'} run)")
+    print(f"baseline: back-projection of one depth frame = {baseline:.1f} ms")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"machine: {os.cpu_count()} cores, load average {load:.1f} (ms scale with load)")
+    print(f"{'method':<30}{'ms':>10}{'x baseline':>12}{'target ms':>11}{'met':>6}")
+    for name, ms in rows:
+        target = TARGETS_MS.get(name)
+        met = "" if target is None else ("yes" if ms <= target else "NO")
+        tgt = "" if target is None else f"{target:.0f}"
+        print(f"{name:<30}{ms:>10.1f}{ms / baseline:>12.1f}{tgt:>11}{met:>6}")
+
+    print()
+    print(f"handle grid test: 9 vertices x {measurements} measurements x 2 handles")
+    print(f"{'handles':<16}{'trials':>8}{'hits':>6}{'TP rate':>9}{'mean err mm':>13}{'paper':>8}")
+    paper = {"specular": "83.3%", "non-specular": "-"}
+    for label, trials, hits, err in grid_test(fronts, measurements):
+        print(
+            f"{label:<16}{trials:>8}{hits:>6}{hits / trials:>9.1%}{err * 1000:>13.1f}"
+            f"{paper[label]:>8}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
