@@ -260,7 +260,9 @@ def _expected_path(
             rot.apply(X_grasp.position - hinge) + hinge, (rot * X_grasp.rotation).as_quat()
         )
         targets.append(X_rot)
-    for a in np.linspace(0.0, cfg.door_prior_angle_rad, 8):
+    # the base keeps clear of the leaf over the path it must reach (a door opened further
+    # than that is followed after re-placing the base)
+    for a in np.linspace(0.0, max(angle, 0.35), 8):
         rot = Rotation.from_rotvec(axis * sign * a)
         for t in np.linspace(0.0, 1.1, 8):
             leaf.append(rot.apply((X_grasp.position - hinge) * t) + hinge)

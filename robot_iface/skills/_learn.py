@@ -71,6 +71,9 @@ class OpenConfig:
     record_min_step_m : the estimator is updated in a cycle only if the gripper moved this
         far since the last pose it received (poses at standstill carry no information and
         would only slow the estimator down).
+    extrapolate_m : at a stall after motion, the pose this far beyond the observed range ...
+    joint_margin_rad : ... must have an IK solution, and no joint may be this close to its
+        limit; otherwise the stall is the arm's workspace limit (the base is re-placed).
     turn_with_model : turn the hand's equilibrium orientation as the model predicts; off by
         default: the equilibrium orientation is the measured one, so the wrist is compliant
         in rotation and the handle turns the hand (no torque that would twist the grasp).
@@ -93,13 +96,15 @@ class OpenConfig:
     end_force_ratio: float = 0.7
     slip_aperture_m: float = 0.003
     slip_divergence_m: float = 0.03
-    max_opening_m: float = 0.45
+    max_opening_m: float = 0.7
     max_opening_rad: float = float(np.deg2rad(95.0))
     timeout_s: float = 60.0
     settle_s: float = 0.3
     force_filter: float = 0.2
     record_min_step_m: float = 0.002
     turn_with_model: bool = False
+    extrapolate_m: float = 0.04
+    joint_margin_rad: float = 0.05
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -316,6 +321,11 @@ def open_while_learning(
                     f"no motion at the force limit ({max_force:.1f} N)",
                 )
             mean_moving = float(np.mean(moving_forces)) if moving_forces else cfg.force_max_n
+            if _at_workspace_limit(motion, state, estimator, cfg):
+                return result(
+                    FailureMode.WORKSPACE_LIMIT,
+                    f"stopped at {total:.3f} ({kind}) where the arm cannot go further",
+                )
             if mean_moving < cfg.end_force_ratio * cfg.force_max_n:
                 return result(None, f"end of range after {total:.3f} ({kind})")
             return result(
@@ -340,6 +350,33 @@ def open_while_learning(
                 f"no IK solution for the next equilibrium point after {total:.3f} ({kind})",
             )
         robot.step(cfg.dt_s)
+
+
+def _at_workspace_limit(
+    motion: Motion, state: EstimatorState | None, estimator: OnlineEstimator, cfg: OpenConfig
+) -> bool:
+    """Is a stall the arm's limit rather than the object's? The seed's test: the pose a
+    little beyond the observed range (``extrapolate_m``) has no IK solution, or a joint is
+    near its limit (the arm has no torque to spare there)."""
+    robot = motion.robot
+    q = np.asarray(robot.arm_state().positions, dtype=np.float64)
+    lower, upper = (np.asarray(a, dtype=np.float64) for a in robot.arm_joint_limits())
+    if np.any(q < lower + cfg.joint_margin_rad) or np.any(q > upper - cfg.joint_margin_rad):
+        return True
+    if state is None or state.model is None or state.model.kind == "rigid":
+        return False
+    model = state.model
+    traj = np.asarray(estimator.trajectory())
+    _, sign = opening_direction(model, traj)
+    q_now = float(model.inverse(traj[-1]))
+    speed = max(float(np.linalg.norm(np.asarray(model.tangent(q_now))[:3])), 1e-6)
+    X_here = model.forward(q_now)
+    X_beyond = model.forward(q_now + sign * cfg.extrapolate_m / speed)
+    X_now = motion.X_world_gripper()
+    # the pose beyond, with the current grasp offset
+    X_target = X_beyond @ (X_here.inverse() @ X_now)
+    sol = robot.inverse_kinematics(motion.to_base(X_target), q_seed=q)
+    return sol is None
 
 
 @dataclass(frozen=True, slots=True)

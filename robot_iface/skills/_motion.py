@@ -208,4 +208,17 @@ class Motion:
             q0 = np.asarray(self.robot.arm_state().positions)
             self.follower.follow(np.linspace(q0, np.asarray(q_home), 10), dt_s=self.config.dt_s)
         self.controller.reset()
-        self.controller.hold()
+        if q_home is not None:
+            self.controller.command_joints(np.asarray(q_home))
+        else:
+            self.controller.hold()
+        self.settle()
+
+    def settle(self, *, speed_rad_s: float = 0.05, timeout_s: float = 2.0) -> None:
+        """Hold until every joint moves slower than ``speed_rad_s`` (or ``timeout_s``)."""
+        t_end = self.robot.now() + timeout_s
+        while self.robot.now() < t_end:
+            if float(np.max(np.abs(self.robot.arm_state().velocities))) < speed_rad_s:
+                return
+            self.controller.hold()
+            self.robot.step(self.config.dt_s)
