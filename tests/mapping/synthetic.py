@@ -324,11 +324,11 @@ def render(
 
 
 def scan_poses(eye=(0.9, 0.0, 1.4)) -> list[Pose]:
-    """Head poses of a room scan: pan -25/0/25 degrees, tilt down / level / up."""
+    """Head poses of a room scan: pan -26/0/26 degrees, tilt down (29) and up (32 degrees)."""
     eye = np.asarray(eye, float)
     poses = []
     for pan in (-0.45, 0.0, 0.45):
-        for tilt in (-0.5, 0.0, 0.55):
+        for tilt in (-0.5, 0.55):
             d = np.array([np.cos(pan) * np.cos(tilt), np.sin(pan) * np.cos(tilt), np.sin(tilt)])
             poses.append(look_at(eye, eye + d))
     return poses

@@ -106,23 +106,29 @@ def _grid_eyes() -> list[np.ndarray]:
     ]
 
 
-@pytest.mark.parametrize("specular", [True, False])
-def test_handle_detection_grid(kitchen_scan: Scan, specular: bool) -> None:
-    """The seed paper's grid test (one measurement per vertex here, 3 in benchmarks)."""
-    scene = kitchen(specular=specular)
-    targets = [h for h in scene.handles if h.name in ("door_left", "drawer_1")]
-    hits, errors = 0, []
+def test_handle_detection_grid(kitchen_scan: Scan) -> None:
+    """The seed paper's grid test: 2 shiny and 2 plain handles seen from the 9 vertices
+    (one measurement per vertex here, 3 in benchmarks/perception.py)."""
+    scene = kitchen()
+    shiny = {"door_left", "drawer_1"}
+    for b in scene.boxes:
+        b.specular = b.label in shiny and b.colour != (200, 175, 135)
+    targets = [h for h in scene.handles if h.name in shiny | {"door_right", "drawer_0"}]
+    hits = {True: 0, False: 0}
+    errors: dict[bool, list[float]] = {True: [], False: []}
     gen = np.random.default_rng(21)
     for eye in _grid_eyes():
         f = render(scene, look_at(eye, (2.4, -0.45, 0.5)), rng=gen)
         dets = detect_handles(f.depth, f.rgb, f.K, f.X_world_camera, kitchen_scan.layout.fronts)
         for h in targets:
+            specular = h.name in shiny
             near = [d for d in dets if np.linalg.norm(d.position - h.position_world) < 0.03]
             if near and near[0].specular == specular:
-                hits += 1
-                errors.append(np.linalg.norm(near[0].position - h.position_world))
-    assert hits / (2 * len(_grid_eyes())) >= 0.98
-    assert float(np.mean(errors)) < 0.012
+                hits[specular] += 1
+                errors[specular].append(float(np.linalg.norm(near[0].position - h.position_world)))
+    for specular in (True, False):
+        assert hits[specular] / (2 * len(_grid_eyes())) >= 0.98
+        assert float(np.mean(errors[specular])) < 0.012
 
 
 def test_non_handles_are_rejected(kitchen_scan: Scan) -> None:
