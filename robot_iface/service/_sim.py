@@ -108,6 +108,7 @@ class SimTaskExecutor:
             return TaskOutcome(False, object=object_iri, message=f"{type(exc).__name__}: {exc}")
         # robot_iface.tasks returns a TaskResult holding the episode (or the episode itself)
         episode = getattr(result, "episode", result)
+        self._record(object_iri, result)
         outcome = getattr(episode, "outcome", None)
         return TaskOutcome(
             succeeded=outcome == "succeeded",
@@ -117,6 +118,27 @@ class SimTaskExecutor:
             message=getattr(episode, "note", None),
             cancelled=outcome == "cancelled",
         )
+
+    def _record(self, object_iri: str, result: Any) -> None:
+        """Learning (observed vs model, posterior) and the updated object in the recording."""
+        rec = self.recorder
+        if rec is None or not getattr(rec, "enabled", False):
+            return
+        from robot_iface.viz import replay_learning
+
+        trajectory = getattr(result, "trajectory", None)
+        if trajectory is not None and len(trajectory):
+            now = float(self.robot.now())
+            replay_learning(
+                rec, object_iri, trajectory, t0_s=max(0.0, now - 0.01 * len(trajectory))
+            )
+        obj = self.map.get_object(object_iri)
+        rec.log_object(obj, self.map.handles_of(object_iri), self.map.current_model(object_iri))
+        episode = getattr(result, "episode", None)
+        if episode is not None:
+            rec.log_text(
+                f"{object_iri}: {episode.action} {episode.outcome} {episode.failure_mode or ''}"
+            )
 
     def _observer(self, context: TaskContext) -> Any:
         """The skills' observation hook: progress messages and the gripper in the recording."""

@@ -25,7 +25,9 @@ class Served:
 
 @pytest.fixture(scope="module")
 def sim_service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
-    cfg = write_config(tmp_path_factory.mktemp("simcfg") / "serve.toml")
+    tmp = tmp_path_factory.mktemp("simcfg")
+    cfg = write_config(tmp / "serve.toml")
+    rrd = tmp / "serve.rrd"
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     proc = subprocess.Popen(
         [
@@ -43,6 +45,8 @@ def sim_service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
             "pr2",
             "--config",
             str(cfg),
+            "--rrd",
+            str(rrd),
         ],
         cwd=REPO,
         stdout=subprocess.PIPE,
@@ -59,6 +63,12 @@ def sim_service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
     proc.send_signal(signal.SIGTERM)
     code = proc.wait(timeout=60)
     assert code == 0, proc.stderr.read() if proc.stderr else ""
+    # the served robot's recording: the kitchen's map, the robot, the tasks' outcomes
+    from rerun.chunk import RrdReader
+
+    ents = {str(c.entity_path) for c in RrdReader(rrd).store().stream().to_chunks()}
+    assert {"/robot/base", "/robot/gripper", "/log"} <= ents, sorted(ents)
+    assert "/map/kitchen1/drawer_top_left/front" in ents
 
 
 def test_sim_robot_state_is_published_at_10_hz(sim_service: Served) -> None:

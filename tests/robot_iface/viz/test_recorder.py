@@ -191,3 +191,40 @@ def test_null_recorder_and_names() -> None:
     assert entity_name(None) == "unnamed"
     with pytest.raises(ValueError, match="rrd, connect or spawn"):
         RerunRecorder("x")
+
+
+def test_replay_learning_puts_observed_model_and_posterior_on_the_time_line(
+    tmp_path: Path, rng: np.random.Generator
+) -> None:
+    from robot_iface.viz import replay_learning
+
+    q = np.linspace(0.0, 0.3, 80)
+    xyz = np.array([1.0, 0.5, 0.8]) + q[:, None] * np.array([1.0, 0.0, 0.0])
+    xyz = xyz + rng.normal(scale=0.002, size=xyz.shape)
+    traj = np.hstack([xyz, np.tile(Q0, (len(q), 1))])
+    rrd = tmp_path / "learn.rrd"
+    with RerunRecorder("test", rrd=rrd) as rec:
+        steps = replay_learning(rec, DRAWER, traj, t0_s=2.0, every=10)
+    assert steps == 9  # poses 0, 10, ..., 70 and the last one
+    chunks = list(RrdReader(rrd).store().stream().to_chunks())
+    rows: dict[str, int] = {}
+    for c in chunks:
+        rows[str(c.entity_path)] = rows.get(str(c.entity_path), 0) + c.num_rows
+        if str(c.entity_path).startswith("/learning"):
+            assert "sim_time" in c.timeline_names
+    assert rows["/learning/drawer_a/observed"] == steps
+    assert rows["/learning/drawer_a/model"] >= 1
+    assert rows["/plots/posterior/prismatic"] == steps
+    series = []
+    for c in chunks:
+        if str(c.entity_path) == "/plots/posterior/prismatic":
+            batch = c.to_record_batch()
+            series += zip(
+                batch.column("sim_time").to_pylist(),
+                batch.column("Scalars:scalars").to_pylist(),
+                strict=True,
+            )
+    series.sort(key=lambda tv: tv[0])
+    assert series[0][1][0] == pytest.approx(1 / 3)  # uniform before the first fit
+    assert series[-1][1][0] > 0.5  # the drawer's own model wins
+    assert replay_learning(rec, DRAWER, np.zeros((0, 7))) == 0
