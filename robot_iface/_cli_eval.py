@@ -39,13 +39,26 @@ def register(subparsers: Any) -> None:
     ev.add_argument(
         "--resume", action="store_true", help="continue the run in DIR (skip recorded trials)"
     )
+    ev.add_argument(
+        "--report-only",
+        action="store_true",
+        help="only recompute summary.json, report.md and the plots from DIR/trials.jsonl",
+    )
     ev.set_defaults(handler=run_eval)
 
 
 def run_eval(args: argparse.Namespace) -> int:
     """Handler of ``artimap eval``."""
-    from robot_iface.eval import run_protocol
+    from robot_iface.eval import run_protocol, write_outputs
 
+    if args.report_only:
+        if not (args.out / "trials.jsonl").exists():
+            raise FileNotFoundError(
+                f"{args.out / 'trials.jsonl'} does not exist: nothing to report"
+            )
+        summary, files = write_outputs(args.protocol, args.out)
+        print(f"{args.protocol}: {summary['run']['trials']} trials; report: {files[1]}")
+        return 0
     result = run_protocol(
         args.protocol,
         args.out,

@@ -19,7 +19,7 @@ from robot_iface.eval._protocol import (
     register_protocol,
 )
 from robot_iface.eval._records import TrialRecord, TrialSpec, read_records
-from robot_iface.eval._runner import Progress, RunResult, run_protocol, write_outputs
+from robot_iface.eval._runner import Progress, RunResult, run_protocol, spread_order, write_outputs
 
 __all__ = [
     "EvalProtocol",
@@ -37,5 +37,6 @@ __all__ = [
     "refine_front",
     "register_protocol",
     "run_protocol",
+    "spread_order",
     "write_outputs",
 ]

@@ -356,7 +356,10 @@ class HandlesProtocol(EvalProtocol):
         out += [
             "",
             f"False positives: {fp['detections']} detections that are no handle of the kitchen, "
-            f"in {fp['frames_with_false_positive']} of {fp['frames']} frames.",
+            f"in {fp['frames_with_false_positive']} of {fp['frames']} frames. They are counted "
+            "over the whole frame (every front of the prior map in view), not only near the "
+            "measured handle; the skills pick the detection closest to the map's handle "
+            "(*verified* above), so they do not act on them.",
             "",
             "## Position error of true positives (cm)",
             "",
@@ -467,7 +470,8 @@ class HandlesProtocol(EvalProtocol):
             ax.set_xticks(range(len(LATERALS_M)), [f"{v:+.2f}" for v in LATERALS_M])
             ax.set_yticks(range(len(DISTANCES_M)), [f"{v:.2f}" for v in DISTANCES_M])
             ax.set_xlabel("lateral offset (m)")
-            ax.set_ylabel("distance from front (m)")
+            if cond == "specular":
+                ax.set_ylabel("distance from front (m)")
             ax.set_title(f"{cond.replace('_', '-')} handles: TPR %")
         fig.colorbar(im, ax=axes, shrink=0.8)
         path = out_dir / "handles_grid.png"

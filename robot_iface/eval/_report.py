@@ -36,6 +36,14 @@ def render_report(
         "Every number below is computed from the per-trial records in `trials.jsonl`.",
         "",
     ]
+    planned = int(run.get("planned", run.get("trials", 0)))
+    if planned > int(run.get("trials", 0)):
+        lines += [
+            f"**Incomplete run: {run.get('trials', 0)} of {planned} planned trials are "
+            "recorded** (trials run in an even spread over the protocol, so the recorded ones "
+            "are a fair sample; `--resume` continues the run).",
+            "",
+        ]
     if protocol.targets:
         lines += ["## Targets", ""]
         rows = []

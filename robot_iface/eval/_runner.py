@@ -11,6 +11,7 @@ the plots are computed from the records alone (:func:`write_outputs`).
 from __future__ import annotations
 
 import json
+import math
 import multiprocessing as mp
 import os
 import sys
@@ -38,7 +39,7 @@ from robot_iface.eval._records import (
 )
 from robot_iface.eval._report import render_report
 
-__all__ = ["Progress", "RunResult", "run_protocol", "write_outputs"]
+__all__ = ["Progress", "RunResult", "run_protocol", "spread_order", "write_outputs"]
 
 RUN_FILE = "run.json"
 SUMMARY_FILE = "summary.json"
@@ -155,6 +156,20 @@ def _child(protocol: EvalProtocol, spec: TrialSpec, conn: Connection, log_path: 
         conn.send(payload)
     finally:
         conn.close()
+
+
+def _prepare(protocol: EvalProtocol) -> None:
+    """Run ``protocol.prepare`` in a child process: native state it creates (a renderer
+    context, threads) must not be inherited by the forked trial workers."""
+    proc = _context().Process(target=protocol.prepare, daemon=True)
+    proc.start()
+    proc.join()
+    if proc.exitcode != 0:
+        print(
+            f"eval {protocol.name}: preparation failed (exit code {proc.exitcode}); "
+            "the trials will do it themselves",
+            file=sys.stderr,
+        )
 
 
 def _context() -> Any:
@@ -310,14 +325,15 @@ def run_protocol(
     run_path.write_text(json.dumps(run_info, indent=2) + "\n", encoding="utf-8")
     wanted = {s.trial_id for s in selected}
     done = {r.trial_id for r in read_records(trials_path, repair=True) if r.trial_id in wanted}
-    todo = [s for s in selected if s.trial_id not in done]
+    # run in an even-spread order: an interrupted run is still a fair sample of the protocol
+    todo = [s for s in spread_order(selected) if s.trial_id not in done]
     progress = Progress(
         len(selected), done=len(done), label=f"eval {proto.name}", stream=progress_stream
     )
     if todo:
         log_dir = out / LOG_DIR
         log_dir.mkdir(exist_ok=True)
-        proto.prepare()
+        _prepare(proto)
         progress.draw()
         try:
             _run_pool(proto, todo, workers, trials_path, log_dir, progress)
@@ -328,6 +344,12 @@ def run_protocol(
     return RunResult(out, records, len(todo), summary, files)
 
 
+def spread_order(specs: Sequence[TrialSpec]) -> list[TrialSpec]:
+    """``specs`` reordered so that every prefix spreads evenly over the whole list."""
+    golden = (math.sqrt(5.0) - 1.0) / 2.0
+    return sorted(specs, key=lambda s: (specs.index(s) * golden) % 1.0)
+
+
 def write_outputs(
     protocol: str | EvalProtocol,
     out_dir: Path,
@@ -336,16 +358,23 @@ def write_outputs(
     wanted: set[str] | None = None,
 ) -> tuple[dict[str, Any], list[Path]]:
     """Compute the tables from ``out_dir/trials.jsonl`` alone and write the summary, the
-    report and the plots. Returns the summary and the files written."""
+    report and the plots. Returns the summary and the files written.
+
+    ``seed`` and the planned number of trials default to those in ``out_dir/run.json``.
+    """
     proto = get_protocol(protocol) if isinstance(protocol, str) else protocol
     out = Path(out_dir)
     records = read_records(out / TRIALS_FILE)
     if wanted is not None:
         records = [r for r in records if r.trial_id in wanted]
+    info: dict[str, Any] = {}
+    if (out / RUN_FILE).exists():
+        info = json.loads((out / RUN_FILE).read_text(encoding="utf-8"))
     summary: dict[str, Any] = {
         "run": {
             "protocol": proto.name,
-            "seed": seed,
+            "seed": seed if seed is not None else info.get("seed"),
+            "planned": int(info.get("trials", len(records))),
             "trials": len(records),
             "completed": sum(not r.crashed for r in records),
             "crashed": sum(r.crashed for r in records),

@@ -28,6 +28,7 @@ from robot_iface.eval import (
     write_outputs,
 )
 from robot_iface.eval._records import select_trials
+from robot_iface.eval._runner import spread_order
 
 
 class Toy(EvalProtocol):
@@ -161,3 +162,22 @@ def test_registry_and_unavailable_protocols(tmp_path: Path, capsys) -> None:
     err = capsys.readouterr().err
     assert code == 2 and "room doors are not available in this build" in err
     assert err.count("\n") == 1
+
+
+def test_spread_order_and_report_only(tmp_path: Path, capsys) -> None:
+    specs = [TrialSpec(f"s{i}", i, i) for i in range(10)]
+    order = [s.index for s in spread_order(specs)]
+    assert sorted(order) == list(range(10)) and order[:3] == [0, 5, 2]
+    assert max(order[:4]) - min(order[:4]) >= 6  # an early stop still spans the protocol
+    out = tmp_path / "run"
+    run_protocol(Toy(4), out, workers=2)
+    lines = _lines(out / "trials.jsonl")[:2]  # as if interrupted after two trials
+    (out / "trials.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
+    summary, _ = write_outputs(Toy(4), out)
+    assert summary["run"]["planned"] == 4 and summary["run"]["trials"] == 2
+    assert "Incomplete run: 2 of 4 planned trials" in (out / "report.md").read_text()
+    assert (
+        main(["eval", "--protocol", "handles", "--out", str(tmp_path / "none"), "--report-only"])
+        == 2
+    )
+    assert "nothing to report" in capsys.readouterr().err
