@@ -113,3 +113,14 @@ def test_same_spec_and_seed_give_the_same_trajectory_bit_for_bit() -> None:
     assert np.array_equal(depth_a, depth_b, equal_nan=True)
     _, depth_c = _trajectory(4)
     assert not np.array_equal(depth_a, depth_c, equal_nan=True)
+
+
+def test_point_head_centres_the_target_in_the_image(robot: SimRobot) -> None:
+    k = robot.intrinsics()
+    for target in ((1.5, 2.8, 0.6), (1.0, 2.8, 1.5), (2.2, 2.5, 0.2)):
+        robot.point_head(np.array(target))
+        p_cam = robot.X_world_camera().inverse().transform_points([target])[0]
+        assert p_cam[2] > 0.5
+        u = k.fx * p_cam[0] / p_cam[2] + k.cx
+        v = k.fy * p_cam[1] / p_cam[2] + k.cy
+        assert abs(u - k.cx) < 15 and abs(v - k.cy) < 15
