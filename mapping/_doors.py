@@ -407,6 +407,7 @@ def detect_door_candidates(
     max_height_m: float = 2.4,
     min_coverage: float = 0.75,
     max_candidates: int = 40,
+    stride: int = 2,
 ) -> list[DoorCandidate]:
     """Door (and drawer) candidates from one RGB-D frame under the Manhattan hypothesis.
 
@@ -426,23 +427,36 @@ def detect_door_candidates(
     X_world_camera : camera pose; world z must be up (the floor's normal).
     resolution_m : cell size of the plane images, metres; default about one image pixel at
         the plane's median distance (so the thin gaps between fronts stay visible).
-    min_plane_pixels : smallest plane, in image pixels.
+    min_plane_pixels : smallest plane, in full-resolution image pixels.
     min_size_m, max_width_m, max_height_m : accepted rectangle sizes, metres.
     min_coverage : least mean fraction of the four sides supported by edges (each side
         needs at least 0.5); also the fraction above which an inner line splits a rectangle.
     max_candidates : keep this many best candidates.
+    stride : planes are segmented on every ``stride``-th depth pixel (rows and columns);
+        the plane images and edges use the full-resolution colour image.
 
     Returns
     -------
     Candidates, best score first.
     """
-    d = check_depth(depth)
-    colour = check_rgb(rgb, d.shape)
-    k = check_intrinsics(K)
+    d_full = check_depth(depth)
+    colour = check_rgb(rgb, d_full.shape)
+    k_full = check_intrinsics(K)
+    if stride < 1:
+        raise InvalidInputError(f"stride must be >= 1 (got {stride})")
+    # planes are found on a decimated depth image (normals are smooth anyway); edges and
+    # plane images use the full-resolution colour image
+    d = d_full[::stride, ::stride]
+    k = k_full.copy()
+    k[:2] /= stride
+    min_px = max(1, min_plane_pixels // stride**2)
     smooth = bilateral_filter_depth(d)
     rays = pixel_rays_camera(k, d.shape)
     points_cam = rays * smooth[..., None]
-    normals_cam = _pixel_normals(points_cam, step=3, window=7)
+    # differences over about 5 and averages over about 10 full-resolution pixels
+    normals_cam = _pixel_normals(
+        points_cam, step=max(1, round(5 / stride)), window=max(3, (10 // stride) | 1)
+    )
     R = X_world_camera.rotation_matrix()
     normals = normals_cam @ R.T
     points = points_cam @ R.T + X_world_camera.position
@@ -454,19 +468,17 @@ def detect_door_candidates(
     for a in _peaks(
         az[vertical],
         bin_width=np.deg2rad(2.0),
-        min_count=min_plane_pixels,
+        min_count=min_px,
         suppress=np.deg2rad(20.0),
         circular=True,
     ):
         n = np.array([np.cos(a), np.sin(a), 0.0])
         member_dir = vertical & (np.abs(_wrap(np.where(vertical, az, 0.0) - a)) < np.deg2rad(8))
         s = points[member_dir] @ n
-        for off in _peaks(
-            s, bin_width=0.01, min_count=min_plane_pixels, suppress=0.04, circular=False
-        ):
+        for off in _peaks(s, bin_width=0.01, min_count=min_px, suppress=0.04, circular=False):
             tol = 0.015 + 0.003 * np.where(ok, smooth, 0.0) ** 2
             members = member_dir & (np.abs(np.where(ok, points @ n, np.inf) - off) < tol)
-            if np.count_nonzero(members) < min_plane_pixels:
+            if np.count_nonzero(members) < min_px:
                 continue
             # refine: least-squares plane of the members, kept perpendicular to the floor
             p = points[members]
@@ -481,16 +493,25 @@ def detect_door_candidates(
     for n, off, members in planes:
         res = resolution_m
         if res is None:
-            res = float(np.clip(np.median(smooth[members]) / k[0, 0], 0.002, 0.008))
+            res = float(np.clip(np.median(smooth[members]) / k_full[0, 0], 0.002, 0.008))
+        members_full = np.repeat(np.repeat(members, stride, axis=0), stride, axis=1)
+        members_full = members_full[: d_full.shape[0], : d_full.shape[1]]
         img = _plane_image(
-            n, off, points, members, gray, K=k, X_world_camera=X_world_camera, res=res
+            n,
+            off,
+            points[members],
+            members_full,
+            gray,
+            K=k_full,
+            X_world_camera=X_world_camera,
+            res=res,
         )
         if img is None:
             continue
         out.extend(
             _rectangles(
                 img,
-                k,
+                k_full,
                 X_world_camera,
                 min_size_m=min_size_m,
                 max_width_m=max_width_m,
@@ -505,7 +526,7 @@ def detect_door_candidates(
 def _plane_image(
     n: FloatArray,
     off: float,
-    points: FloatArray,
+    member_points: FloatArray,
     members: BoolArray,
     gray: FloatArray,
     *,
@@ -516,9 +537,9 @@ def _plane_image(
     """Fronto-parallel image of a plane, sampled from the camera image (inverse warping)."""
     X = plane_frame(n, n * off)
     R = X.rotation_matrix()
-    yz = (points[members] - X.position) @ R[:, 1:]
-    lo = np.percentile(yz, 0.5, axis=0) - 0.05
-    hi = np.percentile(yz, 99.5, axis=0) + 0.05
+    yz = (member_points - X.position) @ R[:, 1:]
+    lo = np.percentile(yz, 0.5, axis=0) - 0.08
+    hi = np.percentile(yz, 99.5, axis=0) + 0.08
     size = np.ceil((hi - lo) / res).astype(np.int64)
     if np.any(size < 8) or np.prod(size) > 4_000_000:
         return None
@@ -536,9 +557,9 @@ def _plane_image(
     inside = (cam[..., 2] > 0.05) & (u >= 0) & (u <= w - 1) & (v >= 0) & (v <= h - 1)
     ui = np.clip(np.round(np.where(inside, u, 0)), 0, w - 1).astype(np.int64)
     vi = np.clip(np.round(np.where(inside, v, 0)), 0, h - 1).astype(np.int64)
-    member_img = ndimage.binary_dilation(members, iterations=8)
+    member_img = ndimage.binary_dilation(members, iterations=12)
     mask = ndimage.binary_dilation(inside & member_img[vi, ui], iterations=3) & inside
-    # (normals are smeared ~6 px around depth edges: the dilation brings the border back)
+    # (normals are smeared ~10 px around depth edges: the dilation brings the border back)
     # bilinear sampling keeps thin gaps between fronts visible in the plane image
     sample = ndimage.map_coordinates(
         gray, [np.where(inside, v, 0), np.where(inside, u, 0)], order=1, mode="nearest"
