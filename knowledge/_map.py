@@ -39,6 +39,7 @@ from knowledge._rdf import (
     KIND_OF_HANDLE_CLASS,
     OBJECT_CLASS,
     TRACKED_CLASSES,
+    Plan,
     Props,
     agent_iri,
     as_float,
@@ -97,7 +98,26 @@ ONTOLOGY_GRAPH = GRAPH["ontology"]
 #: Incoming links that the shapes check (``sh:inversePath``) or that own a node.
 _OWNER_LINKS = (AM.hasHandle, AM.hasPart, AM.hasDoorFeatures)
 
-_FAILED = AM.Failed
+#: Links whose targets belong to their subject (removed with it).
+_OWNED_LINKS = frozenset(
+    {
+        AM.hasPose,
+        AM.hasHandle,
+        AM.hasPart,
+        AM.hasDoorFeatures,
+        AM.hasConfigurationRange,
+        AM.origin,
+        AM.direction,
+        AM.axisPoint,
+        AM.axisDirection,
+        AM.graspRotationOffset,
+        AM.graspOrientation,
+        AM.referenceDirection,
+        AM.rigidPose,
+        AM.bboxMin,
+        AM.bboxMax,
+    }
+)
 
 
 def _now() -> datetime:
@@ -297,6 +317,17 @@ class SemanticMap:
                 ):
                     plans.append(plan_record(KitchenRecord(r.kitchen)))
                     kitchens_written.add(k)
+        # several models of one object in one write: the last one becomes current
+        last_model: dict[Node, Plan] = {}
+        for p in plans:
+            if p.cls == AM.ArticulationModel:
+                for s, _ in p.unique:
+                    last_model[s] = p
+        for p in plans:
+            if p.cls == AM.ArticulationModel:
+                for s, _ in list(p.unique):
+                    if last_model[s] is not p:
+                        p.triples = [t for t in p.triples if t[1] != AM.hasModel]
         delete: list[Triple] = []
         insert: list[Triple] = []
         for p in plans:
@@ -323,6 +354,48 @@ class SemanticMap:
             [(s, p_, o, None) for s, p_, o in insert],
             robot=robot,
         )
+
+    def remove(self, *iris: str, robot: str | None = None) -> None:
+        """Remove resources and what they own, in one transaction.
+
+        An object takes its pose, handles, models (current and history), parts, door
+        features and the episodes that acted on it; a handle its pose and its episodes; a
+        model its parameters and range (the object is left without a current model if it
+        was current). A kitchen that still holds objects cannot be removed.
+
+        Raises
+        ------
+        NotFoundError
+            An IRI is not in the map.
+        InvalidInputError
+            A kitchen still holds objects.
+        """
+        todo: list[Node] = []
+        for iri in iris:
+            self._check_iri(iri)
+            node = URIRef(iri)
+            types = self._props(node).types()
+            if not types:
+                raise NotFoundError(f"<{iri}> is not in the map")
+            if AM.Kitchen in types and self._backend.triples_to([node], AM.inKitchen):
+                raise InvalidInputError(f"kitchen <{iri}> still holds objects; remove them first")
+            todo.append(node)
+        doomed: set[Node] = set()
+        while todo:
+            current = todo.pop()
+            if current in doomed:
+                continue
+            doomed.add(current)
+            for _, p, o in self._backend.triples_of([current]):
+                if p in _OWNED_LINKS and isinstance(o, URIRef):
+                    todo.append(o)
+            for pred in (AM.modelOf, AM.actedOn):
+                todo.extend(t[0] for t in self._backend.triples_to([current], pred))
+        delete = set(self._backend.triples_of(doomed)) | set(self._backend.triples_to(doomed))
+        self._commit([(s, p, o, None) for s, p, o in sorted(delete)], [], robot=robot)
+        if self._index is not None:
+            for gone in doomed:
+                self._index.discard(str(gone))
 
     def _agent_triples(self, robot: str | None, activity: URIRef) -> list[Triple]:
         if robot is not None:

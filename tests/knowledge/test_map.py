@@ -511,3 +511,43 @@ def test_handles_not_cleaned_since(smap: SemanticMap) -> None:
     assert smap.get_episode(EX + "clean/1").note == "3 passes"
     with pytest.raises(InvalidInputError, match="timezone-aware"):
         smap.handles_not_cleaned_since(T0.replace(tzinfo=None))
+
+
+def test_remove_cascades_and_keeps_the_map_valid(smap: SemanticMap) -> None:
+    _kitchen(smap)
+    smap.put(
+        prismatic(EX + "d1", 1),
+        prismatic(EX + "d1", 2).__class__(
+            EX + "d1/model/2", EX + "d1", "rigid", RigidParameters(Pose((0, 0, 0))), None, "learned"
+        ),
+    )
+    part = PartRecord(EX + "part", EX + "d1", "p.ply", CHECKSUM, 5, (0, 0, 0), (1, 1, 1))
+    smap.add(part, DoorFeaturesRecord(EX + "d1", 0.2, 0.6, 0.7, 0.0, 0.05), episode(EX + "d1", 1))
+    smap.add(episode(EX + "c1", 2))
+    current = smap.current_model(EX + "d1")
+    assert current is not None and current.iri == EX + "d1/model/2"  # the last one written
+    assert len(smap.models_of(EX + "d1")) == 2
+    smap.remove(EX + "d1", robot="r3")
+    with pytest.raises(NotFoundError):
+        smap.get_object(EX + "d1")
+    res = smap.query(
+        "SELECT ?s ?p ?o WHERE { ?s ?p ?o FILTER (STRSTARTS(STR(?s), '" + EX + "d1') "
+        "|| STRSTARTS(STR(?o), '"
+        + EX
+        + "d1') || ?s = <"
+        + EX
+        + "part> || ?s = <"
+        + EX
+        + "episode/1>) }"
+    )
+    assert isinstance(res, dict) and res["results"]["bindings"] == []
+    assert [e.iri for e in smap.episodes()] == [EX + "episode/2"]
+    assert smap.nearest_object((1.0, 0.0, 0.7)) is not None
+    assert smap.nearest_object((1.0, 0.0, 0.7)).object != EX + "d1"  # type: ignore[union-attr]
+    smap.remove(EX + "c1/handle")
+    assert smap.handles_of(EX + "c1") == []
+    assert smap.validate() == []
+    with pytest.raises(InvalidInputError, match="still holds objects"):
+        smap.remove(KITCHEN)
+    with pytest.raises(NotFoundError):
+        smap.remove(EX + "nothing")
