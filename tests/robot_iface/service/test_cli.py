@@ -8,11 +8,13 @@ import select
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 from rerun.chunk import RrdReader
 
+from articulation.errors import RobotLinkError
 from knowledge import SemanticMap
 from robot_iface.service import SERVICE_FILE
 from tests.robot_iface.service.helpers import REPO, fill_map, free_port, write_config
@@ -114,3 +116,48 @@ def test_task_command_needs_object_or_point() -> None:
     assert res.returncode == 2 and "exactly one of OBJECT and --point" in res.stderr
     env_free = {k: v for k, v in os.environ.items() if k != "ARTIMAP_TOKEN"}
     assert "ARTIMAP_TOKEN" not in env_free
+
+
+def test_serve_as_a_client_of_a_zenoh_router() -> None:
+    """The fleet layout: services and clients meet at a router, not at each other."""
+    import zenoh
+
+    from robot_iface.service import ZenohClient, zenoh_config
+
+    router_ep = f"tcp/127.0.0.1:{free_port()}"
+    router = zenoh.open(zenoh_config(mode="router", listen=[router_ep]))
+    proc = subprocess.Popen(
+        [
+            *ARTIMAP,
+            "serve",
+            "--map",
+            "memory:",
+            "--zenoh-mode",
+            "client",
+            "--zenoh-connect",
+            router_ep,
+        ],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert proc.stdout is not None
+        ready, _, _ = select.select([proc.stdout], [], [], 60)
+        assert ready and json.loads(proc.stdout.readline())["ready"]
+        with ZenohClient([router_ep], timeout_s=10) as c:
+            deadline = time.monotonic() + 10
+            while True:  # the service's queryable reaches the router a moment after "ready"
+                try:
+                    res = c.select("ASK { GRAPH ?g { ?s ?p ?o } }")
+                    break
+                except RobotLinkError:
+                    if time.monotonic() > deadline:
+                        raise
+        assert res["boolean"] is True
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        code = proc.wait(timeout=30)
+        router.close()
+    assert code == 0
