@@ -28,10 +28,11 @@ _AM = {
         "modelOf",
         "actedOn",
         "hasHandle",
+        "modelSource",
     )
 }
 _CLASSIFY = (
-    "SELECT ?node ?kind ?object WHERE { VALUES ?node { @VALUES@ } "
+    "SELECT ?node ?kind ?object ?source WHERE { VALUES ?node { @VALUES@ } "
     + "{ ?node a "
     + _AM["ArticulatedObject"]
     + ' . BIND("object_written" AS ?kind) BIND(?node AS ?object) } '
@@ -39,7 +40,9 @@ _CLASSIFY = (
     + _AM["ArticulationModel"]
     + " ; "
     + _AM["modelOf"]
-    + ' ?object . BIND("model_written" AS ?kind) } '
+    + " ?object . OPTIONAL { ?node "
+    + _AM["modelSource"]
+    + ' ?source } BIND("model_written" AS ?kind) } '
     + "UNION { ?node a "
     + _AM["Episode"]
     + " ; "
@@ -68,9 +71,14 @@ def classify_changes(smap: SemanticMap, nodes: Iterable[Any]) -> list[dict[str, 
             res = smap.query(_CLASSIFY.replace("@VALUES@", values))
             if isinstance(res, dict):
                 for row in res["results"]["bindings"]:
+                    kind = row["kind"]["value"]
+                    source = row.get("source", {}).get("value", "")
+                    if kind == "model_written" and "#" in source:
+                        # model_learned / model_taught / model_prior
+                        kind = "model_" + source.rsplit("#", 1)[1].lower()
                     events.append(
                         {
-                            "event": row["kind"]["value"],
+                            "event": kind,
                             "object": row["object"]["value"],
                             "node": row["node"]["value"],
                             "time": now,
