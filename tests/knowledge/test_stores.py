@@ -184,3 +184,23 @@ def test_unreachable_remote_is_a_store_error() -> None:
     port = _free_port()
     with pytest.raises(StoreError, match="cannot reach"):
         SemanticMap.open(f"sparql+http://127.0.0.1:{port}/query")
+
+
+@pytest.mark.net
+def test_cli_on_the_remote_store(server: str, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from robot_iface.cli import main
+
+    with SemanticMap.open(server) as smap:
+        smap._backend.update("DROP ALL")  # type: ignore[attr-defined]
+    assert main(["map", "init", "--map", server]) == 0
+    with SemanticMap.open(server, create=False) as smap:
+        smap.add(drawer())
+    capsys.readouterr()
+    q = "SELECT ?o WHERE { ?o a <https://w3id.org/artimap#Drawer> }"
+    assert main(["query", q, "--map", server]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert [b["o"]["value"] for b in data["results"]["bindings"]] == [EX + "drawer1"]
+    assert main(["query", "SELECT ?o WHERE {", "--map", server]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
