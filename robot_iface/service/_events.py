@@ -91,7 +91,9 @@ def classify_changes(smap: SemanticMap, nodes: Iterable[Any]) -> list[dict[str, 
 
 def watch_map(smap: SemanticMap, listener: Callable[[list[dict[str, Any]]], None]) -> None:
     """Call ``listener`` with the events of every write ``smap`` commits from now on."""
-    original = smap._after_write
+    original = getattr(smap, "_after_write", None)
+    if original is None:  # the map offers no post-commit step: no events, nothing breaks
+        return
 
     def after_write(changed: set[Any]) -> None:
         original(changed)
