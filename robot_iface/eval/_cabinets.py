@@ -177,6 +177,46 @@ def _learning_curve(traj: np.ndarray, truth: str, noise: Any, seed: int) -> list
     return out
 
 
+def rotation_reprojection_rad(
+    trajectory: Sequence[Sequence[float]], kind: str, parameters: Mapping[str, Any]
+) -> float | None:
+    """Mean rotation (rad) of the observed gripper orientations from the learned model's.
+
+    The model's orientation is constant for a prismatic model and turns about the learned
+    axis by the configuration for a revolute one; the constant grasp offset is the mean
+    over each grasp (the trajectory is split where the observed orientation jumps by more
+    than 0.5 rad between poses: a re-grasp). The skills' models may be fitted from
+    positions alone, so this needs only a trial's record: the (N, 7) trajectory and the
+    model's parameters.
+    """
+    from scipy.spatial.transform import Rotation
+
+    traj = np.asarray(trajectory, dtype=np.float64)
+    if traj.ndim != 2 or traj.shape[1] != 7 or len(traj) < 3:
+        return None
+    if kind not in ("prismatic", "revolute"):
+        return None
+    R_obs = Rotation.from_quat(traj[:, 3:7])
+    if kind == "revolute":
+        a = np.asarray(parameters["axis_point"], dtype=np.float64)
+        u = np.asarray(parameters["axis_direction"], dtype=np.float64)
+        u = u / np.linalg.norm(u)
+        v = traj[:, :3] - a
+        v = v - np.outer(v @ u, u)
+        theta = np.arctan2(np.cross(v[0], v) @ u, v @ v[0])
+        R_q = Rotation.from_rotvec(np.outer(theta, u))
+    else:
+        R_q = Rotation.identity(len(traj))
+    # a re-grasp after a base re-placement may hold the handle another way round: one
+    # grasp offset per stretch between jumps of the observed orientation
+    jumps = np.flatnonzero((R_obs[:-1].inv() * R_obs[1:]).magnitude() > 0.5) + 1
+    errors = []
+    for seg in np.split(np.arange(len(traj)), jumps):
+        offset = (R_q[seg].inv() * R_obs[seg]).mean()
+        errors.append(((R_q[seg] * offset).inv() * R_obs[seg]).magnitude())
+    return float(np.mean(np.concatenate(errors)))
+
+
 class CabinetsProtocol(EvalProtocol):
     """Rühr et al. 2012, Sec. VI: 104 trials over 29 objects in five kitchens."""
 
@@ -321,6 +361,11 @@ class CabinetsProtocol(EvalProtocol):
                 out["model_has_orientation"] = has_rot
                 out["reprojection_m"] = pos
                 out["reprojection_rad"] = rot if has_rot else None
+                step_r = max(1, len(traj) // 300)
+                if not has_rot:
+                    out["reprojection_rad"] = rotation_reprojection_rad(
+                        np.round(traj[::step_r], 4).tolist(), model.kind, model.parameters()
+                    )
                 if model.kind == "revolute" and gt0.joint_type == "revolute" and len(traj):
                     a = np.asarray(gt0.axis_point_world)
                     u = np.asarray(gt0.axis_direction_world)
@@ -451,13 +496,20 @@ class CabinetsProtocol(EvalProtocol):
         }
 
         # Table V: reprojection of the observed trajectory against the learned model
+        def rot(r: TrialRecord) -> float | None:
+            if res(r).get("reprojection_rad") is not None:
+                return float(res(r)["reprojection_rad"])
+            if not res(r).get("trajectory") or not res(r).get("parameters"):
+                return None
+            return rotation_reprojection_rad(
+                res(r)["trajectory"], str(res(r).get("learned_model")), res(r)["parameters"]
+            )
+
         def rep(group: Sequence[TrialRecord]) -> dict[str, Any]:
             g = [r for r in group if res(r).get("reprojection_m") is not None]
             return {
                 "position_cm": stats_row((res(r)["reprojection_m"] for r in g), scale=100.0),
-                "rotation_deg": stats_row(
-                    (res(r).get("reprojection_rad") for r in g), scale=180.0 / math.pi
-                ),
+                "rotation_deg": stats_row((rot(r) for r in g), scale=180.0 / math.pi),
             }
 
         out["reprojection"] = {

@@ -6,6 +6,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from robot_iface.eval import TrialRecord, TrialSpec, get_protocol, run_protocol, write_outputs
@@ -145,3 +146,30 @@ def test_smoke_one_trial(tmp_path: Path) -> None:
     after = write_outputs(OneDrawer(), out)[0]["handle_detection"]["successes"]
     assert after == 1 - before
     assert "Table III" in (out / "report.md").read_text()
+
+
+def test_rotation_reprojection_follows_the_model(rng) -> None:
+    from scipy.spatial.transform import Rotation
+
+    from robot_iface.eval._cabinets import rotation_reprojection_rad
+
+    axis_point, u = np.array([1.0, 2.0, 0.5]), np.array([0.0, 0.0, 1.0])
+    theta = np.linspace(0.0, 1.2, 60)
+    pos = axis_point + 0.5 * np.column_stack([np.cos(theta), np.sin(theta), np.zeros(60)])
+    grasp = Rotation.from_euler("xyz", [0.3, -1.2, 0.4])
+    rots = Rotation.from_rotvec(np.outer(theta, u)) * grasp
+    traj = np.column_stack([pos, rots.as_quat()])
+    params = {"axis_point": axis_point.tolist(), "axis_direction": u.tolist()}
+    assert rotation_reprojection_rad(traj, "revolute", params) < 1e-6
+    # a re-grasp half way, holding the handle the other way round: its own offset
+    flipped = rots[30:] * Rotation.from_euler("z", np.pi)
+    traj2 = np.column_stack([pos, np.vstack([rots[:30].as_quat(), flipped.as_quat()])])
+    assert rotation_reprojection_rad(traj2, "revolute", params) < 1e-6
+    # a gripper that does not turn with the door is off by about half the swept angle
+    still = np.column_stack([pos, np.tile(grasp.as_quat(), (60, 1))])
+    assert rotation_reprojection_rad(still, "revolute", params) == pytest.approx(0.3, abs=0.05)
+    assert rotation_reprojection_rad(still, "prismatic", {}) < 1e-9
+    noisy = Rotation.from_rotvec(rng.normal(0, 0.02, (60, 3))) * grasp
+    traj3 = np.column_stack([pos, noisy.as_quat()])
+    assert 0.01 < rotation_reprojection_rad(traj3, "prismatic", {}) < 0.06
+    assert rotation_reprojection_rad(traj[:2], "revolute", params) is None
