@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 import uuid
 from collections.abc import Iterable, Mapping, Sequence
 from datetime import UTC, datetime
@@ -185,6 +186,8 @@ class SemanticMap:
         self._agent = agent
         self._index: _SpatialIndex | None = None
         self._index_loaded = False
+        # writes read, validate, then apply: one at a time per process
+        self._lock = threading.RLock()
 
     # lifecycle ------------------------------------------------------------------------------
     @classmethod
@@ -292,6 +295,10 @@ class SemanticMap:
         self._write(records, mode="put", robot=robot)
 
     def _write(self, records: Sequence[Record], *, mode: str, robot: str | None) -> None:
+        with self._lock:
+            self._write_unlocked(records, mode=mode, robot=robot)
+
+    def _write_unlocked(self, records: Sequence[Record], *, mode: str, robot: str | None) -> None:
         if not records:
             return
         plans = [plan_record(r) for r in records]
@@ -370,6 +377,10 @@ class SemanticMap:
         InvalidInputError
             A kitchen still holds objects.
         """
+        with self._lock:
+            self._remove_unlocked(iris, robot=robot)
+
+    def _remove_unlocked(self, iris: Sequence[str], *, robot: str | None) -> None:
         todo: list[Node] = []
         for iri in iris:
             self._check_iri(iri)
@@ -412,6 +423,24 @@ class SemanticMap:
         return triples
 
     def _commit(
+        self,
+        delete: Sequence[Quad],
+        insert: Sequence[Quad],
+        *,
+        robot: str | None,
+        activity_class: URIRef = AM.MapWrite,
+        activity_extra: Sequence[Triple] = (),
+    ) -> None:
+        with self._lock:
+            self._commit_unlocked(
+                delete,
+                insert,
+                robot=robot,
+                activity_class=activity_class,
+                activity_extra=activity_extra,
+            )
+
+    def _commit_unlocked(
         self,
         delete: Sequence[Quad],
         insert: Sequence[Quad],
@@ -593,19 +622,20 @@ class SemanticMap:
         except OSError as exc:
             raise StoreError(f"update failed: {exc}") from exc
         ground = _ground_data_update(sparql)
-        if ground is not None:
-            delete, insert = ground
-        else:
-            before = set(self._backend.quads())
-            stage = OxigraphBackend(None)
-            stage.apply([], list(before))
-            stage.update(sparql)
-            after = set(stage.quads())
-            stage.close()
-            delete = sorted(before - after, key=str)
-            insert = sorted(after - before, key=str)
-        self._commit(delete, insert, robot=robot)
-        self._index_loaded = False
+        with self._lock:
+            if ground is not None:
+                delete, insert = ground
+            else:
+                before = set(self._backend.quads())
+                stage = OxigraphBackend(None)
+                stage.apply([], list(before))
+                stage.update(sparql)
+                after = set(stage.quads())
+                stage.close()
+                delete = sorted(before - after, key=str)
+                insert = sorted(after - before, key=str)
+            self._commit(delete, insert, robot=robot)
+            self._index_loaded = False
 
     # reads ----------------------------------------------------------------------------------
     def _props(self, node: Node) -> Props:

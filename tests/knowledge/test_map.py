@@ -551,3 +551,26 @@ def test_remove_cascades_and_keeps_the_map_valid(smap: SemanticMap) -> None:
         smap.remove(KITCHEN)
     with pytest.raises(NotFoundError):
         smap.remove(EX + "nothing")
+
+
+def test_concurrent_writes_in_one_process_are_serialised(smap: SemanticMap) -> None:
+    import threading
+
+    smap.add(door())
+    errors: list[BaseException] = []
+
+    def writer(k: int) -> None:
+        try:
+            for i in range(3):
+                smap.put(episode(EX + "door1", 100 * k + i, minutes=i), robot=f"r{k}")
+        except BaseException as exc:  # pragma: no cover - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=writer, args=(k,)) for k in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == []
+    assert len(smap.episodes(EX + "door1")) == 9
+    assert smap.validate() == []
