@@ -7,6 +7,13 @@ opening, and a prior map with realistic error. Kitchen specs are TOML files ship
 """
 
 from robot_iface.sim import _quiet_import  # noqa: F401  (first: pybullet without its banner)
+from robot_iface.sim._from_map import (
+    MapDefaults,
+    MapKitchen,
+    SkippedObject,
+    build_kitchen_from_map,
+    kitchen_from_map,
+)
 from robot_iface.sim._robot import (
     SimConfig,
     SimRobot,
@@ -32,12 +39,17 @@ __all__ = [
     "GroundTruth",
     "HandleSpec",
     "KitchenSpec",
+    "MapDefaults",
+    "MapKitchen",
     "PhysicsSpec",
     "PriorObject",
     "SimConfig",
     "SimRobot",
     "SimWorld",
+    "SkippedObject",
     "StrengthProfile",
+    "build_kitchen_from_map",
+    "kitchen_from_map",
     "kitchen_names",
     "load_kitchen",
     "parse_kitchen",
