@@ -88,7 +88,9 @@ class MapDefaults:
     door_range_rad : limits of a door whose model has no range.
     handle_kind : simulator handle kind when the map gives none.
     handle_length_m, handle_thickness_m, handle_standoff_m : handle geometry when the map
-        gives none (a knob's length is its thickness).
+        gives none (a knob's length is its thickness). A map handle's distance in front of
+        the front is its standoff unless that is under 1.2 x the thickness; a handle longer
+        than its front is shortened to fit.
     handle_edge_m : a missing handle of a side-hinged door sits this far from the free
         edge, mid-height; of a bottom-hinged door this far below the top edge; of a drawer
         at the front's centre.
