@@ -228,7 +228,7 @@ def detect_handles_specular(
     Two masks in the image: invalid depth and the front's projection (the ROI, shrunk by
     ``roi_margin_m`` so the front's border is ignored). The invalid mask is closed by
     ``closing_px`` (to fill speckle) and ANDed with the ROI; connected components of handle
-    size are kept. For each, the convex hull in the plane, the ROI points on the front plane
+    size that do not touch the ROI's outline are kept. For each, the convex hull in the plane, the ROI points on the front plane
     inside it and their centroid give the position; Canny edges of the colour image around
     the hole and a RANSAC line give the orientation.
 
@@ -335,10 +335,11 @@ def detect_handles_specular(
                 kind = classify_handle_kind(along, across)
             if not (min_length_m <= length <= max_length_m and width <= max_width_m):
                 continue
-            touches_border = (sl[0].start == 0 or sl[1].start == 0 or sl[0].stop == shape[0]) or sl[
-                1
-            ].stop == shape[1]
-            if touches_border:
+            # a hole cut by the ROI's outline continues beyond the front: not a handle
+            grown = ndimage.binary_dilation(labels[vs, us] == lab)
+            if np.any(grown & ~roi_img[vs, us]) or vs.start == 0 or us.start == 0:
+                continue
+            if vs.stop == shape[0] or us.stop == shape[1]:
                 continue
             points_plane = np.column_stack([np.full(len(on_hull), standoff_m), on_hull])
             points_w = front.from_plane(points_plane)
