@@ -210,6 +210,13 @@ class SimRobot:
                 self._tcp,
             }
         )
+        # the arm's links from the first Panda joint outwards, hand and fingers included
+        first_arm = self._arm[0]
+        self._arm_links = frozenset(
+            j
+            for j in range(p.getNumJoints(self.body, physicsClientId=c))
+            if j >= first_arm and j not in (self._head_link, *self._head)
+        )
         for j in range(p.getNumJoints(self.body, physicsClientId=c)):
             p.changeDynamics(self.body, j, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
         for f in self._fingers:
@@ -383,10 +390,21 @@ class SimRobot:
 
     def _blocked(self) -> bool:
         c = self.world.client
-        for other in (self.world.structure, *self.world.bodies.values()):
+        static = (
+            self.world.structure,
+            *self.world.bodies.values(),
+            *self.world.doors.obstacles.values(),
+        )
+        for other in static:
             for cp in p.getContactPoints(self.body, other, physicsClientId=c):
                 gripper_on_handle = cp[3] in self._gripper_links and cp[4] == HANDLE_LINK
                 if not gripper_on_handle and cp[8] < -5e-4:
+                    return True
+        # the arm may push a room door's leaf or lever aside; the base may not touch them
+        for other in self.world.doors.bodies.values():
+            for cp in p.getContactPoints(self.body, other, physicsClientId=c):
+                arm_on_door = cp[3] in self._arm_links and cp[4] >= 0
+                if not arm_on_door and cp[8] < -5e-4:
                     return True
         return False
 

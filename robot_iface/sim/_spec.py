@@ -20,12 +20,15 @@ import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from articulation import Pose
 from articulation.errors import InvalidInputError, NotFoundError
+
+if TYPE_CHECKING:
+    from robot_iface.sim._doors import RoomDoorSpec
 
 #: Kinds of articulated objects and the hinge each allows.
 OBJECT_KINDS: dict[str, tuple[str, ...]] = {
@@ -190,6 +193,7 @@ class KitchenSpec:
     room_size : (x, y) inner size of the room, metres; the room spans ``[0, x] x [0, y]``.
     robot_start : (x, y, yaw) where the robot starts, world frame.
     source : the file (or text label) it was read from, used in error messages.
+    doors : room doors (``[[doors]]`` tables; see ``robot_iface.sim._doors``).
     """
 
     name: str
@@ -200,6 +204,7 @@ class KitchenSpec:
     boxes: tuple[BoxSpec, ...]
     objects: tuple[ArticulatedSpec, ...]
     source: str
+    doors: tuple[RoomDoorSpec, ...] = ()
 
     def object(self, object_id: str) -> ArticulatedSpec:
         """The object with this id (or bare name)."""
@@ -465,16 +470,22 @@ def parse_kitchen(text: str, *, source: str = "<string>") -> KitchenSpec:
     start = robot.vector("start", 3)
     robot.finish()
     raw_boxes = top._get("boxes", [])
-    raw_objects = top._get("objects", _REQUIRED)
+    raw_doors = top._get("doors", [])
+    raw_objects = top._get("objects", [] if raw_doors else _REQUIRED)
     top.finish()
-    if not isinstance(raw_boxes, list) or not isinstance(raw_objects, list):
+    if not all(isinstance(raw, list) for raw in (raw_boxes, raw_objects, raw_doors)):
         raise InvalidInputError(
-            f"{source}: boxes and objects must be arrays of tables ([[objects]])"
+            f"{source}: boxes, objects and doors must be arrays of tables ([[objects]])"
         )
     boxes = tuple(_parse_box(_Reader(b, f"{source}: boxes[{i}]")) for i, b in enumerate(raw_boxes))
     objects = tuple(
         _parse_object(_Reader(o, f"{source}: objects[{i}]"), name)
         for i, o in enumerate(raw_objects)
+    )
+    from robot_iface.sim._doors import parse_door  # here: _doors imports this module
+
+    doors = tuple(
+        parse_door(_Reader(d, f"{source}: doors[{i}]"), name) for i, d in enumerate(raw_doors)
     )
     kitchen = KitchenSpec(
         name=name,
@@ -485,6 +496,7 @@ def parse_kitchen(text: str, *, source: str = "<string>") -> KitchenSpec:
         boxes=boxes,
         objects=objects,
         source=source,
+        doors=doors,
     )
     validate_kitchen(kitchen)
     return kitchen
@@ -500,10 +512,14 @@ def validate_kitchen(kitchen: KitchenSpec) -> None:
     """
     source, boxes, objects = kitchen.source, kitchen.boxes, kitchen.objects
     room_size, room_height = kitchen.room_size, kitchen.room_height_m
-    if not objects:
+    if not objects and not kitchen.doors:
         raise InvalidInputError(f"{source}: a kitchen needs at least one articulated object")
     seen: set[str] = set()
-    items: tuple[BoxSpec | ArticulatedSpec, ...] = (*boxes, *objects)
+    items: tuple[BoxSpec | ArticulatedSpec | RoomDoorSpec, ...] = (
+        *boxes,
+        *objects,
+        *kitchen.doors,
+    )
     for item in items:
         if item.name in seen:
             raise InvalidInputError(

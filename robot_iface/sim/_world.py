@@ -20,6 +20,7 @@ import pybullet as p
 from articulation import FloatArray, Pose
 from articulation.errors import InvalidInputError
 from robot_iface.sim._camera import enable_renderer, quiet_stdout
+from robot_iface.sim._doors import RoomDoors
 from robot_iface.sim._spec import ArticulatedSpec, KitchenSpec, validate_kitchen
 from robot_iface.sim._urdf import HANDLE_LINK, MOVING_LINK, object_urdf, structure_urdf
 
@@ -179,6 +180,8 @@ class SimWorld:
             )
             self.bodies[obj.object_id] = body
         self._specs = {o.object_id: o for o in self.kitchen.objects}
+        # room doors (evaluation: ``self.doors.state(door_id)``)
+        self.doors = RoomDoors(self.kitchen.doors, c, self._write)
         self.specular_handles = frozenset(
             self.bodies[o.object_id] for o in self.kitchen.objects if o.handle.specular
         )
@@ -209,6 +212,7 @@ class SimWorld:
                 p.applyExternalForce(
                     body, HANDLE_LINK, ext.tolist(), pos, p.WORLD_FRAME, physicsClientId=c
                 )
+        self.doors.pre_step()
 
     def step(self) -> None:
         """One physics step of the kitchen alone (``SimRobot`` steps robot and kitchen together)."""
