@@ -13,6 +13,7 @@ from robot_iface.sim._from_map import (
     SkippedObject,
     build_kitchen_from_map,
     kitchen_from_map,
+    kitchen_to_toml,
 )
 from robot_iface.sim._robot import (
     SimConfig,
@@ -51,6 +52,7 @@ __all__ = [
     "build_kitchen_from_map",
     "kitchen_from_map",
     "kitchen_names",
+    "kitchen_to_toml",
     "load_kitchen",
     "parse_kitchen",
     "show_kitchen",

@@ -27,6 +27,7 @@ Rules
 
 from __future__ import annotations
 
+import json
 import math
 import re
 import warnings
@@ -58,6 +59,7 @@ __all__ = [
     "SkippedObject",
     "build_kitchen_from_map",
     "kitchen_from_map",
+    "kitchen_to_toml",
 ]
 
 #: Map object kinds -> simulator kinds (room doors are not kitchen furniture).
@@ -518,3 +520,74 @@ def kitchen_from_map(
             stacklevel=2,
         )
     return built.spec
+
+
+def _toml(value: object) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)  # a TOML basic string (JSON escapes are TOML escapes)
+    if isinstance(value, tuple | list):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    return repr(float(value))  # type: ignore[arg-type]
+
+
+def kitchen_to_toml(kitchen: KitchenSpec) -> str:
+    """The kitchen as a spec file (the TOML format of ``parse_kitchen``), e.g. to keep or
+    edit a kitchen built from a map. ``parse_kitchen`` of the text gives the same kitchen
+    (room doors are not written)."""
+    lines = [
+        f"name = {_toml(kitchen.name)}",
+        f"description = {_toml(kitchen.description)}",
+        "[room]",
+        f"size = {_toml(kitchen.room_size)}",
+        f"height = {_toml(kitchen.room_height_m)}",
+        "[robot]",
+        f"start = {_toml(kitchen.robot_start)}",
+    ]
+    for b in kitchen.boxes:
+        lines += [
+            "",
+            "[[boxes]]",
+            f"name = {_toml(b.name)}",
+            f"center = {_toml(b.center)}",
+            f"size = {_toml(b.size)}",
+            f"yaw = {_toml(b.yaw)}",
+            f"color = {_toml(b.color)}",
+        ]
+    for o in kitchen.objects:
+        ph, h = o.physics, o.handle
+        physics = {
+            "mass": ph.mass_kg,
+            "friction": ph.friction,
+            "damping": ph.damping,
+            "spring_stiffness": ph.spring_stiffness,
+            "spring_preload": ph.spring_preload,
+            "detent": ph.detent,
+            "detent_range": ph.detent_range,
+        }
+        handle = {
+            "kind": h.kind,
+            "length": h.length_m,
+            "thickness": h.thickness_m,
+            "standoff": h.standoff_m,
+            "offset": h.offset_m,
+            "orientation": h.orientation,
+            "friction": h.friction,
+            "specular": h.specular,
+        }
+        lines += [
+            "",
+            "[[objects]]",
+            f"name = {_toml(o.name)}",
+            f"kind = {_toml(o.kind)}",
+            f"hinge = {_toml(o.hinge)}",
+            f"position = {_toml(o.position)}",
+            f"yaw = {_toml(o.yaw)}",
+            f"size = {_toml((o.width_m, o.height_m, o.depth_m))}",
+            f"limits = {_toml(o.limits)}",
+            f"color = {_toml(o.color)}",
+            "physics = { " + ", ".join(f"{k} = {_toml(v)}" for k, v in physics.items()) + " }",
+            "handle = { " + ", ".join(f"{k} = {_toml(v)}" for k, v in handle.items()) + " }",
+        ]
+    return "\n".join(lines) + "\n"

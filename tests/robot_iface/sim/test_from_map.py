@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import math
 from pathlib import Path
 
@@ -10,7 +11,7 @@ import pybullet as p
 import pytest
 
 from articulation import Pose
-from articulation.errors import InvalidInputError
+from articulation.errors import InvalidInputError, NotFoundError
 from knowledge import (
     ArticulatedObjectRecord,
     HandleRecord,
@@ -21,7 +22,16 @@ from knowledge import (
     RigidParameters,
     SemanticMap,
 )
-from robot_iface.sim import SimWorld, build_kitchen_from_map, kitchen_from_map, validate_kitchen
+from robot_iface import _cli_sim
+from robot_iface.sim import (
+    SimWorld,
+    build_kitchen_from_map,
+    kitchen_from_map,
+    kitchen_to_toml,
+    load_kitchen,
+    parse_kitchen,
+    validate_kitchen,
+)
 
 pytestmark = pytest.mark.sim
 
@@ -238,3 +248,53 @@ def test_an_invalid_model_is_a_clear_error_naming_the_object(smap: SemanticMap) 
     )
     with pytest.raises(InvalidInputError, match=r"kitchen9/drawer>: its stroke 0.600 m"):
         build_kitchen_from_map(smap, K)
+
+
+def test_a_map_kitchen_round_trips_through_a_spec_file(smap: SemanticMap) -> None:
+    spec = kitchen_from_map(smap, K)
+    again = parse_kitchen(kitchen_to_toml(spec), source="again")
+    for a, b in zip(spec.objects, again.objects, strict=True):
+        assert (a.object_id, a.kind, a.hinge, a.position, a.yaw, a.limits) == (
+            b.object_id,
+            b.kind,
+            b.hinge,
+            b.position,
+            b.yaw,
+            b.limits,
+        )
+        assert (a.handle.offset_m, a.handle.standoff_m, a.handle.kind, a.handle.specular) == (
+            b.handle.offset_m,
+            b.handle.standoff_m,
+            b.handle.kind,
+            b.handle.specular,
+        )
+        assert a.physics.mass_kg == b.physics.mass_kg and a.physics.friction == b.physics.friction
+    assert (again.room_size, again.robot_start) == (spec.room_size, spec.robot_start)
+    shipped = load_kitchen("kitchen5")
+    assert [o.breakaway_force_n() for o in shipped.objects] == [
+        o.breakaway_force_n() for o in parse_kitchen(kitchen_to_toml(shipped)).objects
+    ]
+
+
+def test_sim_show_builds_the_kitchen_from_a_map(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    store = tmp_path / "map"
+    with SemanticMap.open(str(store)) as m:
+        _write_map(m)
+    parser = argparse.ArgumentParser(prog="artimap")
+    _cli_sim.register(parser.add_subparsers(dest="command"))
+    out = tmp_path / "out"
+    args = parser.parse_args(
+        ["sim", "show", "--map", str(store), "--out", str(out), "--renderer", "tiny"]
+    )
+    assert args.handler(args) == 0
+    printed = capsys.readouterr().out.split()
+    assert printed[0] == str(out / "kitchen.toml") and printed[-1] == str(out / "top.png")
+    spec = load_kitchen(out / "kitchen.toml")
+    assert [o.name for o in spec.objects] == ["door", "drawer"]
+    args = parser.parse_args(
+        ["sim", "show", "--map", str(store), "--kitchen-iri", K + "x", "--out", str(out)]
+    )
+    with pytest.raises(NotFoundError, match="kitchen9x"):
+        args.handler(args)
