@@ -5,7 +5,8 @@ re-open in joint space, over the five seed kitchens.
 dishwashers). Each trial builds a fresh world with its own seed (so the prior map's errors
 and the camera noise differ), places the robot 1 m in front of the object's prior handle
 pose, looks, detects the handle with the combined detector (verifying it against the prior
-pose), and runs the skills' whole exploration loop on the detected handle. The simulator's
+pose) and writes it into a fresh map holding the prior map, and runs ``robot_iface.tasks.explore``
+(the skills' whole loop, writing the model and episodes into the map). The simulator's
 ground truth is read only to judge: the opening reached in each phase (sampled while the
 skills run, through a recording wrapper around the robot), the true joint, the handle.
 """
@@ -266,12 +267,14 @@ class CabinetsProtocol(EvalProtocol):
         return cabinet_trials(seed)
 
     def run_trial(self, spec: TrialSpec) -> dict[str, Any]:
+        from articulation import reprojection_error
         from articulation.errors import NotFoundError
+        from knowledge import HandleRecord, SemanticMap
         from mapping import closest_to
+        from robot_iface import tasks
+        from robot_iface._cli_demo import object_iri, write_prior_map
         from robot_iface.robot import BasePose
         from robot_iface.sim import SimConfig, SimRobot
-        from robot_iface.skills import load_or_build_reachability_map
-        from robot_iface.skills._episode import EpisodeConfig, ObjectPrior, explore_object
 
         p = spec.params
         oid = str(p["object"])
@@ -292,7 +295,12 @@ class CabinetsProtocol(EvalProtocol):
                 "handle_kind": gt0.handle_kind,
                 "breakaway_force_n": gt0.breakaway_force_n,
                 "limits": list(gt0.limits),
+                "driver": "robot_iface.tasks.explore",
             }
+            # the prior map (coarse poses, a few cm of error) in a fresh map
+            smap = SemanticMap.open("memory:")
+            write_prior_map(smap, sim)
+            iri = object_iri(oid)
             # 1. handle detection (perception on the robot's frame, verified against the map)
             _, dets, _ = observe_handles(
                 robot, priors, prior.X_world_handle.position, seed=spec.seed
@@ -313,18 +321,15 @@ class CabinetsProtocol(EvalProtocol):
                 handle_specular_detector=bool(chosen.specular),
             )
             X_handle = _handle_pose_from_detection(chosen, prior.X_world_handle)
-            obj_prior = ObjectPrior(oid, prior.kind, prior.X_world_object, prior.size, X_handle)
-            rmap = load_or_build_reachability_map(sim)
-            cfg = EpisodeConfig()
-            robot.sample()
-            res = explore_object(
-                robot,
-                obj_prior,
-                rmap=rmap,
-                world=_collision_world(priors),
-                rng=np.random.default_rng([spec.seed, 5]),
-                config=cfg,
+            h = smap.handle_of(iri)
+            smap.put(
+                HandleRecord(h.iri, iri, h.kind, X_handle, h.specular, h.length, h.frame),
+                robot="perception",
             )
+            # 2-6. the task: grasp, open while learning, close, re-open in joint space, close
+            robot.sample()
+            cfg = tasks.TaskConfig(seed=spec.seed)
+            res = tasks.explore(smap, robot, iri, config=cfg)
             robot.sample()
             q0 = float(gt0.opening)
             phases: list[dict[str, Any]] = []
@@ -342,27 +347,22 @@ class CabinetsProtocol(EvalProtocol):
                     }
                 )
             out["phases"] = phases
-            out["failure_mode"] = None if res.failure is None else str(res.failure)
+            out["failure_mode"] = next((ph["failure"] for ph in phases if ph["failure"]), None)
             out["reachable"] = bool(res.reachable)
             out["final_opening"] = world.opening(oid) - q0
+            out["episodes"] = len(res.episodes)
             traj = np.asarray(res.trajectory, dtype=np.float64)
             out["n_poses"] = len(traj)
-            sel = res.selection
-            if sel is not None:
-                from articulation import reprojection_error
-
-                model = sel.best
+            if res.model is not None:
+                model = tasks.record_to_model(res.model)
                 out["learned_model"] = model.kind
-                out["posterior"] = dict(sel.posterior)
                 out["parameters"] = model.parameters()
-                pos, rot = reprojection_error(model, traj)
-                # a model fitted without orientation predicts none: no rotational error then
-                has_rot = bool(getattr(model, "has_orientation", True))
-                out["model_has_orientation"] = has_rot
-                out["reprojection_m"] = pos
-                out["reprojection_rad"] = rot if has_rot else None
-                step_r = max(1, len(traj) // 300)
-                if not has_rot:
+                out["range"] = None if res.model.range is None else list(res.model.range)
+                if res.model.quality is not None:
+                    out["confidence"] = res.model.quality.posterior
+                if len(traj):
+                    out["reprojection_m"] = reprojection_error(model, traj)[0]
+                    step_r = max(1, len(traj) // 300)
                     out["reprojection_rad"] = rotation_reprojection_rad(
                         np.round(traj[::step_r], 4).tolist(), model.kind, model.parameters()
                     )
@@ -376,11 +376,21 @@ class CabinetsProtocol(EvalProtocol):
                 if model.kind == "prismatic" and gt0.joint_type == "prismatic":
                     explore = next((ph for ph in phases if ph["name"] == "explore"), None)
                     true_stroke = None if explore is None else explore["true_max_opening"]
-                    if res.q_open is not None and res.q_closed is not None and true_stroke:
-                        stroke = abs(res.q_open - res.q_closed)
+                    if res.model.range is not None and true_stroke:
+                        stroke = abs(res.model.range[1] - res.model.range[0])
                         out["stroke_m"], out["true_stroke_m"] = stroke, true_stroke
                         out["stroke_error"] = (stroke - true_stroke) / true_stroke
-                out["learning_curve"] = _learning_curve(traj, gt0.joint_type, cfg.noise, spec.seed)
+            elif len(traj) >= 5:
+                from articulation import select_model
+
+                sel = select_model(
+                    traj, noise=cfg.episode.noise, rng=np.random.default_rng([spec.seed, 5])
+                )
+                out["learned_model"] = sel.best.kind  # e.g. rigid: nothing stored
+            if len(traj):
+                out["learning_curve"] = _learning_curve(
+                    traj, gt0.joint_type, cfg.episode.noise, spec.seed
+                )
             step = max(1, len(traj) // 300)
             out["trajectory"] = np.round(traj[::step], 4).tolist()
             return out

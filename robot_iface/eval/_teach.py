@@ -1,9 +1,8 @@
 """The ``teach-repeat`` protocol (Nagahama et al.): teach a door once by clicks, repeat it.
 
 Its pieces are door candidates, door features and recall (``mapping``) and operating an
-object along a taught model (the skills). This build does not yet drive the taught model
-through the skills from a recalled door, so the protocol refuses to run with a clear error
-instead of producing numbers.
+object along a known model (the skills). The teaching step and the repetition trials are not
+written yet, so the protocol refuses to run with a clear error instead of producing numbers.
 """
 
 from __future__ import annotations
@@ -34,9 +33,10 @@ class TeachRepeatProtocol(EvalProtocol):
 
     def check_available(self) -> None:
         raise ProtocolUnavailableError(
-            "the teach-repeat protocol is not available in this build: door candidates and "
-            "recall exist in mapping, but operating an object along a taught (clicked) model "
-            "is not wired to the skills yet"
+            "the teach-repeat protocol is not implemented in this build's evaluation: door "
+            "candidates, recall and operating an object along a known model exist, but the "
+            "teaching step (a model computed from a clicked door candidate and the chosen "
+            "hinge) and the repetition trials are not written yet"
         )
 
     def trial_specs(self, seed: int) -> list[TrialSpec]:
