@@ -721,6 +721,43 @@ class CabinetsProtocol(EvalProtocol):
         causes = ", ".join(f"{k.replace('_', ' ')} ({v})" for k, v in top)
         if target.path[0] in ("overall", "operate_and_learn", "re_execute", "handle_detection"):
             return f"Most frequent failure modes: {causes or 'none recorded'}."
+        if target.path[0] == "reprojection" and "rotation_deg" in target.path:
+            from scipy.spatial.transform import Rotation
+
+            ratios = []
+            for r in records:
+                res_r = r.result or {}
+                traj = np.asarray(res_r.get("trajectory") or [], dtype=np.float64)
+                explore = next(
+                    (ph for ph in res_r.get("phases", []) if ph["name"] == "explore"), None
+                )
+                if (
+                    res_r.get("true_model") != "revolute"
+                    or traj.ndim != 2
+                    or traj.shape[1] != 7
+                    or len(traj) < 3
+                    or not explore
+                    or not explore.get("true_max_opening")
+                ):
+                    continue
+                R = Rotation.from_quat(traj[:, 3:7])
+                step = (R[:-1].inv() * R[1:]).magnitude()
+                end = int(np.argmax(step > 0.5)) + 1 if np.any(step > 0.5) else len(traj)
+                turned = float(np.max((R[0].inv() * R[:end]).magnitude()))
+                ratios.append(turned / float(explore["true_max_opening"]))
+            rp = summary["reprojection"]
+            text = (
+                f"Drawers {num(rp['drawers']['rotation_deg']['mean'])} deg, doors "
+                f"{num(rp['doors']['rotation_deg']['mean'])} deg. The learned models are fitted "
+                "from positions only and the wrist is compliant while pulling"
+            )
+            if ratios:
+                text += (
+                    f"; on doors the hand turned by a median {100 * float(np.median(ratios)):.0f} % "
+                    "of the door's own rotation during the first grasp, so its orientation "
+                    "lags the model's"
+                )
+            return text + "."
         return ""
 
     def plots(
