@@ -254,6 +254,13 @@ class CabinetsProtocol(EvalProtocol):
         ),
     )  # fmt: skip
     trial_timeout_s = 1500.0
+    preload = (
+        "mapping",
+        "knowledge",
+        "robot_iface.sim",
+        "robot_iface.tasks",
+        "robot_iface._cli_demo",
+    )
 
     def prepare(self) -> None:
         """Build the reachability map cache once, before workers start (they load it)."""

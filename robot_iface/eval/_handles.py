@@ -129,6 +129,7 @@ class HandlesProtocol(EvalProtocol):
         ),
     )  # fmt: skip
     trial_timeout_s = 300.0
+    preload = ("mapping", "robot_iface.sim")
 
     def trial_specs(self, seed: int) -> list[TrialSpec]:
         specs: list[TrialSpec] = []

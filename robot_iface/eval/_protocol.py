@@ -145,6 +145,9 @@ class EvalProtocol:
     targets: tuple[Target, ...] = ()
     #: A trial that runs longer than this is killed and recorded as crashed, seconds.
     trial_timeout_s: float = 900.0
+    #: Modules imported in the parent before the workers fork, so that every trial of a run
+    #: runs the same code even if the files change while the run goes on.
+    preload: tuple[str, ...] = ()
 
     def check_available(self) -> None:
         """Raise :class:`ProtocolUnavailableError` if this build cannot run the protocol."""

@@ -36,6 +36,18 @@ def render_report(
         "Every number below is computed from the per-trial records in `trials.jsonl`.",
         "",
     ]
+    for code in run.get("code", []):
+        modified = code.get("modified_files") or []
+        lines += [
+            f"Code: commit `{str(code.get('commit'))[:12]}`"
+            + (
+                f", with uncommitted changes in {', '.join(f'`{m}`' for m in modified)}"
+                if modified
+                else ", no uncommitted changes"
+            )
+            + " (when the run or a resume started).",
+            "",
+        ]
     planned = int(run.get("planned", run.get("trials", 0)))
     if planned > int(run.get("trials", 0)):
         lines += [

@@ -10,6 +10,7 @@ the plots are computed from the records alone (:func:`write_outputs`).
 
 from __future__ import annotations
 
+import importlib
 import json
 import math
 import multiprocessing as mp
@@ -156,6 +157,35 @@ def _child(protocol: EvalProtocol, spec: TrialSpec, conn: Connection, log_path: 
         conn.send(payload)
     finally:
         conn.close()
+
+
+def _code_version() -> dict[str, Any] | None:
+    """The git commit of the code and whether its files differ from it (None outside git)."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[2]
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=False,
+        )
+        status = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=False,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if commit.returncode != 0:
+        return None
+    return {"commit": commit.stdout.strip(), "modified_files": status.stdout.split()[1::2]}
 
 
 def _prepare(protocol: EvalProtocol) -> None:
@@ -306,7 +336,7 @@ def run_protocol(
     specs = proto.trial_specs(seed)
     unique_ids(specs)
     selected = select_trials(specs, trials)
-    run_info = {"protocol": proto.name, "seed": int(seed), "trials": len(selected)}
+    run_info: dict[str, Any] = {"protocol": proto.name, "seed": int(seed), "trials": len(selected)}
     trials_path = out / TRIALS_FILE
     run_path = out / RUN_FILE
     if run_path.exists() or trials_path.exists():
@@ -323,6 +353,10 @@ def run_protocol(
                 )
     out.mkdir(parents=True, exist_ok=True)
     run_path.write_text(json.dumps(run_info, indent=2) + "\n", encoding="utf-8")
+    code = _code_version()
+    if code is not None:
+        with (out / "code.jsonl").open("a", encoding="utf-8") as fh:
+            fh.write(json.dumps({"started": time.time(), **code}) + "\n")
     wanted = {s.trial_id for s in selected}
     done = {r.trial_id for r in read_records(trials_path, repair=True) if r.trial_id in wanted}
     # run in an even-spread order: an interrupted run is still a fair sample of the protocol
@@ -333,6 +367,8 @@ def run_protocol(
     if todo:
         log_dir = out / LOG_DIR
         log_dir.mkdir(exist_ok=True)
+        for module in proto.preload:
+            importlib.import_module(module)
         _prepare(proto)
         progress.draw()
         try:
@@ -381,6 +417,11 @@ def write_outputs(
             "seconds": round(sum(r.seconds for r in records), 1),
         }
     }
+    code_path = out / "code.jsonl"
+    if code_path.exists():
+        summary["run"]["code"] = [
+            json.loads(line) for line in code_path.read_text("utf-8").splitlines() if line.strip()
+        ]
     summary.update(proto.tables(records))
     summary = jsonable(summary)
     files = [out / SUMMARY_FILE, out / REPORT_FILE]

@@ -80,9 +80,10 @@ def test_trials_run_in_processes_and_crashes_are_recorded(tmp_path: Path) -> Non
     # trials 0, 2, 4, 6 succeed; the two crashed trials count as failures
     assert summary["overall"] == {"trials": 8, "successes": 4, "rate": 0.5}
     assert summary["run"]["crashed"] == 2
+    assert len(summary["run"]["code"][0]["commit"]) == 40  # the code the run ran
     report = (tmp_path / "run" / "report.md").read_text()
     assert "**missed**" in report and "2 trials crashed." in report
-    assert "`t3`" in report and "| 50 % |" in report
+    assert "`t3`" in report and "| 50 % |" in report and "Code: commit `" in report
     bar = err.getvalue().splitlines()
     assert bar[-1].startswith("eval toy [") and "8/8" in bar[-1] and "crashed 2" in bar[-1]
     assert "ETA" in bar[1]
