@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import inspect
+import threading
 from collections.abc import Sequence
 from typing import Any
 
@@ -120,25 +122,36 @@ class SimTaskExecutor:
         )
 
     def _record(self, object_iri: str, result: Any) -> None:
-        """Learning (observed vs model, posterior) and the updated object in the recording."""
+        """Learning (observed vs model, posterior) and the updated object in the recording.
+
+        Runs in a background thread: the refits cost seconds and must not delay the task's
+        result or the next task.
+        """
         rec = self.recorder
         if rec is None or not getattr(rec, "enabled", False):
             return
-        from robot_iface.viz import replay_learning
-
         trajectory = getattr(result, "trajectory", None)
-        if trajectory is not None and len(trajectory):
-            now = float(self.robot.now())
-            replay_learning(
-                rec, object_iri, trajectory, t0_s=max(0.0, now - 0.01 * len(trajectory))
-            )
-        obj = self.map.get_object(object_iri)
-        rec.log_object(obj, self.map.handles_of(object_iri), self.map.current_model(object_iri))
         episode = getattr(result, "episode", None)
-        if episode is not None:
-            rec.log_text(
-                f"{object_iri}: {episode.action} {episode.outcome} {episode.failure_mode or ''}"
-            )
+        now = float(self.robot.now())
+        obj = self.map.get_object(object_iri)
+        handles = self.map.handles_of(object_iri)
+        model = self.map.current_model(object_iri)
+
+        def record() -> None:
+            from robot_iface.viz import replay_learning
+
+            with contextlib.suppress(Exception):
+                rec.log_object(obj, handles, model)
+                if episode is not None:
+                    rec.log_text(
+                        f"{object_iri}: {episode.action} {episode.outcome} "
+                        f"{episode.failure_mode or ''}"
+                    )
+                if trajectory is not None and len(trajectory):
+                    t0 = max(0.0, now - 0.01 * len(trajectory))
+                    replay_learning(rec, object_iri, trajectory, t0_s=t0)
+
+        threading.Thread(target=record, name="record-learning", daemon=True).start()
 
     def _observer(self, context: TaskContext) -> Any:
         """The skills' observation hook: progress messages and the gripper in the recording."""

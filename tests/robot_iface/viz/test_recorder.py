@@ -204,8 +204,8 @@ def test_replay_learning_puts_observed_model_and_posterior_on_the_time_line(
     traj = np.hstack([xyz, np.tile(Q0, (len(q), 1))])
     rrd = tmp_path / "learn.rrd"
     with RerunRecorder("test", rrd=rrd) as rec:
-        steps = replay_learning(rec, DRAWER, traj, t0_s=2.0, every=10)
-    assert steps == 9  # poses 0, 10, ..., 70 and the last one
+        steps = replay_learning(rec, DRAWER, traj, t0_s=2.0, every=10, fits=4)
+    assert steps == 12  # poses 0, 10, ..., 70, the fits at 19, 39, 59 and the last one
     chunks = list(RrdReader(rrd).store().stream().to_chunks())
     rows: dict[str, int] = {}
     for c in chunks:
@@ -214,7 +214,7 @@ def test_replay_learning_puts_observed_model_and_posterior_on_the_time_line(
             assert "sim_time" in c.timeline_names
     assert rows["/learning/drawer_a/observed"] == steps
     assert rows["/learning/drawer_a/model"] >= 1
-    assert rows["/plots/posterior/prismatic"] == steps
+    assert rows["/plots/posterior/prismatic"] == 4  # one per fit
     series = []
     for c in chunks:
         if str(c.entity_path) == "/plots/posterior/prismatic":
@@ -225,6 +225,6 @@ def test_replay_learning_puts_observed_model_and_posterior_on_the_time_line(
                 strict=True,
             )
     series.sort(key=lambda tv: tv[0])
-    assert series[0][1][0] == pytest.approx(1 / 3)  # uniform before the first fit
+    assert [t for t, _ in series] == sorted(t for t, _ in series) and len(series) == 4
     assert series[-1][1][0] > 0.5  # the drawer's own model wins
     assert replay_learning(rec, DRAWER, np.zeros((0, 7))) == 0
