@@ -48,10 +48,13 @@ class OnlineEstimator:
     """Incremental model selection over a growing trajectory.
 
     Every ``update`` appends one pose and re-scores all models on the whole trajectory.
-    The models themselves are refined cheaply each cycle (warm-started EM + a few
-    least-squares iterations on at most ``refine_subsample`` poses); full MLESAC runs only
-    when the trajectory has grown by ``growth`` since the last one (and the first time
-    ``min_poses`` poses have arrived), so its cost is spread thinly over the cycles.
+    The models themselves are refined cheaply each cycle, warm-started, on at most
+    ``refine_subsample`` poses (the newest 20 and an even spread of the rest): one EM step,
+    closed form for rigid and prismatic and one damped Gauss-Newton step for revolute.
+    Every ``sample_every`` updates a few fresh minimal samples are tried too, and a full
+    MLESAC with scipy least squares runs when the trajectory has grown by ``growth`` since
+    the last one (and when ``min_poses`` poses first arrive), so a poor warm start cannot
+    hold the posterior on the wrong model while the cost stays low on most cycles.
 
     Parameters
     ----------
@@ -157,7 +160,7 @@ class OnlineEstimator:
         elif self._n % self.sample_every == 0:
             # A few fresh minimal samples now and then let the posterior switch as soon as
             # the data allow, even when the warm start sits in a poor local optimum.
-            self._models = self._refine(data, hyp_scale=0.05, rounds=1, max_nfev=4)
+            self._models = self._refine(data, hyp_scale=0.05, rounds=1, max_nfev=1, one_step=True)
         else:
             self._models = self._refine(data, hyp_scale=0.0, rounds=1, max_nfev=1, one_step=True)
         sel = compare(self._models, data)
