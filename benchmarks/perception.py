@@ -9,9 +9,11 @@ depth noise 0.0012 z^2 quantised, NaN on shiny handles). Rendering is not timed.
 1. Latency (median over frames) of: the geometric handle detector (including the frame's
    back-projection), the specular detector, both merged (``detect_handles``), door
    candidates, reconstruction of a part from 12 clouds, and opening estimation from one
-   cloud. The baseline measured in the same run is the bare back-projection of one depth
-   frame (``depth_to_points_world``): every per-frame method touches every pixel at least
-   once, so "x baseline" says how many such passes a method costs. Targets: each handle
+   cloud, as wall-clock and process-CPU time (on a shared, loaded machine the CPU time is
+   the better estimate of the unloaded wall time; targets are checked against it). The
+   baseline measured in the same run is the bare back-projection of one depth frame
+   (``depth_to_points_world``): every per-frame method touches every pixel at least once,
+   so "x baseline" (CPU) says how many such passes a method costs. Targets: each handle
    detector under 50 ms a frame, reconstruction under 1 s.
 2. The seed paper's handle detection test: two handles seen from the 9 vertices of a
    0.7 m x 0.5 m grid in front of them, 3 measurements per vertex (54 trials), specular
@@ -61,14 +63,19 @@ TARGETS_MS = {
 }
 
 
-def median_ms(fn: Callable[[], object], repeats: int) -> float:
+def median_ms(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
+    """Median wall-clock and process-CPU milliseconds of ``fn`` (after one warm-up call).
+
+    On a loaded machine the CPU time is the better estimate of the unloaded wall time.
+    """
     fn()  # warm-up (caches, lazy imports)
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fn()
-        times.append((time.perf_counter() - t) * 1000.0)
-    return statistics.median(times)
+        wall.append((time.perf_counter() - t) * 1000.0)
+        cpu.append((time.process_time() - c) * 1000.0)
+    return statistics.median(wall), statistics.median(cpu)
 
 
 def grid_test(fronts, measurements: int) -> list[tuple[str, int, int, float]]:
@@ -132,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     baseline = median_ms(
         lambda: depth_to_points_world(plain.depth, plain.K, plain.X_world_camera), repeats
     )
-    rows: list[tuple[str, float]] = [
+    rows: list[tuple[str, tuple[float, float]]] = [
         (
             "geometric handles",
             median_ms(
@@ -170,15 +177,22 @@ def main(argv: list[str] | None = None) -> int:
         ),
     ]
     print(f"perception latency, 640 x 480 frames ({'quick' if args.quick else 'full'} run)")
-    print(f"baseline: back-projection of one depth frame = {baseline:.1f} ms")
+    print(
+        f"baseline: back-projection of one depth frame = {baseline[0]:.1f} ms wall, "
+        f"{baseline[1]:.1f} ms CPU"
+    )
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"machine: {os.cpu_count()} cores, load average {load:.1f} (ms scale with load)")
-    print(f"{'method':<30}{'ms':>10}{'x baseline':>12}{'target ms':>11}{'met':>6}")
-    for name, ms in rows:
+    print(
+        f"{'method':<30}{'wall ms':>10}{'CPU ms':>10}{'x baseline':>12}{'target ms':>11}"
+        f"{'met (CPU)':>11}"
+    )
+    for name, (wall, cpu) in rows:
         target = TARGETS_MS.get(name)
-        met = "" if target is None else ("yes" if ms <= target else "NO")
+        met = "" if target is None else ("yes" if cpu <= target else "NO")
         tgt = "" if target is None else f"{target:.0f}"
-        print(f"{name:<30}{ms:>10.1f}{ms / baseline:>12.1f}{tgt:>11}{met:>6}")
+        ratio = cpu / max(baseline[1], 1e-3)
+        print(f"{name:<30}{wall:>10.1f}{cpu:>10.1f}{ratio:>12.1f}{tgt:>11}{met:>11}")
 
     print()
     print(f"handle grid test: 9 vertices x {measurements} measurements x 2 handles")
