@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import select
 import signal
 import subprocess
@@ -28,6 +27,36 @@ def artimap(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str
     return subprocess.run(
         [*ARTIMAP, *args], cwd=REPO, capture_output=True, text=True, timeout=timeout, check=False
     )
+
+
+MANY = """
+import contextlib, io, json, sys
+from robot_iface.cli import main
+out = []
+for argv in json.loads(sys.argv[1]):
+    o, e = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(o), contextlib.redirect_stderr(e):
+        try:
+            code = main(argv)
+        except SystemExit as exc:
+            code = exc.code
+    out.append([code, o.getvalue(), e.getvalue()])
+print(json.dumps(out))
+"""
+
+
+def artimap_many(*commands: list[str]) -> list[tuple[int, str, str]]:
+    """Several ``artimap`` commands, one after another, in one client process."""
+    proc = subprocess.run(
+        [sys.executable, "-c", MANY, json.dumps(list(commands))],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    return [tuple(r) for r in json.loads(proc.stdout.strip().splitlines()[-1])]  # type: ignore[misc]
 
 
 def test_serve_query_viz_and_the_lock(tmp_path: Path) -> None:
@@ -70,31 +99,27 @@ def test_serve_query_viz_and_the_lock(tmp_path: Path) -> None:
         assert json.loads((store / SERVICE_FILE).read_text())["pid"] == proc.pid
 
         q = "SELECT (COUNT(?o) AS ?n) WHERE { ?o a <https://w3id.org/artimap#Drawer> }"
-        remote = artimap("query", "--zenoh", endpoint, q)
-        assert remote.returncode == 0, remote.stderr
-        assert json.loads(remote.stdout)["results"]["bindings"][0]["n"]["value"] == "4"
-        table = artimap("query", "--zenoh", endpoint, "--format", "table", q)
-        assert table.stdout.split() == ["n", "4"]
-        # the store is held by serve: the query goes to the running service
-        local = artimap("query", "--map", str(store), "--format", "csv", q)
-        assert local.returncode == 0, local.stderr
-        assert local.stdout.splitlines() == ["n", "4"]
-        bad = artimap("query", "--zenoh", endpoint, "SELECT WHERE {")
-        assert bad.returncode == 2 and "malformed_query" in bad.stderr
-        assert len(bad.stderr.strip().splitlines()) == 1
-        write = artimap("map", "init", "--map", str(store))
-        assert write.returncode == 2 and "held by artimap serve" in write.stderr
-        task = artimap(
-            "open",
-            "https://w3id.org/artimap/data/object/drawer0",
-            "--zenoh",
-            endpoint,
-            "--robot",
-            "none",
-            "--timeout",
-            "2",
+        obj = "https://w3id.org/artimap/data/object/drawer0"
+        remote, table, local, bad, write, task, neither = artimap_many(
+            ["query", "--zenoh", endpoint, q],
+            ["query", "--zenoh", endpoint, "--format", "table", q],
+            # the store is held by serve: the query goes to the running service
+            ["query", "--map", str(store), "--format", "csv", q],
+            ["query", "--zenoh", endpoint, "SELECT WHERE {"],
+            ["map", "init", "--map", str(store)],
+            ["open", obj, "--zenoh", endpoint, "--robot", "none", "--timeout", "2"],
+            ["close", "--zenoh", endpoint, "--timeout", "1"],
         )
-        assert task.returncode == 2 and "no reply" in task.stderr
+        assert remote[0] == 0, remote[2]
+        assert json.loads(remote[1])["results"]["bindings"][0]["n"]["value"] == "4"
+        assert table[1].split() == ["n", "4"]
+        assert local[0] == 0, local[2]
+        assert local[1].splitlines() == ["n", "4"]
+        assert bad[0] == 2 and "malformed_query" in bad[2]
+        assert len(bad[2].strip().splitlines()) == 1
+        assert write[0] == 2 and "held by artimap serve" in write[2]
+        assert task[0] == 2 and "no reply" in task[2]
+        assert neither[0] == 2 and "exactly one of OBJECT and --point" in neither[2]
     finally:
         proc.send_signal(signal.SIGTERM)
         code = proc.wait(timeout=30)
@@ -109,13 +134,6 @@ def test_serve_query_viz_and_the_lock(tmp_path: Path) -> None:
     assert viz.stdout.startswith("4 objects")
     ents = {str(c.entity_path) for c in RrdReader(out).store().stream().to_chunks()}
     assert {f"/map/test/drawer{i}/front" for i in range(4)} <= ents
-
-
-def test_task_command_needs_object_or_point() -> None:
-    res = artimap("close", "--zenoh", "tcp/127.0.0.1:9", "--timeout", "1")
-    assert res.returncode == 2 and "exactly one of OBJECT and --point" in res.stderr
-    env_free = {k: v for k, v in os.environ.items() if k != "ARTIMAP_TOKEN"}
-    assert "ARTIMAP_TOKEN" not in env_free
 
 
 def test_serve_as_a_client_of_a_zenoh_router() -> None:
