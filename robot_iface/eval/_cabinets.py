@@ -218,6 +218,60 @@ def rotation_reprojection_rad(
     return float(np.mean(np.concatenate(errors)))
 
 
+def _stage_failure(r: TrialRecord, stage: str) -> tuple[str, str] | None:
+    """Why a trial failed at one stage of Table III, and how far it had opened (None if it
+    passed or never got there)."""
+    res = r.result or {}
+    if r.crashed:
+        return ("crashed", "") if stage == "handle_detection" else None
+    if stage == "handle_detection":
+        if not res.get("handle_detected"):
+            return ("no detection near the map's handle", "")
+        if res.get("handle_correct"):
+            return None
+        return ("the detection chosen is not the handle", "")
+    if not res.get("handle_correct"):
+        return None
+    bar = DRAWER_SUCCESS_M if str(r.params.get("kind")) == "drawer" else DOOR_SUCCESS_RAD
+    unit = "m" if str(r.params.get("kind")) == "drawer" else "deg"
+    phases = {ph["name"]: ph for ph in res.get("phases", [])}
+
+    def passed(name: str) -> bool:
+        ph = phases.get(name)
+        return bool(
+            ph is not None
+            and ph["outcome"] == "succeeded"
+            and ph["true_max_opening"] is not None
+            and ph["true_max_opening"] > bar
+        )
+
+    def opened(name: str) -> str:
+        q = (phases.get(name) or {}).get("true_max_opening")
+        if q is None:
+            return ""
+        return f" at {q:.2f} m" if unit == "m" else f" at {math.degrees(q):.0f} deg"
+
+    explore_ok = passed("explore")
+    if stage == "operate_and_learn":
+        if explore_ok:
+            return None
+        ph = phases.get("explore")
+        if ph is None:
+            return (str(res.get("failure_mode") or "no exploration").replace("_", " "), "")
+        if ph["failure"]:
+            return (ph["failure"].replace("_", " "), opened("explore"))
+        return ("opened too little", opened("explore"))
+    if not explore_ok or passed("reopen"):
+        return None
+    for name in ("close", "reopen"):
+        ph = phases.get(name)
+        if ph is None:
+            return (f"no {name}", "")
+        if ph["failure"]:
+            return (f"{name}: {ph['failure'].replace('_', ' ')}", opened(name))
+    return ("re-opened too little", opened("reopen"))
+
+
 class CabinetsProtocol(EvalProtocol):
     """Rühr et al. 2012, Sec. VI: 104 trials over 29 objects in five kitchens."""
 
@@ -724,10 +778,22 @@ class CabinetsProtocol(EvalProtocol):
         self, target: Target, summary: Mapping[str, Any], records: Sequence[TrialRecord]
     ) -> str:
         fm = summary["failure_modes"]
-        top = sorted(fm["detail"].items(), key=lambda kv: -kv[1])[:4]
+        top = sorted(fm["detail"].items(), key=lambda kv: -kv[1])[:5]
         causes = ", ".join(f"{k.replace('_', ' ')} ({v})" for k, v in top)
-        if target.path[0] in ("overall", "operate_and_learn", "re_execute", "handle_detection"):
-            return f"Most frequent failure modes: {causes or 'none recorded'}."
+        stage = target.path[0]
+        if stage == "overall":
+            return f"Failure modes of the failed trials: {causes or 'none recorded'}."
+        if stage in ("handle_detection", "operate_and_learn", "re_execute"):
+            why: dict[str, list[str]] = {}
+            for r in records:
+                got = _stage_failure(r, stage)
+                if got is not None:
+                    why.setdefault(got[0], []).append(f"`{r.trial_id}`{got[1]}")
+            parts = [
+                f"{k} ({len(v)}: {', '.join(v[:4])}" + (", ..." if len(v) > 4 else "") + ")"
+                for k, v in sorted(why.items(), key=lambda kv: -len(kv[1]))
+            ]
+            return "At this stage: " + ("; ".join(parts) or "no failures recorded") + "."
         if target.path[0] == "reprojection" and "rotation_deg" in target.path:
             from scipy.spatial.transform import Rotation
 

@@ -108,6 +108,14 @@ def test_tables_from_records() -> None:
     assert t["size_error"]["door_radius_pct"]["mean"] == pytest.approx(2.0)
     assert t["learning_curve"]["drawers"]["1cm"] == {"trials": 1, "successes": 0, "rate": 0.0}
     assert t["learning_curve"]["drawers"]["3cm"]["rate"] == 1.0
+    # a missed target is explained from the records, stage by stage
+    learn = next(x for x in proto.targets if x.path[0] == "operate_and_learn")
+    text = proto.failure_explanation(learn, t, _records())
+    assert "too heavy at start (1: `o2#0` at 0.00 m)" in text
+    detect = next(x for x in proto.targets if x.path[0] == "handle_detection")
+    assert "no detection near the map's handle (1: `o3#0`)" in proto.failure_explanation(
+        detect, t, _records()
+    )
     # a door that opened only 50 degrees is no success (the paper's bar is 60)
     recs = _records()
     recs[1].result["phases"][0]["true_max_opening"] = math.radians(50)
