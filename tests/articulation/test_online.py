@@ -7,7 +7,7 @@ import pytest
 
 from articulation import EstimatorState, OnlineEstimator, Pose
 from articulation.errors import InvalidInputError
-from tests.articulation._synth import DOOR, DRAWER, noisy
+from tests.articulation._synth import DOOR, DRAWER, HANDLE, noisy
 
 
 def _run(est: OnlineEstimator, traj: np.ndarray) -> list[EstimatorState]:
@@ -95,3 +95,14 @@ def test_reset_forgets(rng: np.random.Generator) -> None:
     est.reset()
     assert est.state.n_poses == 0
     assert est.trajectory().shape[0] == 0
+
+
+def test_locked_handle_is_rigid_and_still(rng: np.random.Generator) -> None:
+    est = OnlineEstimator(rng=rng)
+    states = _run(est, noisy(HANDLE.forward_many(np.zeros(60)), rng))
+    last = states[-1]
+    assert last.model is not None and last.model.kind == "rigid"
+    assert not last.moving
+    assert last.q == 0.0
+    ahead = est.predict(0.05)
+    assert ahead is not None and ahead.isclose(HANDLE.pose(), atol_m=0.005, atol_rad=0.03)
