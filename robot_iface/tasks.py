@@ -404,6 +404,9 @@ def open(
         raise InvalidInputError(
             f"the opening must lie within the stored range {rec.range} (got {q_to})"
         )
+    # never into the end stop: stay range_end_margin_m (at the handle) short of the end
+    speed = max(float(np.linalg.norm(np.asarray(record_to_model(rec).tangent(hi))[:3])), 1e-6)
+    q_to = min(q_to, hi - min(cfg.episode.range_end_margin_m / speed, 0.5 * (hi - lo)))
     q_from = _current(smap, obj, rec)
     result = _operate(smap, robot, obj, rec, q_from, q_to, "open", cfg, on_observation)
     if not result.succeeded and result.disagrees:

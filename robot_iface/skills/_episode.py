@@ -97,6 +97,10 @@ class EpisodeConfig:
     max_base_replacements : how often the base may be re-placed when the arm reaches its
         workspace limit during an opening.
     front_clearance_m : the base keeps out of this depth in front of the object's front.
+    range_end_margin_m : replays stop this far (at the handle) short of the end of the
+        observed range.
+    regrasp_steps_rad, regrasp_steps_m : after a base re-placement the handle is searched
+        where it was released, then this much further closed along the learned path.
     base_backoff_m : before driving to a new base pose the base first backs away this far
         from the handle (clear of open doors and drawers).
     replay_step_m : sampling step of the learned trajectory for joint-space replay.
@@ -118,6 +122,9 @@ class EpisodeConfig:
     max_base_replacements: int = 2
     front_clearance_m: float = 0.3
     base_backoff_m: float = 0.25
+    range_end_margin_m: float = 0.015
+    regrasp_steps_rad: tuple[float, ...] = (0.15, 0.3, 0.5)
+    regrasp_steps_m: tuple[float, ...] = (0.04, 0.08, 0.15, 0.25)
     noise: NoiseModel = field(default_factory=lambda: NoiseModel(0.005, 0.035, orientation=False))
 
 
@@ -411,20 +418,65 @@ def explore_object(
     if model.kind == "rigid":
         return finish(FailureMode.TOO_HEAVY_AT_START, sel, trajectory, X_grasp, q_closed, q_open)
 
-    # 5. close along the learned model --------------------------------------------------------
-    c = close_along_model(motion, model, q_closed=q_closed, config=cfg.close)
-    phases.end("close", c.failure, c.q_reached, c.detail)
-    if c.failure is not None:
-        return finish(c.failure, sel, trajectory, X_grasp, q_closed, q_open)
+    # 5-6. close along the learned model, re-open in joint space (observation hook), close
+    # again; while the grasp holds and the arm reaches, without letting go, else through a
+    # fresh base placement and grasp from the learned model
+    learned = replace(prior, X_world_handle=handle_pose_from_gripper(X_grasp))
+    holding = True
+    # re-open to just short of the observed end (the end stop itself would be a fight)
+    sign = 1.0 if q_open >= q_closed else -1.0
+    speed = max(float(np.linalg.norm(np.asarray(model.tangent(q_open))[:3])), 1e-6)
+    q_reopen = q_open - sign * min(cfg.range_end_margin_m / speed, 0.5 * abs(q_open - q_closed))
 
-    # 6. re-open in joint space with the observation hook, then close again ---------------------
-    r = follow_model(motion, model, q_to=q_open, on_observation=on_observation, config=cfg.replay)
-    phases.end("reopen", r.failure, r.q_reached, r.detail)
-    if r.failure is not None:
-        return finish(r.failure, sel, trajectory, X_grasp, q_closed, q_open)
-    c2 = close_along_model(motion, model, q_closed=q_closed, config=cfg.close)
-    phases.end("close_again", c2.failure, c2.q_reached, c2.detail)
-    return finish(c2.failure, sel, trajectory, X_grasp, q_closed, q_open)
+    def via_map(name: str, q_from: float, q_to: float) -> PhaseResult:
+        motion.safe_stop(q_home)
+        rep = operate_known_object(
+            robot,
+            model,
+            prior=learned,
+            q_closed=q_closed,
+            q_from=q_from,
+            q_to=q_to,
+            rmap=rmap,
+            world=world,
+            rng=rng,
+            config=cfg,
+            on_observation=on_observation,
+            name=name,
+        )
+        return phases.end(name, rep.phase.failure, rep.phase.q_reached, rep.phase.detail)
+
+    c = close_along_model(motion, model, q_closed=q_closed, config=cfg.close)
+    if c.failure is FailureMode.WORKSPACE_LIMIT:
+        ph = via_map("close", c.q_reached, q_closed)
+        holding = False
+    else:
+        ph = phases.end("close", c.failure, c.q_reached, c.detail)
+    if ph.failure is not None:
+        return finish(ph.failure, sel, trajectory, X_grasp, q_closed, q_open)
+    if holding:
+        r = follow_model(
+            motion, model, q_to=q_reopen, on_observation=on_observation, config=cfg.replay
+        )
+        if r.failure is FailureMode.IK_FAILURE:
+            ph = via_map("reopen", r.q_reached, q_reopen)
+            holding = False
+        else:
+            ph = phases.end("reopen", r.failure, r.q_reached, r.detail)
+    else:
+        ph = via_map("reopen", q_closed, q_reopen)
+    if ph.failure is not None:
+        return finish(ph.failure, sel, trajectory, X_grasp, q_closed, q_open)
+    q_now = ph.q_reached if ph.q_reached is not None else q_reopen
+    if holding:
+        c2 = close_along_model(motion, model, q_closed=q_closed, config=cfg.close)
+        if c2.failure is FailureMode.WORKSPACE_LIMIT:
+            ph = via_map("close_again", c2.q_reached, q_closed)
+        else:
+            ph = phases.end("close_again", c2.failure, c2.q_reached, c2.detail)
+    else:
+        ph = via_map("close_again", q_now, q_closed)
+    return finish(ph.failure, sel, trajectory, X_grasp, q_closed, q_open)
 
 
 def _replace_base(  # noqa: PLR0917
@@ -482,11 +534,23 @@ def _replace_base(  # noqa: PLR0917
     if not _drive(robot, base, X_now.position, cfg, world):
         _log.info("the base could not drive to %s", base.as_array())
         return None
-    g = grasp_handle(motion, handle_pose_from_gripper(X_now), cfg.grasp, q_seed=q_pre)
-    if g.failure is not None:
+    # a released part may have moved (a door swings, a self-closing drawer retracts): look
+    # for the handle where it was left, then along the learned path towards closed
+    tries: list[Pose] = [X_now]
+    if len(traj) >= 10:
+        steps = cfg.regrasp_steps_rad if model.kind == "revolute" else cfg.regrasp_steps_m
+        for dq in steps:
+            q_try = q1 - sign * dq
+            if (q_try - q0) * sign < 0:
+                break
+            tries.append(model.forward(q_try) @ X_off)
+    for X_try in tries:
+        g = grasp_handle(motion, handle_pose_from_gripper(X_try), cfg.grasp, q_seed=q_pre)
+        if g.failure is None:
+            return robot.base_pose()
         _log.info("re-grasp after base re-placement failed: %s", g.detail)
-        return None
-    return robot.base_pose()
+        motion.safe_stop(q_home)
+    return None
 
 
 def _drive(
@@ -504,7 +568,11 @@ def _drive(
     if dist > 1e-6 and cfg.base_backoff_m > 0:
         for frac in (1.0, 0.5):
             p = now.as_array()[:2] + d / dist * cfg.base_backoff_m * frac
-            if len(_free_footprints(p[None, :], world, None, cfg.placement)):
+            if bool(
+                np.asarray(
+                    _free_footprints(p[None, :], world, None, cfg.placement, np.array([now.yaw]))
+                )[0]
+            ):
                 robot.move_base(BasePose(float(p[0]), float(p[1]), now.yaw))
                 break
     return robot.move_base(target)
@@ -529,42 +597,77 @@ def operate_known_object(
 
     ``prior.X_world_handle`` is the handle's pose when closed (at ``q_closed``); the object
     is assumed to stand at ``q_from`` (where the last episode left it). The base is placed
-    so the whole sampled trajectory is reachable and clear of the swept part; then grasp,
-    follow, release, retract.
+    so the sampled trajectory is reachable and clear of the swept part; if no base pose
+    reaches all of it, the longest reachable part is done first and the base re-placed for
+    the rest (at most ``max_base_replacements`` times). Each segment: grasp, follow in joint
+    space, release, retract.
     """
     cfg = config or EpisodeConfig()
     motion = Motion(robot, world=world, rng=rng, config=cfg.motion)
     q_home = np.asarray(robot.arm_state().positions, dtype=np.float64).copy()
     phases = _Phases(robot)
-    speed = max(float(np.linalg.norm(np.asarray(model.tangent(q_from))[:3])), 1e-6)
-    n = max(2, int(abs(q_to - q_from) * speed / 0.05) + 1)
     X_grasp_closed = prior.X_world_handle @ Pose(
         np.zeros(3), Rotation.from_matrix(_R_HANDLE_GRIPPER).as_quat()
     )
     X_off = model.forward(q_closed).inverse() @ X_grasp_closed
-    X_world_handle = handle_pose_from_gripper(model.forward(q_from) @ X_off)
-    targets = [model.forward(float(q)) @ X_off for q in np.linspace(q_from, q_to, n)]
-    X_pre = targets[0] @ Pose(np.array([0.0, 0.0, -cfg.grasp.pregrasp_distance_m]))
-    swept = _swept_by_model(model, q_from, q_to, prior)
-    chosen = _choose_base(robot, rmap, [X_pre, *targets], world, swept, cfg)
-    if chosen is None:
-        ph = phases.end(
-            name, FailureMode.WORKSPACE_LIMIT, q_from, "no base pose reaches the trajectory"
+    speed = max(float(np.linalg.norm(np.asarray(model.tangent(q_from))[:3])), 1e-6)
+    tol_q = 0.02 / speed
+    q_cur = q_from
+    base: BasePose | None = None
+    disagrees = False
+    for _segment in range(cfg.max_base_replacements + 1):
+        chosen = None
+        q_end = q_to
+        for frac in (1.0, 0.7, 0.5, 0.3):
+            q_end = q_cur + frac * (q_to - q_cur)
+            n = max(2, int(abs(q_end - q_cur) * speed / 0.05) + 1)
+            targets = [model.forward(float(q)) @ X_off for q in np.linspace(q_cur, q_end, n)]
+            X_pre = targets[0] @ Pose(np.array([0.0, 0.0, -cfg.grasp.pregrasp_distance_m]))
+            swept = _swept_by_model(model, q_cur, q_end, prior)
+            chosen = _choose_base(robot, rmap, [X_pre, *targets], world, swept, cfg)
+            if chosen is not None:
+                break
+        X_world_handle = handle_pose_from_gripper(model.forward(q_cur) @ X_off)
+        if chosen is None:
+            ph = phases.end(
+                name, FailureMode.WORKSPACE_LIMIT, q_cur, "no base pose reaches the trajectory"
+            )
+            motion.safe_stop(q_home)
+            return ReplayOutcome(ph, disagrees, base, base is not None)
+        base, q_pre = chosen
+        if not _drive(robot, base, X_world_handle.position, cfg, world):
+            ph = phases.end(name, FailureMode.BLOCKED, q_cur, "the base could not drive there")
+            motion.safe_stop(q_home)
+            return ReplayOutcome(ph, disagrees, None, True)
+        robot.point_head(X_world_handle.position)
+        g = grasp_handle(motion, X_world_handle, cfg.grasp, q_seed=q_pre)
+        # the part may have moved towards closed since it was left (a retracting arm, a
+        # spring): look for the handle further closed along the model
+        closing = 1.0 if q_closed >= q_cur else -1.0
+        steps = cfg.regrasp_steps_rad if model.kind == "revolute" else cfg.regrasp_steps_m
+        for dq in steps:
+            if g.failure is not FailureMode.HANDLE_NOT_FOUND:
+                break
+            q_try = q_cur + closing * dq
+            if (q_try - q_closed) * closing > 0:
+                break
+            motion.safe_stop(q_home)
+            X_try = handle_pose_from_gripper(model.forward(q_try) @ X_off)
+            g = grasp_handle(motion, X_try, cfg.grasp, q_seed=q_pre)
+        if g.failure is not None:
+            ph = phases.end(name, g.failure, q_cur, g.detail)
+            motion.safe_stop(q_home)
+            return ReplayOutcome(ph, disagrees, base, True)
+        r = follow_model(
+            motion, model, q_to=q_end, on_observation=on_observation, config=cfg.replay
         )
+        disagrees = disagrees or r.disagrees
+        q_cur = r.q_reached
+        if r.failure is not None or abs(q_to - q_cur) <= tol_q:
+            ph = phases.end(name, r.failure, q_cur, r.detail)
+            motion.safe_stop(q_home)
+            return ReplayOutcome(ph, disagrees, base, True)
         motion.safe_stop(q_home)
-        return ReplayOutcome(ph, False, None, False)
-    base, q_pre = chosen
-    if not _drive(robot, base, X_world_handle.position, cfg, world):
-        ph = phases.end(name, FailureMode.BLOCKED, q_from, "the base could not drive there")
-        motion.safe_stop(q_home)
-        return ReplayOutcome(ph, False, None, True)
-    robot.point_head(X_world_handle.position)
-    g = grasp_handle(motion, X_world_handle, cfg.grasp, q_seed=q_pre)
-    if g.failure is not None:
-        ph = phases.end(name, g.failure, q_from, g.detail)
-        motion.safe_stop(q_home)
-        return ReplayOutcome(ph, False, base, True)
-    r = follow_model(motion, model, q_to=q_to, on_observation=on_observation, config=cfg.replay)
-    ph = phases.end(name, r.failure, r.q_reached, r.detail)
+    ph = phases.end(name, FailureMode.WORKSPACE_LIMIT, q_cur, "too many base re-placements")
     motion.safe_stop(q_home)
-    return ReplayOutcome(ph, r.disagrees, base, True)
+    return ReplayOutcome(ph, disagrees, base, True)

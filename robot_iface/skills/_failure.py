@@ -22,6 +22,8 @@ class FailureMode(StrEnum):
     WORKSPACE_LIMIT = "workspace_limit"
     IK_FAILURE = "ik_failure"
     TIMEOUT = "timeout"
+    NOT_PUSHABLE = "not_pushable"
+    CONTACT_LOST = "contact_lost"
 
     @property
     def iri_name(self) -> str:

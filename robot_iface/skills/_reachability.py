@@ -334,7 +334,7 @@ class BasePlacementConfig:
     max_distance_m : candidates lie within this distance of the targets' centroid.
     step_m : grid spacing of candidate positions.
     yaw_offsets_rad : candidate headings relative to facing the targets' centroid.
-    footprint_radius_m : the base as a vertical cylinder of this radius ...
+    footprint_half_size_m : the base as a box of these half extents (x forward, y left) ...
     footprint_height_m : ... and this height (the robot below its arm: up to just under a
         counter top), checked against the map's boxes and the cloud.
     clearance_m : extra gap to obstacles and to the swept volume of the moving part.
@@ -345,11 +345,11 @@ class BasePlacementConfig:
     max_distance_m: float = 1.2
     step_m: float = 0.05
     yaw_offsets_rad: tuple[float, ...] = tuple(np.deg2rad([-60, -40, -20, 0, 20, 40, 60]).tolist())
-    footprint_radius_m: float = 0.4
+    footprint_half_size_m: tuple[float, float] = (0.28, 0.28)
     footprint_height_m: float = 0.85
     clearance_m: float = 0.05
     min_score: float = 0.3
-    max_candidates: int = 10
+    max_candidates: int = 60
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -402,11 +402,16 @@ def place_base(
     facing = np.arctan2(centre[1] - cand[:, 1], centre[0] - cand[:, 0])
     results: list[tuple[float, float, float, float, float]] = []
     for off in cfg.yaw_offsets_rad:
-        yaw_b = facing + off
+        yaw_all = facing + off
+        free = np.asarray(_free_footprints(cand, world, swept_points_world, cfg, yaw_all))
+        if not free.any():
+            continue
+        cand_y = cand[free]
+        yaw_b = yaw_all[free]
         c, s = np.cos(yaw_b), np.sin(yaw_b)
         # targets in every candidate's base frame: (C, T, 3)
-        dx = pos_w[None, :, 0] - cand[:, None, 0]
-        dy = pos_w[None, :, 1] - cand[:, None, 1]
+        dx = pos_w[None, :, 0] - cand_y[:, None, 0]
+        dy = pos_w[None, :, 1] - cand_y[:, None, 1]
         lx = c[:, None] * dx + s[:, None] * dy
         ly = -s[:, None] * dx + c[:, None] * dy
         lz = np.broadcast_to(pos_w[None, :, 2], lx.shape)
@@ -421,8 +426,8 @@ def place_base(
                 (
                     float(worst[k]),
                     float(mean[k]),
-                    float(cand[k, 0]),
-                    float(cand[k, 1]),
+                    float(cand_y[k, 0]),
+                    float(cand_y[k, 1]),
                     float(yaw_b[k]),
                 )
             )
@@ -433,28 +438,65 @@ def place_base(
     ]
 
 
+def _obstacles_2d(
+    world: CollisionWorld | None, swept: FloatArray | None, cfg: BasePlacementConfig
+) -> FloatArray:
+    """(M, 2) x y of everything the base footprint must clear: cloud points and map boxes
+    below ``footprint_height_m`` (boxes sampled every 5 cm) and the swept points."""
+    parts = [np.zeros((0, 2))]
+    if world is not None:
+        pts = world.points_world
+        if pts.shape[0]:
+            parts.append(pts[pts[:, 2] <= cfg.footprint_height_m][:, :2])
+        for box in world.boxes:
+            corners = box.corners()
+            if corners[:, 2].min() > cfg.footprint_height_m:
+                continue
+            he = box.half_extents
+            xs = np.linspace(-he[0], he[0], max(2, int(2 * he[0] / 0.05) + 1))
+            ys = np.linspace(-he[1], he[1], max(2, int(2 * he[1] / 0.05) + 1))
+            local = np.array([[x, y, 0.0] for x in xs for y in ys])
+            parts.append(box.X_world_box.transform_points(local)[:, :2])
+    if swept is not None and len(swept):
+        parts.append(np.asarray(swept, dtype=np.float64)[:, :2])
+    return np.concatenate(parts)
+
+
 def _free_footprints(
     cand: FloatArray,
     world: CollisionWorld | None,
     swept: FloatArray | None,
     cfg: BasePlacementConfig,
-) -> FloatArray:
+    yaw: FloatArray | None = None,
+) -> FloatArray | np.ndarray:
+    """Candidates (C, 2) whose footprint clears every obstacle.
+
+    Without ``yaw`` the footprint's inscribed circle is checked (a necessary condition, for
+    any heading) and the kept candidates are returned; with ``yaw`` (C,) the oriented
+    rectangle is checked and a boolean mask (C,) is returned.
+    """
+    obstacles = _obstacles_2d(world, swept, cfg)
+    hx, hy = (h + cfg.clearance_m for h in cfg.footprint_half_size_m)
+    if yaw is None:
+        if len(obstacles) == 0 or len(cand) == 0:
+            return cand
+        d, _ = cKDTree(obstacles).query(cand)
+        return cand[np.asarray(d) >= min(hx, hy)]
     keep = np.ones(len(cand), dtype=bool)
-    need = cfg.footprint_radius_m + cfg.clearance_m
-    if world is not None:
-        for z in np.linspace(0.05, cfg.footprint_height_m, 3):
-            pts = np.column_stack([cand, np.full(len(cand), z)])
-            for box in world.boxes:
-                keep &= box.distance(pts) >= need
-            if world.points_world.shape[0]:
-                low = world.points_world[world.points_world[:, 2] <= cfg.footprint_height_m + 0.05]
-                if len(low):
-                    d, _ = cKDTree(low[:, :2]).query(cand)
-                    keep &= np.asarray(d) >= need
-    if swept is not None and len(swept):
-        d, _ = cKDTree(np.asarray(swept)[:, :2]).query(cand)
-        keep &= np.asarray(d) >= need
-    return cand[keep]
+    if len(obstacles) == 0:
+        return keep
+    tree = cKDTree(obstacles)
+    near = tree.query_ball_point(cand, r=float(np.hypot(hx, hy)))
+    for k, idx in enumerate(near):
+        if not idx:
+            continue
+        rel = obstacles[idx] - cand[k]
+        c, s_ = np.cos(yaw[k]), np.sin(yaw[k])
+        bx = c * rel[:, 0] + s_ * rel[:, 1]
+        by = -s_ * rel[:, 0] + c * rel[:, 1]
+        if np.any((np.abs(bx) < hx) & (np.abs(by) < hy)):
+            keep[k] = False
+    return keep
 
 
 def verified_base_poses(
@@ -462,21 +504,36 @@ def verified_base_poses(
     candidates: Sequence[BaseCandidate],
     targets_world: Sequence[Pose],
     *,
-    max_checks: int = 6,
+    max_checks: int = 8,
     max_joint_jump_rad: float = 0.6,
     joint_margin_rad: float = 0.1,
+    diversity_m: float = 0.12,
+    diversity_rad: float = 0.3,
 ) -> list[tuple[BaseCandidate, FloatArray]]:
     """The candidates (in order) from which IK reaches every target, with the joint path.
 
     IK is solved along the targets in order, each seeded by the previous solution, so the
     returned (T, n) joint path has no branch flips larger than ``max_joint_jump_rad``.
-    At most ``max_checks`` candidates are tried (IK failures are slow). Solutions closer
+    At most ``max_checks`` candidates are tried (IK failures are slow), none within
+    ``diversity_m`` and ``diversity_rad`` of one tried before. Solutions closer
     than ``joint_margin_rad`` to a joint limit are refused (the arm cannot hold them against
     gravity with torque to spare, nor move on from them).
     """
     out: list[tuple[BaseCandidate, FloatArray]] = []
     lower, upper = (np.asarray(a, dtype=np.float64) for a in robot.arm_joint_limits())
-    for cand in list(candidates)[:max_checks]:
+    tried: list[FloatArray] = []
+    for cand in candidates:
+        if len(tried) >= max_checks:
+            break
+        b = cand.base.as_array()
+        # candidates next to one already tried fail alike: spread the IK checks
+        if any(
+            np.hypot(*(b[:2] - t[:2])) < diversity_m
+            and abs(np.angle(np.exp(1j * (b[2] - t[2])))) < diversity_rad
+            for t in tried
+        ):
+            continue
+        tried.append(b)
         X_base_world = cand.base.as_pose().inverse()
         seed: FloatArray | None = None
         path = []

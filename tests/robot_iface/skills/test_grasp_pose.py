@@ -35,6 +35,8 @@ def test_failure_modes_are_the_closed_list() -> None:
         "WorkspaceLimit",
         "IKFailure",
         "Timeout",
+        "NotPushable",
+        "ContactLost",
     ]
 
 

@@ -125,7 +125,7 @@ def test_place_base_for_a_whole_trajectory_and_swept_volume(rmap: ReachabilityMa
     )
     assert cands
     for cand in cands:
-        assert np.min(np.hypot(swept[:, 0] - cand.base.x, swept[:, 1] - cand.base.y)) >= 0.38 - 1e-9
+        assert np.min(np.hypot(swept[:, 0] - cand.base.x, swept[:, 1] - cand.base.y)) >= 0.33 - 1e-9
     verified = verified_base_poses(robot, cands, traj, joint_margin_rad=0.0)
     assert verified
     assert verified[0][1].shape == (len(traj), 6)
