@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import threading
 import uuid
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from types import TracebackType
@@ -71,7 +71,7 @@ from knowledge._records import (
     PartRecord,
     Record,
 )
-from knowledge._shacl import ShapeResult, validate_graph
+from knowledge._shacl import ShapeResult, validate_graph, validate_triples
 from knowledge._store import (
     DEFAULT_STORE,
     Backend,
@@ -941,13 +941,40 @@ class SemanticMap:
         return len(g)
 
     # whole-map operations --------------------------------------------------------------------
-    def validate(self) -> list[ShapeResult]:
-        """Validate the whole map (the default graph) against the shapes; [] if it conforms."""
+    def validate(self, *, progress: Callable[[str], None] | None = None) -> list[ShapeResult]:
+        """Validate the whole map (the default graph) against the shapes; [] if it conforms.
+
+        The core shapes are checked natively over an index of the whole map (pyshacl then
+        words the violations of the failing nodes only); the SPARQL-constraint shapes run
+        as one query each on the store. ``progress`` receives one line per phase.
+        """
+        say = progress or (lambda _msg: None)
+        say("reading the map")
+        triples = [(s, p, o) for s, p, o, g in self._backend.quads() if g is None]
+        say(f"read {len(triples)} triples")
+
+        def select(query: str) -> list[str]:
+            rows = self._backend.select(query).rows
+            return [r["this"]["value"] for r in rows if r.get("this", {}).get("type") == "uri"]
+
+        return validate_triples(triples, select, self._context_graph, progress)
+
+    def _context_graph(self, nodes: set[Node]) -> Graph:
+        """The nodes' triples, the types of what they point to and their owners (for SHACL)."""
         data = Graph()
-        for s, p, o, g in self._backend.quads():
-            if g is None:
-                data.add((s, p, o))
-        return validate_graph(data, None)
+        own = self._backend.triples_of(nodes)
+        for t in own:
+            data.add(t)
+        pointed = {o for _, _, o in own if isinstance(o, URIRef) and o not in nodes}
+        owners: set[Node] = set()
+        for pred in _OWNER_LINKS:
+            for t in self._backend.triples_to(nodes, pred):
+                data.add(t)
+                owners.add(t[0])
+        for t in self._backend.triples_of((pointed | owners) - nodes):
+            if t[1] == RDF.type:
+                data.add(t)
+        return data
 
     def stats(self) -> dict[str, Any]:
         """Counts: triples, objects by kind, handles, models by kind and source, parts,

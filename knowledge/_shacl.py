@@ -11,20 +11,32 @@ parse each query with rdflib on every call, which costs more than the rest of a 
 from __future__ import annotations
 
 import functools
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import pyoxigraph as ox
 import pyshacl
-from rdflib import RDF, Graph, Namespace, URIRef
+from rdflib import RDF, BNode, Graph, Namespace, URIRef
 from rdflib.namespace import SH
 from rdflib.term import Node
 
+from knowledge._shacl_native import native_shapes
 from knowledge._store import to_ox
 from knowledge.namespaces import ARTIMAP
 from ontologies import path_of
 
-__all__ = ["AMS", "ShapeResult", "shapes_graph", "validate_graph"]
+__all__ = [
+    "AMS",
+    "ShapeResult",
+    "native_verdicts",
+    "pyshacl_verdicts",
+    "shapes_graph",
+    "sparql_results",
+    "validate_graph",
+    "validate_triples",
+]
+
+Triple = tuple[Node, Node, Node]
 
 #: Namespace of the shapes (``ams:``).
 AMS = Namespace("https://w3id.org/artimap/shapes#")
@@ -109,24 +121,31 @@ def _node_shape(shape: Node | None) -> Node | None:
     return shape
 
 
-def validate_graph(data: Graph, focus: Iterable[Node] | None = None) -> list[ShapeResult]:
-    """Validate the nodes ``focus`` of ``data`` (all nodes if ``None``); return violations.
-
-    ``data`` must hold every triple of the focus nodes, the ``rdf:type`` of the nodes they
-    point to and the incoming ``am:hasHandle`` links of handles. Violations on other nodes
-    (context nodes that ``data`` holds only in part) are dropped. ``data`` is not modified.
-    """
-    focus_set = None if focus is None else {n for n in focus if isinstance(n, URIRef)}
-    if focus_set is not None and not focus_set:
-        return []
-    core, strict, sparql = _shapes()
-    legacy = set(data.subjects(RDF.type, ARTIMAP.LegacyResource))
-
+def _keep_filter(
+    focus: set[URIRef] | None, legacy: set[Node], strict: frozenset[URIRef]
+) -> Callable[[Node | None, Node | None], bool]:
     def wanted(node: Node | None, shape: Node | None) -> bool:
-        if focus_set is not None and node not in focus_set:
+        if focus is not None and node not in focus:
             return False
         return not (node in legacy and shape in strict)
 
+    return wanted
+
+
+def _result_path(report: Graph, res: Node) -> str | None:
+    path = report.value(res, SH.resultPath)
+    if isinstance(path, BNode):
+        inner = report.value(path, SH.inversePath)
+        if inner is not None:
+            return "^" + _short(inner)
+    return _short(path) or None
+
+
+def _pyshacl_results(
+    data: Graph, wanted: Callable[[Node | None, Node | None], bool]
+) -> list[ShapeResult]:
+    """pyshacl's results on ``data`` for the core shapes, kept where ``wanted``."""
+    core, _, _ = _shapes()
     results: list[ShapeResult] = []
     conforms, report, _ = pyshacl.validate(
         data,
@@ -146,33 +165,171 @@ def validate_graph(data: Graph, focus: Iterable[Node] | None = None) -> list[Sha
                 ShapeResult(
                     shape=_short(shape),
                     focus=str(node),
-                    path=_short(report.value(res, SH.resultPath)) or None,
+                    path=_result_path(report, res),
                     message=str(report.value(res, SH.resultMessage) or "violation"),
                 )
             )
-    results.extend(_sparql_results(data, focus_set, sparql))
-    results.sort(key=lambda r: (r.focus, r.shape, r.path or "", r.message))
     return results
 
 
-def _sparql_results(
-    data: Graph, focus: set[URIRef] | None, shapes: tuple[_SparqlShape, ...]
-) -> list[ShapeResult]:
+def native_verdicts(
+    data: Graph | Iterable[Triple], focus: Iterable[Node] | None = None
+) -> set[tuple[str, str, str]]:
+    """(shape, focus node, path) of each core-shape violation by the native evaluator.
+
+    Legacy nodes are exempt from the strict shapes, as in ``validate_graph``. For tests
+    comparing the native evaluator with pyshacl (``pyshacl_verdicts``).
+    """
+    core, strict, _ = _shapes()
+    native = native_shapes(core)
+    index = native.index(data)
+    focus_set = None if focus is None else {n for n in focus if isinstance(n, URIRef)}
+    wanted = _keep_filter(focus_set, index.by_type.get(ARTIMAP.LegacyResource, set()), strict)
+    return {
+        (_short(shape), str(node), _short_path(path))
+        for shape, node, path in native.violations(index, focus_set)  # type: ignore[arg-type]
+        if wanted(node, shape)
+    }
+
+
+def pyshacl_verdicts(data: Graph, focus: Iterable[Node] | None = None) -> set[tuple[str, str, str]]:
+    """(shape, focus node, path) of each core-shape violation by pyshacl (see above)."""
+    _, strict, _ = _shapes()
+    focus_set = None if focus is None else {n for n in focus if isinstance(n, URIRef)}
+    legacy = set(data.subjects(RDF.type, ARTIMAP.LegacyResource))
+    return {
+        (r.shape, r.focus, r.path or "")
+        for r in _pyshacl_results(data, _keep_filter(focus_set, legacy, strict))
+    }
+
+
+def _short_path(path: str) -> str:
+    if path.startswith("^"):
+        return "^" + _short(URIRef(path[1:]))
+    return _short(URIRef(path))
+
+
+def validate_graph(data: Graph, focus: Iterable[Node] | None = None) -> list[ShapeResult]:
+    """Validate the nodes ``focus`` of ``data`` (all nodes if ``None``); return violations.
+
+    ``data`` must hold every triple of the focus nodes, the ``rdf:type`` of the nodes they
+    point to and the incoming ``am:hasHandle`` links of handles. Violations on other nodes
+    (context nodes that ``data`` holds only in part) are dropped. ``data`` is not modified.
+
+    The core shapes are checked by the native evaluator (``knowledge._shacl_native``);
+    only when it finds violations does pyshacl run, on the failing nodes, to word them.
+    """
+    focus_set = None if focus is None else {n for n in focus if isinstance(n, URIRef)}
+    if focus_set is not None and not focus_set:
+        return []
+    core, strict, sparql = _shapes()
+    native = native_shapes(core)
+    index = native.index(data)
+    legacy = index.by_type.get(ARTIMAP.LegacyResource, set())
+    results: list[ShapeResult] = []
+    if native.supported:
+        wanted = _keep_filter(focus_set, legacy, strict)
+        failing = {
+            node
+            for shape, node, _ in native.violations(index, focus_set)  # type: ignore[arg-type]
+            if wanted(node, shape)
+        }
+        if failing:
+            keep = _keep_filter({n for n in failing if isinstance(n, URIRef)}, legacy, strict)
+            results.extend(_pyshacl_results(data, keep))
+    else:
+        results.extend(_pyshacl_results(data, _keep_filter(focus_set, legacy, strict)))
     store = ox.Store()
     store.extend(
         ox.Quad(to_ox(s), to_ox(p), to_ox(o), ox.DefaultGraph())  # type: ignore[arg-type]
         for s, p, o in data
     )
+    results.extend(sparql_results(_store_select(store), focus_set, sparql))
+    results.sort(key=lambda r: (r.focus, r.shape, r.path or "", r.message))
+    return results
+
+
+#: Runs a SELECT on some store and returns the IRIs bound to ``?this``.
+SelectThis = Callable[[str], list[str]]
+
+
+def _store_select(store: ox.Store) -> SelectThis:
+    def run(query: str) -> list[str]:
+        res = store.query(query)
+        return [
+            sol["this"].value  # type: ignore[index, union-attr]
+            for sol in res  # type: ignore[union-attr]
+            if isinstance(sol["this"], ox.NamedNode)  # type: ignore[index]
+        ]
+
+    return run
+
+
+def sparql_shape_query(shape: _SparqlShape) -> str:
+    """One query answering a SPARQL-constraint shape for all its target nodes at once."""
+    inner = shape.select.replace("$this", "?this")
+    targets = " ".join(f"<{t}>" for t in shape.targets)
+    return (
+        "SELECT DISTINCT ?this WHERE { VALUES ?target_class { "
+        + targets
+        + " } ?this a ?target_class . { "
+        + inner
+        + " } }"
+    )
+
+
+def sparql_results(
+    select: SelectThis, focus: set[URIRef] | None, shapes: Sequence[_SparqlShape] | None = None
+) -> list[ShapeResult]:
+    """Violations of the SPARQL-constraint shapes, one query per shape on the store."""
+    if shapes is None:
+        shapes = _shapes()[2]
     out: list[ShapeResult] = []
-    this = ox.Variable("this")
     for shape in shapes:
-        nodes: set[Node] = set()
-        for target in shape.targets:
-            nodes.update(data.subjects(RDF.type, target))
-        for node in sorted(nodes, key=str):
-            if not isinstance(node, URIRef) or (focus is not None and node not in focus):
+        for node in sorted(set(select(sparql_shape_query(shape)))):
+            if focus is not None and URIRef(node) not in focus:
                 continue
-            res = store.query(shape.select, substitutions={this: ox.NamedNode(str(node))})
-            if any(True for _ in res):  # type: ignore[union-attr]
-                out.append(ShapeResult(_short(shape.shape), str(node), None, shape.message))
+            out.append(ShapeResult(_short(shape.shape), node, None, shape.message))
     return out
+
+
+def validate_triples(
+    triples: Iterable[Triple],
+    select: SelectThis,
+    fetch_context: Callable[[set[Node]], Graph],
+    progress: Callable[[str], None] | None = None,
+) -> list[ShapeResult]:
+    """Validate a whole map given as ``triples`` (its default graph).
+
+    The native evaluator checks every node; pyshacl then words the violations on the
+    subgraph ``fetch_context(failing nodes)``; ``select`` runs the SPARQL-constraint shapes
+    on the store itself (one query per shape).
+    """
+    core, strict, sparql = _shapes()
+    native = native_shapes(core)
+    say = progress or (lambda _msg: None)
+    index = native.index(triples)
+    say(f"indexed {len(index.out)} nodes; checking the core shapes")
+    legacy = index.by_type.get(ARTIMAP.LegacyResource, set())
+    wanted = _keep_filter(None, legacy, strict)
+    results: list[ShapeResult] = []
+    if native.supported:
+        failing = {
+            node
+            for shape, node, _ in native.violations(index, None)  # type: ignore[arg-type]
+            if wanted(node, shape)
+        }
+        if failing:
+            say(f"{len(failing)} nodes violate core shapes; collecting the messages")
+            data = fetch_context(failing)
+            keep = _keep_filter({n for n in failing if isinstance(n, URIRef)}, legacy, strict)
+            results.extend(_pyshacl_results(data, keep))
+    else:
+        data = Graph()
+        for t in triples:
+            data.add(t)
+        results.extend(_pyshacl_results(data, wanted))
+    say("checking the SPARQL-constraint shapes")
+    results.extend(sparql_results(select, None, sparql))
+    results.sort(key=lambda r: (r.focus, r.shape, r.path or "", r.message))
+    return results
