@@ -511,10 +511,7 @@ class SemanticMap:
                 focus |= referrers
                 post |= set(self._backend.triples_of(referrers)) - d_del
         # context: types of the nodes the focus points to, owners of handles/parts/features
-        data = Graph()
         focus_triples = [t for t in post if t[0] in focus]
-        for t in focus_triples:
-            data.add(t)
         pointed = {o for _, _, o in focus_triples if isinstance(o, URIRef) and o not in focus}
         extra_context.extend(t for t in self._backend.triples_of(pointed) if t[1] == RDF.type)
         owned = [
@@ -531,14 +528,13 @@ class SemanticMap:
                             extra_context.extend(
                                 u for u in self._backend.triples_of([t[0]]) if u[1] == RDF.type
                             )
-        for t in extra_context:
-            data.add(t)
-        violations = validate_graph(data, focus)
+        violations = validate_graph(set(focus_triples).union(extra_context), focus)
         if violations:
             raise ShapeViolationError(_violation_message(violations))
+        # (store order is irrelevant: no sorting, which costs seconds on bulk writes)
         self._backend.apply(
-            [(s, p, o, None) for s, p, o in sorted(d_del)] + sorted(n_del, key=str),
-            [(s, p, o, None) for s, p, o in sorted(d_ins)] + sorted(n_ins, key=str),
+            [(s, p, o, None) for s, p, o in d_del] + list(n_del),
+            [(s, p, o, None) for s, p, o in d_ins] + list(n_ins),
         )
         self._after_write(changed)
 

@@ -11,7 +11,8 @@ parse each query with rdflib on every call, which costs more than the rest of a 
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable, Iterable, Sequence
+import re
+from collections.abc import Callable, Collection, Iterable, Sequence
 from dataclasses import dataclass
 
 import pyoxigraph as ox
@@ -209,12 +210,15 @@ def _short_path(path: str) -> str:
     return _short(URIRef(path))
 
 
-def validate_graph(data: Graph, focus: Iterable[Node] | None = None) -> list[ShapeResult]:
+def validate_graph(
+    data: Graph | Collection[Triple], focus: Iterable[Node] | None = None
+) -> list[ShapeResult]:
     """Validate the nodes ``focus`` of ``data`` (all nodes if ``None``); return violations.
 
     ``data`` must hold every triple of the focus nodes, the ``rdf:type`` of the nodes they
     point to and the incoming ``am:hasHandle`` links of handles. Violations on other nodes
-    (context nodes that ``data`` holds only in part) are dropped. ``data`` is not modified.
+    (context nodes that ``data`` holds only in part) are dropped. ``data`` (a graph or a
+    collection of triples) is not modified.
 
     The core shapes are checked by the native evaluator (``knowledge._shacl_native``);
     only when it finds violations does pyshacl run, on the failing nodes, to word them.
@@ -236,17 +240,38 @@ def validate_graph(data: Graph, focus: Iterable[Node] | None = None) -> list[Sha
         }
         if failing:
             keep = _keep_filter({n for n in failing if isinstance(n, URIRef)}, legacy, strict)
-            results.extend(_pyshacl_results(data, keep))
+            results.extend(_pyshacl_results(_as_graph(data), keep))
     else:
-        results.extend(_pyshacl_results(data, _keep_filter(focus_set, legacy, strict)))
+        results.extend(_pyshacl_results(_as_graph(data), _keep_filter(focus_set, legacy, strict)))
+    # the SPARQL shapes see only the predicates they name (and the target types)
+    mentioned = _sparql_predicates()
     store = ox.Store()
     store.extend(
         ox.Quad(to_ox(s), to_ox(p), to_ox(o), ox.DefaultGraph())  # type: ignore[arg-type]
         for s, p, o in data
+        if p in mentioned
     )
     results.extend(sparql_results(_store_select(store), focus_set, sparql))
     results.sort(key=lambda r: (r.focus, r.shape, r.path or "", r.message))
     return results
+
+
+def _as_graph(data: Graph | Collection[Triple]) -> Graph:
+    if isinstance(data, Graph):
+        return data
+    g = Graph()
+    for t in data:
+        g.add(t)
+    return g
+
+
+@functools.cache
+def _sparql_predicates() -> frozenset[Node]:
+    """rdf:type and every IRI the SPARQL-constraint shapes name (their predicates)."""
+    found: set[Node] = {RDF.type}
+    for shape in _shapes()[2]:
+        found.update(URIRef(iri) for iri in re.findall(r"<([^<>\s]+)>", shape.select))
+    return frozenset(found)
 
 
 #: Runs a SELECT on some store and returns the IRIs bound to ``?this``.
