@@ -197,8 +197,8 @@ def parse_door(r: _Reader, kitchen: str) -> RoomDoorSpec:
         "damping": 2.0,
         "closer": 0.0,
         "latch_threshold": 0.45,
-        "lever_preload": 0.6,
-        "lever_stiffness": 1.0,
+        "lever_preload": 0.25,
+        "lever_stiffness": 0.3,
     }
     if ph is not None:
         for key, default in list(phys.items()):
@@ -318,7 +318,7 @@ def room_door_urdf(d: RoomDoorSpec) -> str:
 <robot name="{d.name}">
   <link name="wall">{_inertial(1.0, (0.0, 0.0, 1.0), (0.1, 1.0, 2.0))}{"".join(parts)}</link>
   <link name="leaf">{_inertial(d.mass_kg, leaf_centre, leaf_size)}{_box(leaf_centre, leaf_size, leaf_rgba)}</link>
-  <link name="lever">{_inertial(0.2, (s, sign * L / 2, 0.0), (t, L, t))}{lever}</link>
+  <link name="lever">{_inertial(0.1, (s, sign * L / 2, 0.0), (t, L, t))}{lever}</link>
   <joint name="hinge" type="revolute">
     <parent link="wall"/><child link="leaf"/>
     <origin xyz="{_f((hx, hy, 0.0))}"/><axis xyz="{_f(axis)}"/>

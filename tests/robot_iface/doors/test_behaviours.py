@@ -1,0 +1,104 @@
+"""Room-door behaviours in the simulator: only the Robot protocol drives them; the tests
+check the outcome against the simulator's ground truth."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from knowledge import SemanticMap
+from robot_iface.robot import BasePose
+from robot_iface.sim import SimConfig, SimRobot
+from robot_iface.skills._door_tasks import traverse_door
+from robot_iface.skills._doors import DoorResult
+from robot_iface.skills._failure import FailureMode, SkillOutcome
+
+pytestmark = pytest.mark.sim
+
+#: The coarse point is off the lever's centre by a few cm, as a click would be.
+CLICK_ERROR = np.array([0.0, 0.02, -0.015])
+
+
+def _attempt(name: str, *, traverse: bool) -> tuple[DoorResult, SimRobot, SemanticMap, str]:
+    robot = SimRobot(SimConfig(kitchen="rooms1", seed=0, renderer="tiny"))
+    d = robot.world.doors.spec(name)
+    h = d.X_world_handle().position
+    robot.reset_base(BasePose(h[0] - 1.1, h[1] + 0.05, 0.05))
+    smap = SemanticMap.open("memory:")
+    door = f"https://w3id.org/artimap/data/{d.door_id}"
+    result, _ = traverse_door(
+        smap, robot, door, point_world=h + CLICK_ERROR, rng=np.random.default_rng(0),
+        traverse=traverse,
+    )  # fmt: skip
+    return result, robot, smap, door
+
+
+def _hand_clear_of(robot: SimRobot, name: str) -> bool:
+    d = robot.world.doors.spec(name)
+    X_world_gripper = robot.base_pose().as_pose() @ robot.forward_kinematics()
+    face_x = d.X_world_door().inverse().transform_points([X_world_gripper.position])[0][0]
+    return bool(face_x > 0.1)
+
+
+def _episode_note(smap: SemanticMap, door: str) -> tuple[str, str | None, str]:
+    (ep,) = smap.episodes(door)
+    return ep.outcome, ep.failure_mode, ep.note or ""
+
+
+def test_push_door_clockwise_lever_is_opened_and_traversed() -> None:
+    result, robot, smap, door = _attempt("door_push_right", traverse=True)
+    with robot:
+        st = robot.world.doors.state("door_push_right")
+        assert result.lever_direction == "clockwise"
+        assert result.hinge == "right"
+        assert result.pushable is True
+        assert result.doorway_width_m == pytest.approx(0.9, abs=0.06)
+        assert st.opening > 0.3
+        assert result.outcome is SkillOutcome.SUCCEEDED, result
+        assert result.traversed
+        # the robot ends beyond the door plane (the wall at x = 3.0, its front at x < 3)
+        assert robot.base_pose().x > 3.3
+        outcome, mode, note = _episode_note(smap, door)
+        assert outcome == "succeeded" and mode is None
+        assert "lever_direction=clockwise" in note and "hinge=right" in note
+        assert smap.handle_of(door).kind == "lever"
+        model = smap.current_model(door)
+        assert model is not None and model.kind == "revolute"
+
+
+def test_pull_door_counter_clockwise_lever_is_unlatched_and_found_not_pushable() -> None:
+    result, robot, smap, door = _attempt("door_pull_left", traverse=False)
+    with robot:
+        assert result.lever_direction == "counter_clockwise"
+        assert result.hinge == "left"
+        assert result.pushable is False
+        assert result.failure_mode is FailureMode.NOT_PUSHABLE
+        assert robot.world.doors.state("door_pull_left").opening < 0.05
+        assert _hand_clear_of(robot, "door_pull_left")
+        outcome, mode, note = _episode_note(smap, door)
+        assert (outcome, mode) == ("failed", "not_pushable")
+        assert "pushable=false" in note
+
+
+def test_locked_door_is_reported_locked_and_nothing_is_forced() -> None:
+    result, robot, smap, door = _attempt("door_locked", traverse=True)
+    with robot:
+        st = robot.world.doors.state("door_locked")
+        assert result.failure_mode is FailureMode.LOCKED and result.locked
+        assert result.phase == "probe"  # stopped before any twist or push
+        assert st.opening < 0.005 and st.lever_angle < 0.03
+        assert _hand_clear_of(robot, "door_locked")
+        outcome, mode, note = _episode_note(smap, door)
+        assert (outcome, mode) == ("failed", "locked") and "locked=true" in note
+
+
+def test_blocked_door_stops_at_the_force_limit() -> None:
+    result, robot, smap, door = _attempt("door_blocked", traverse=True)
+    with robot:
+        st = robot.world.doors.state("door_blocked")
+        assert result.failure_mode is FailureMode.BLOCKED, result
+        assert result.pushable is True
+        assert 0.02 < st.opening < 0.2
+        assert _hand_clear_of(robot, "door_blocked")
+        outcome, mode, _ = _episode_note(smap, door)
+        assert (outcome, mode) == ("failed", "blocked")
