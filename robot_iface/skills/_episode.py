@@ -643,14 +643,18 @@ def operate_known_object(
         g = grasp_handle(motion, X_world_handle, cfg.grasp, q_seed=q_pre)
         # the part may have moved towards closed since it was left (a retracting arm, a
         # spring): look for the handle further closed along the model
-        closing = 1.0 if q_closed >= q_cur else -1.0
+        opening = 1.0 if q_to >= q_closed else -1.0
+        if q_to == q_closed:
+            opening = -1.0 if q_cur >= q_closed else 1.0
         steps = cfg.regrasp_steps_rad if model.kind == "revolute" else cfg.regrasp_steps_m
-        for dq in steps:
+        # further closed first, then further open than the map says
+        offsets = [-opening * dq for dq in steps] + [opening * dq for dq in steps]
+        for dq in offsets:
             if g.failure is not FailureMode.HANDLE_NOT_FOUND:
                 break
-            q_try = q_cur + closing * dq
-            if (q_try - q_closed) * closing > 0:
-                break
+            q_try = q_cur + dq
+            if (q_try - q_closed) * opening < 0:
+                continue
             motion.safe_stop(q_home)
             X_try = handle_pose_from_gripper(model.forward(q_try) @ X_off)
             g = grasp_handle(motion, X_try, cfg.grasp, q_seed=q_pre)
@@ -658,6 +662,8 @@ def operate_known_object(
             ph = phases.end(name, g.failure, q_cur, g.detail)
             motion.safe_stop(q_home)
             return ReplayOutcome(ph, disagrees, base, True)
+        if g.X_world_grasp is not None:
+            q_cur = float(model.inverse((g.X_world_grasp @ X_off.inverse()).as_array()))
         r = follow_model(
             motion, model, q_to=q_end, on_observation=on_observation, config=cfg.replay
         )
