@@ -1,20 +1,24 @@
 """Knowledge-base benchmark: a synthetic map on the embedded Oxigraph store vs rdflib.
 
 Builds a synthetic map of N articulated objects (default 10,000; ``--quick``: 500), each
-with a pose, size, handle, articulation model with range and 0-2 episodes, in 10 kitchens.
+with a pose, size, handle, articulation model with range and 0-2 episodes (and a cleaning
+episode on every third handle), in 10 kitchens.
 Measures, in the same run:
 
-- load time of the whole map into the embedded on-disk store and into rdflib's in-memory
-  ``Graph``;
-- the median latency of each named query through ``SemanticMap`` on the embedded store,
-  and of the same SPARQL text (same bindings) on rdflib's engine;
-- the median latency of one SHACL-validated write (object + handle) on the embedded store.
+- load time of the whole map into the embedded on-disk store (raw N-Triples bulk load, and
+  the typed records through ``SemanticMap.put`` in SHACL-validated batches of 500 objects)
+  and into rdflib's in-memory ``Graph``;
+- the median latency of each named query (whole map and kitchen-scoped variants) through
+  ``SemanticMap`` on the embedded store, and of the same SPARQL text (same bindings) on
+  rdflib's engine;
+- the median latency of one SHACL-validated write (object + handle) on the embedded store,
+  and the time of ``validate()`` over the whole map.
 
 rdflib runs each query in a child process with a time limit; a query that exceeds it is
 reported as "> limit". Targets: nearest-object and handle-of-object under 2 ms at 10,000
 objects on the embedded store.
 
-Run: ``.venv/bin/python benchmarks/kb.py [--quick] [--objects N] [--limit-s S]``
+Run: ``.venv/bin/python benchmarks/kb.py [--quick] [--objects N] [--limit-s S] [--no-rdflib]``
 """
 
 from __future__ import annotations
@@ -118,6 +122,20 @@ def synthetic_records(n: int, seed: int = 7) -> list[Any]:
                     0.2,
                 )
             )
+        if i % 3 == 0:  # a cleaning round visited every third handle
+            start = T0 + timedelta(days=int(rng.integers(0, 60)))
+            records.append(
+                EpisodeRecord(
+                    f"{EX}clean/{i}",
+                    obj + "/handle",
+                    "clean",
+                    "r2",
+                    start,
+                    start + timedelta(seconds=60),
+                    "succeeded",
+                    None,
+                )
+            )
     return records
 
 
@@ -154,11 +172,19 @@ def cases(n: int) -> list[tuple[str, str, dict[str, Any]]]:
         ("handle_of", "handle_of", {"object": ("iri", obj)}),
         ("current_model", "current_model", {"object": ("iri", obj)}),
         ("never_opened_in_kitchen", "never_opened_in_kitchen", {"kitchen": ("iri", kitchen)}),
+        ("never_opened (whole map)", "never_opened", {}),
         ("last_failed_in_kitchen", "last_attempt_failed_in_kitchen", {"kitchen": ("iri", kitchen)}),
+        ("last_failed (whole map)", "last_attempt_failed", {}),
         (
             "objects_by_kind_in_kitchen",
             "objects_by_kind_in_kitchen",
             {"class": ("iri", str(ARTIMAP.Drawer)), "kitchen": ("iri", kitchen)},
+        ),
+        ("objects_by_kind (whole map)", "objects_by_kind", {"class": ("iri", str(ARTIMAP.Drawer))}),
+        (
+            "handles_not_cleaned_since",
+            "handles_not_cleaned_since",
+            {"since": ("dt", (T0 + timedelta(days=30)).isoformat())},
         ),
     ]
 
@@ -168,7 +194,9 @@ def _rdflib_bindings(b: dict[str, Any]) -> dict[str, Any]:
 
     out: dict[str, Any] = {}
     for k, v in b.items():
-        if isinstance(v, tuple):
+        if isinstance(v, tuple) and v[0] == "dt":
+            out[k] = Literal(v[1], datatype=XSD.dateTime)
+        elif isinstance(v, tuple):
             out[k] = URIRef(v[1])
         elif isinstance(v, float):
             out[k] = Literal(repr(v), datatype=XSD.double)
@@ -245,6 +273,15 @@ def embedded_call(smap: SemanticMap, name: str, b: dict[str, Any]) -> Callable[[
         return lambda: smap.handle_of(b["object"][1])
     if name == "current_model":
         return lambda: smap.current_model(b["object"][1])
+    if name == "never_opened":
+        return smap.objects_never_opened
+    if name == "last_attempt_failed":
+        return smap.objects_last_failed
+    if name == "objects_by_kind":
+        return lambda: smap.objects_by_kind("drawer")
+    if name == "handles_not_cleaned_since":
+        since = datetime.fromisoformat(b["since"][1])
+        return lambda: smap.handles_not_cleaned_since(since)
     kitchen = b["kitchen"][1]
     if name == "never_opened_in_kitchen":
         return lambda: smap.objects_never_opened(kitchen=kitchen)
@@ -253,11 +290,34 @@ def embedded_call(smap: SemanticMap, name: str, b: dict[str, Any]) -> Callable[[
     return lambda: smap.objects_by_kind("drawer", kitchen=kitchen)
 
 
+def typed_load_ms(records: list[Any], path: str, batch: int = 500) -> tuple[float, float, int]:
+    """Load ``records`` through ``SemanticMap.put`` (SHACL-validated) in batches of objects;
+    then validate the whole map. Returns (load ms, validate ms, violations)."""
+    with SemanticMap.open(path) as smap:
+        t = time.perf_counter()
+        chunk: list[Any] = []
+        objects = 0
+        for r in records:
+            if isinstance(r, ArticulatedObjectRecord):
+                if objects == batch:
+                    smap.put(*chunk, robot="bench")
+                    chunk, objects = [], 0
+                objects += 1
+            chunk.append(r)
+        if chunk:
+            smap.put(*chunk, robot="bench")
+        load = (time.perf_counter() - t) * 1e3
+        t = time.perf_counter()
+        violations = smap.validate()
+        return load, (time.perf_counter() - t) * 1e3, len(violations)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="500 objects, short rdflib limit")
     ap.add_argument("--objects", type=int, default=None, help="number of objects (default 10000)")
     ap.add_argument("--limit-s", type=float, default=None, help="rdflib time limit per query")
+    ap.add_argument("--no-rdflib", action="store_true", help="skip the rdflib side (faster)")
     args = ap.parse_args(argv)
     n = args.objects or (500 if args.quick else 10_000)
     limit_s = args.limit_s or (20.0 if args.quick else 120.0)
@@ -272,6 +332,7 @@ def main(argv: list[str] | None = None) -> int:
 
     rows: list[tuple[str, float | None, float | None]] = []
     with tempfile.TemporaryDirectory() as tmp:
+        typed_ms, validate_ms, n_violations = typed_load_ms(records, str(Path(tmp) / "typed"))
         smap = SemanticMap.open(str(Path(tmp) / "map"))
         backend = smap._backend
         import pyoxigraph as ox
@@ -279,15 +340,17 @@ def main(argv: list[str] | None = None) -> int:
         t = time.perf_counter()
         backend.load_default(nt.encode("utf-8"), ox.RdfFormat.N_TRIPLES)  # type: ignore[attr-defined]
         load_embedded = (time.perf_counter() - t) * 1e3
-        rdflib_runner = RdflibRunner(nt, limit_s)
-        rows.append(("load (whole map)", load_embedded, rdflib_runner.load_ms))
+        rdflib_runner = None if args.no_rdflib else RdflibRunner(nt, limit_s)
+        rdflib_load = None if rdflib_runner is None else rdflib_runner.load_ms
+        rows.append(("load (N-Triples, raw)", load_embedded, rdflib_load))
+        rows.append(("load (typed put, validated)", typed_ms, None))
         t = time.perf_counter()
         smap.nearest_object((0.0, 0.0, 0.0))
         index_ms = (time.perf_counter() - t) * 1e3
 
         for label, name, b in cases(n):
             emb = median_ms(embedded_call(smap, name, b), reps=200, budget_s=3.0)
-            ref = rdflib_runner.measure(name, b)
+            ref = None if rdflib_runner is None else rdflib_runner.measure(name, b)
             rows.append((label, emb, ref))
 
         # the nearest query as SPARQL on Oxigraph (what a remote store runs), for reference
@@ -321,22 +384,27 @@ def main(argv: list[str] | None = None) -> int:
 
         write_ms = median_ms(write, reps=30, budget_s=10.0)
         smap.close()
-        rdflib_runner.close()
+        if rdflib_runner is not None:
+            rdflib_runner.close()
 
     print()
     print(f"{'operation':30s} {'embedded ms':>12s} {'rdflib ms':>12s} {'rdflib/embedded':>16s}")
     print("-" * 73)
     for label, emb, ref in rows:
-        ref_s = f"{ref:12.3f}" if ref is not None else f"{'> ' + str(int(limit_s * 1000)):>12s}"
-        if ref is not None and emb:
-            ratio = f"{ref / emb:16.1f}"
+        if args.no_rdflib or label.startswith("load (typed"):
+            ref_s, ratio = f"{'-':>12s}", f"{'-':>16s}"
+        elif ref is not None:
+            ref_s = f"{ref:12.3f}"
+            ratio = f"{ref / emb:16.1f}" if emb else f"{'-':>16s}"
         else:
+            ref_s = f"{'> ' + str(int(limit_s * 1000)):>12s}"
             ratio = f"{'> ' + format(limit_s * 1000 / emb, '.0f'):>16s}" if emb else f"{'-':>16s}"
         print(f"{label:30s} {emb:12.3f} {ref_s} {ratio}")
     print("-" * 73)
     print(f"nearest_object as SPARQL on Oxigraph (remote path): {sparql_nearest:.3f} ms")
     print(f"spatial index build on first nearest query: {index_ms:.1f} ms")
     print(f"one SHACL-validated write (object + handle), embedded: {write_ms:.1f} ms")
+    print(f"validate() of the whole typed map: {validate_ms:.0f} ms ({n_violations} violations)")
     emb = dict((label, e) for label, e, _ in rows)
     ok = emb["nearest_object"] < 2.0 and emb["handle_of"] < 2.0
     print(

@@ -827,7 +827,7 @@ class SemanticMap:
             rows = self._backend.select(
                 Q.NEVER_OPENED_IN_KITCHEN, {"kitchen": URIRef(kitchen)}
             ).rows
-        return [r["object"]["value"] for r in rows]
+        return sorted({r["object"]["value"] for r in rows})
 
     def objects_last_failed(self, *, kitchen: str | None = None) -> list[LastFailure]:
         """Objects whose latest attempt (by start time) failed, with why, by object IRI."""
@@ -840,6 +840,7 @@ class SemanticMap:
             ).rows
         out = []
         seen: set[str] = set()
+        rows.sort(key=lambda r: (r["object"]["value"], r["episode"]["value"]))
         for r in rows:
             if r["object"]["value"] in seen:  # two latest episodes at the same instant
                 continue
@@ -864,7 +865,7 @@ class SemanticMap:
         if not isinstance(since, datetime) or since.tzinfo is None:
             raise InvalidInputError(f"since must be a timezone-aware datetime (got {since!r})")
         rows = self._backend.select(Q.HANDLES_NOT_CLEANED_SINCE, {"since": dt_literal(since)}).rows
-        return [r["handle"]["value"] for r in rows]
+        return sorted({r["handle"]["value"] for r in rows})
 
     def objects_by_kind(
         self, kind: ObjectKind | None = None, *, kitchen: str | None = None
@@ -882,7 +883,7 @@ class SemanticMap:
             rows = self._backend.select(
                 Q.OBJECTS_BY_KIND_IN_KITCHEN, {"class": cls, "kitchen": URIRef(kitchen)}
             ).rows
-        return [r["object"]["value"] for r in rows]
+        return sorted({r["object"]["value"] for r in rows})
 
     # import / export -------------------------------------------------------------------------
     def import_file(

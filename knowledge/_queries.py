@@ -1,8 +1,14 @@
 """The named queries, as SPARQL with parameter variables (never formatted into the text).
 
-The texts are shaped for Oxigraph's planner: OPTIONALs hold one (path) pattern each and
-NOT EXISTS is written as MINUS, so the bound object is looked up, not joined by hash over
-the whole map.
+The texts are shaped for Oxigraph's planner (measured at 10,000 objects, see
+``benchmarks/kb.py``): "no such episode" is an ``OPTIONAL`` + ``FILTER (!BOUND(...))`` when
+a kitchen is bound (``FILTER NOT EXISTS`` is evaluated per row and is ~100x slower; MINUS
+joins by hash over every episode) and MINUS over the whole map; "latest episode" is "no
+later episode" rather than a ``MAX`` subquery; kitchen-scoped queries start from
+``am:inKitchen`` (whose domain is ``am:ArticulatedObject``) instead of joining the type of
+every object. The list queries do not sort: ``ORDER BY`` on IRIs cost Oxigraph most of the
+time of these queries (it compares decoded strings), so ``SemanticMap`` sorts in Python
+and planners running the texts themselves get rows in no particular order.
 
 Each query names its parameters and projects them (Oxigraph substitutes only projected
 variables); ``SemanticMap`` binds them through the store: Oxigraph
@@ -74,7 +80,7 @@ NEVER_OPENED = (
   """
     + _OPENED
     + """
-} ORDER BY ?object"""
+}"""
 )
 
 #: Parameter ``?kitchen`` (IRI).
@@ -82,16 +88,19 @@ NEVER_OPENED_IN_KITCHEN = (
     PREFIX
     + """SELECT ?object ?kitchen WHERE {
   #BINDINGS
-  ?object a am:ArticulatedObject ; am:inKitchen ?kitchen .
-  """
-    + _OPENED
-    + """
-} ORDER BY ?object"""
+  ?object am:inKitchen ?kitchen .
+  OPTIONAL {
+    ?episode am:actedOn ?object ; am:outcome am:Succeeded ; am:action ?action .
+    FILTER (?action IN (am:Explore, am:Open, am:Teach, am:Traverse))
+  }
+  FILTER (!BOUND(?episode))
+}"""
 )
 
-_LAST_FAILED = """{ SELECT ?object (MAX(?s) AS ?start) WHERE { ?e am:actedOn ?object ; am:startTime ?s }
-    GROUP BY ?object }
-  ?episode am:actedOn ?object ; am:startTime ?start ; am:outcome am:Failed ; am:endTime ?end .
+_LAST_FAILED = """?episode am:actedOn ?object ; am:outcome am:Failed ; am:startTime ?start ;
+    am:endTime ?end .
+  OPTIONAL { ?later am:actedOn ?object ; am:startTime ?s2 . FILTER (?s2 > ?start) }
+  FILTER (!BOUND(?later))
   OPTIONAL { ?episode am:failureMode ?mode }"""
 
 #: No parameters: objects whose latest episode (by start time) failed, with the mode.
@@ -102,7 +111,7 @@ LAST_ATTEMPT_FAILED = (
   """
     + _LAST_FAILED
     + """
-} ORDER BY ?object"""
+}"""
 )
 
 #: Parameter ``?kitchen`` (IRI).
@@ -110,12 +119,11 @@ LAST_ATTEMPT_FAILED_IN_KITCHEN = (
     PREFIX
     + """SELECT ?object ?episode ?mode ?end ?kitchen WHERE {
   #BINDINGS
-  { SELECT ?object ?kitchen (MAX(?s) AS ?start) WHERE {
-      ?object am:inKitchen ?kitchen . ?e am:actedOn ?object ; am:startTime ?s }
-    GROUP BY ?object ?kitchen }
-  ?episode am:actedOn ?object ; am:startTime ?start ; am:outcome am:Failed ; am:endTime ?end .
-  OPTIONAL { ?episode am:failureMode ?mode }
-} ORDER BY ?object"""
+  ?object am:inKitchen ?kitchen .
+  """
+    + _LAST_FAILED
+    + """
+}"""
 )
 
 #: Parameter ``?class`` (the kind's class IRI, e.g. am:Drawer).
@@ -124,7 +132,7 @@ OBJECTS_BY_KIND = (
     + """SELECT ?object ?class WHERE {
   #BINDINGS
   ?object a ?class .
-} ORDER BY ?object"""
+}"""
 )
 
 #: Parameters ``?class`` and ``?kitchen`` (IRIs).
@@ -132,22 +140,23 @@ OBJECTS_BY_KIND_IN_KITCHEN = (
     PREFIX
     + """SELECT ?object ?class ?kitchen WHERE {
   #BINDINGS
-  ?object a ?class ; am:inKitchen ?kitchen .
-} ORDER BY ?object"""
+  ?object am:inKitchen ?kitchen ; a ?class .
+}"""
 )
 
 #: Parameter ``?since`` (xsd:dateTime): handles with no succeeded clean episode that ended
-#: at or after it. (NOT EXISTS, not MINUS: the filter needs the outer binding of ?since.)
+#: at or after it. (OPTIONAL, not MINUS: the filter needs the outer binding of ?since.)
 HANDLES_NOT_CLEANED_SINCE = (
     PREFIX
     + """SELECT ?handle ?since WHERE {
   #BINDINGS
   ?handle a am:Handle .
-  FILTER NOT EXISTS {
+  OPTIONAL {
     ?episode am:actedOn ?handle ; am:action am:Clean ; am:outcome am:Succeeded ; am:endTime ?end .
     FILTER (?end >= ?since)
   }
-} ORDER BY ?handle"""
+  FILTER (!BOUND(?episode))
+}"""
 )
 
 #: All object positions (for the in-memory spatial index).

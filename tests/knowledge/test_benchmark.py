@@ -21,5 +21,12 @@ def test_kb_benchmark_runs() -> None:
         timeout=300,
     )
     assert result.returncode == 0, result.stderr
-    for label in ("load (whole map)", "nearest_object", "handle_of", "rdflib/embedded", "target"):
+    for label in (
+        "load (typed put, validated)",
+        "handles_not_cleaned_since",
+        "nearest_object",
+        "handle_of",
+        "rdflib/embedded",
+        "target",
+    ):
         assert label in result.stdout
