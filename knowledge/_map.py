@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import threading
 import uuid
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -599,9 +600,14 @@ class SemanticMap:
         """Run a SPARQL 1.1 Update as one SHACL-checked transaction.
 
         ``INSERT DATA`` / ``DELETE DATA`` updates are validated on the affected subgraph
-        only. Other updates (``DELETE/INSERT ... WHERE``) are first run on an in-memory
-        copy of the store to learn what they change, which costs time in proportion to the
-        map's size. Blank nodes the update creates are skolemized.
+        only. A single ``DELETE {...} INSERT {...} WHERE {...}`` (or ``DELETE WHERE``) on
+        the default graph is turned into CONSTRUCT queries of its templates over its WHERE
+        pattern, run on the store: the triples it would delete and insert are then checked
+        like any write, at a cost that follows the size of the change, not of the map.
+        Other updates (several operations, ``WITH``, ``USING``, ``GRAPH`` templates,
+        ``LOAD``, ``CLEAR``...) are first run on an in-memory copy of the store to learn what
+        they change, which costs time in proportion to the map's size. Blank nodes the
+        update creates are skolemized.
 
         Raises
         ------
@@ -619,8 +625,15 @@ class SemanticMap:
             raise StoreError(f"update failed: {exc}") from exc
         ground = _ground_data_update(sparql)
         with self._lock:
+            plan = None if ground is not None else _modify_as_constructs(sparql)
             if ground is not None:
                 delete, insert = ground
+            elif plan is not None:
+                # DELETE/INSERT ... WHERE on the default graph: its effect is two CONSTRUCTs
+                # over the WHERE pattern, run on the store itself (no copy of the map)
+                del_q, ins_q = plan
+                delete = [] if del_q is None else [(*t, None) for t in self._construct(del_q)]
+                insert = [] if ins_q is None else [(*t, None) for t in self._construct(ins_q)]
             else:
                 before = set(self._backend.quads())
                 stage = OxigraphBackend(None)
@@ -632,6 +645,12 @@ class SemanticMap:
                 insert = sorted(after - before, key=str)
             self._commit(delete, insert, robot=robot)
             self._index_loaded = False
+
+    def _construct(self, sparql: str) -> list[Triple]:
+        try:
+            return list(self._backend.construct(sparql))
+        except InvalidInputError as exc:
+            raise InvalidInputError(f"malformed SPARQL update: {exc}") from exc
 
     # reads ----------------------------------------------------------------------------------
     def _props(self, node: Node) -> Props:
@@ -1128,3 +1147,126 @@ def _ground_data_update(sparql: str) -> tuple[list[Quad], list[Quad]] | None:
             for t in triples:
                 target.append((t[0], t[1], t[2], URIRef(str(g))))
     return delete, insert
+
+
+_KEYWORD = re.compile(r"[A-Za-z_]+")
+
+
+def _tokens(text: str) -> list[tuple[str, int, int]]:
+    """Top-level tokens of a SPARQL text: ("kw", start, end) words, ("{", i, i+1), ("}", ...),
+    (";", ...); strings, IRIs, variables and comments are skipped."""
+    out: list[tuple[str, int, int]] = []
+    i, n = 0, len(text)
+    while i < n:
+        c = text[i]
+        if c == "#":
+            j = text.find("\n", i)
+            i = n if j < 0 else j + 1
+        elif c in "\"'":
+            q3 = text[i : i + 3]
+            if q3 in ('"""', "'''"):
+                j = text.find(q3, i + 3)
+                i = n if j < 0 else j + 3
+            else:
+                j = i + 1
+                while j < n and text[j] != c:
+                    j += 2 if text[j] == "\\" else 1
+                i = j + 1
+        elif c == "<":
+            j = text.find(">", i)
+            # '<' as an operator is followed by a space or a digit in practice; an IRI has no space
+            if j > 0 and not any(ch.isspace() for ch in text[i:j]):
+                i = j + 1
+            else:
+                i += 1
+        elif c in "?$":
+            i += 1
+            while i < n and (text[i].isalnum() or text[i] == "_"):
+                i += 1
+        elif c in "{};":
+            out.append((c, i, i + 1))
+            i += 1
+        elif c.isalpha() or c == "_":
+            m = _KEYWORD.match(text, i)
+            assert m is not None
+            j = m.end()
+            # skip prefixed names (am:x) and language tags
+            while j < n and (text[j].isalnum() or text[j] in ":_-."):
+                j += 1
+            word = text[i:j]
+            out.append(("kw:" + word.upper() if ":" not in word else "name", i, j))
+            i = j
+        else:
+            i += 1
+    return out
+
+
+def _modify_as_constructs(sparql: str) -> tuple[str | None, str | None] | None:
+    """For one ``DELETE {A} INSERT {B} WHERE {W}`` (either template optional, or ``DELETE
+    WHERE {W}``) on the default graph: the CONSTRUCT queries of A and B over W. ``None`` if
+    the update has another form (several operations, WITH, USING, GRAPH in a template)."""
+    toks = _tokens(sparql)
+    depth = 0
+    top: list[tuple[str, int, int]] = []  # top-level keywords and braces with depth
+    blocks: list[tuple[int, int]] = []  # top-level {...} spans
+    start = -1
+    for kind, i, j in toks:
+        if kind == "{":
+            if depth == 0:
+                start = i
+            depth += 1
+        elif kind == "}":
+            depth -= 1
+            if depth < 0:
+                return None
+            if depth == 0:
+                blocks.append((start, j))
+                top.append(("block", start, j))
+        elif depth == 0:
+            if kind == ";":
+                return None
+            top.append((kind, i, j))
+    if depth != 0:
+        return None
+    words = [t for t in top if t[0].startswith("kw:")]
+    first = next((t for t in words if t[0] in ("kw:DELETE", "kw:INSERT")), None)
+    if first is None or any(t[0] in ("kw:WITH", "kw:USING", "kw:DATA", "kw:LOAD") for t in words):
+        return None
+    prologue = sparql[: first[1]]
+    rest = [t for t in top if t[1] >= first[1]]
+    templates: dict[str, str] = {}
+    where: str | None = None
+    k = 0
+    while k < len(rest):
+        kind = rest[k][0]
+        if kind in ("kw:DELETE", "kw:INSERT") and k + 1 < len(rest):
+            nxt = rest[k + 1]
+            if nxt[0] == "kw:WHERE" and kind == "kw:DELETE" and k + 2 < len(rest):
+                body = sparql[rest[k + 2][1] : rest[k + 2][2]]
+                templates["delete"] = body
+                where = body
+                k += 3
+                continue
+            if nxt[0] != "block":
+                return None
+            templates[kind[3:].lower()] = sparql[nxt[1] : nxt[2]]
+            k += 2
+        elif kind == "kw:WHERE" and k + 1 < len(rest) and rest[k + 1][0] == "block":
+            where = sparql[rest[k + 1][1] : rest[k + 1][2]]
+            k += 2
+        else:
+            return None
+    if where is None or not templates:
+        return None
+    if any(_tokens_have_graph(t) for t in templates.values()):
+        return None
+
+    def construct(name: str) -> str | None:
+        tmpl = templates.get(name)
+        return None if tmpl is None else f"{prologue}CONSTRUCT {tmpl} WHERE {where}"
+
+    return construct("delete"), construct("insert")
+
+
+def _tokens_have_graph(text: str) -> bool:
+    return any(kind == "kw:GRAPH" for kind, _, _ in _tokens(text))
