@@ -153,8 +153,15 @@ def run_export(args: argparse.Namespace) -> int:
 
 def run_validate(args: argparse.Namespace) -> int:
     """Handler of ``artimap map validate``: exit 0 if the map conforms, 1 if not."""
+    import time
+
+    start = time.monotonic()
+
+    def progress(line: str) -> None:  # phases of a long run, on stderr (stdout stays the report)
+        print(f"validate [{time.monotonic() - start:6.1f} s] {line}", file=sys.stderr, flush=True)
+
     with _open_existing(args.map, write=False) as smap:
-        violations = smap.validate()
+        violations = smap.validate(progress=progress)
     if not violations:
         print("the map conforms to the artimap shapes")
         return 0

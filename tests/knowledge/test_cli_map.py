@@ -137,5 +137,7 @@ def test_validate_reports_violations(store: str, capsys: pytest.CaptureFixture[s
         )
     capsys.readouterr()
     assert main(["map", "validate", "--map", store]) == 1
-    out = capsys.readouterr().out
-    assert "ObjectStrictShape" in out and EX + "drawer1" in out
+    captured = capsys.readouterr()
+    assert "ObjectStrictShape" in captured.out and EX + "drawer1" in captured.out
+    # progress of the phases goes to stderr, not into the report
+    assert "validate [" in captured.err and "validate [" not in captured.out
