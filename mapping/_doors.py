@@ -341,6 +341,7 @@ def _peaks(
     values: FloatArray, *, bin_width: float, min_count: int, suppress: float, circular: bool
 ) -> list[float]:
     """Modes of a 1-D sample (histogram peaks, greedy with suppression), best first."""
+    values = values[np.isfinite(values)]  # a finite normal can sit on a pixel with no point
     if len(values) == 0:
         return []
     if circular:

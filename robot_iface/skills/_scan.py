@@ -1,0 +1,242 @@
+"""Room scan skill: head sweep -> fronts and handles -> the prior map.
+
+Uses only the ``Robot`` protocol (``base_pose``, ``point_head``, ``capture``) and ``mapping``;
+never the simulator's ground truth. Imported by module path
+(``robot_iface.skills._scan``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+import mapping
+from articulation._pose import Pose
+from articulation.errors import InvalidInputError
+from knowledge import ArticulatedObjectRecord, HandleRecord, SemanticMap
+from robot_iface.robot import RGBDFrame, Robot
+
+__all__ = ["ScanResult", "ScannedObject", "default_head_targets", "scan_room"]
+
+NOMINAL_DEPTH_M = 0.5
+"""Body depth written for scanned objects (a scan sees only the front)."""
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ScannedObject:
+    """One scanned articulated object: its map records and how its front was found.
+
+    Attributes
+    ----------
+    record : the object written to the map (kind guessed from the front's shape).
+    handle : the handle written to the map.
+    detection : the merged handle detection it came from.
+    candidate : the door candidate that bounds its front, or ``None`` (then the size and
+        kind are guesses from the handle alone).
+    """
+
+    record: ArticulatedObjectRecord
+    handle: HandleRecord
+    detection: mapping.HandleDetection
+    candidate: mapping.DoorCandidate | None
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ScanResult:
+    """Result of :func:`scan_room`.
+
+    Attributes
+    ----------
+    layout : the fused room layout (floor, walls, fronts, ...), world frame.
+    objects : one per distinct handle found, in map-write order.
+    detections : every handle detection of every frame, before merging.
+    candidates : every door candidate of every frame.
+    frames : the captured RGB-D frames, one per head target.
+    """
+
+    layout: mapping.SceneLayout
+    objects: tuple[ScannedObject, ...]
+    detections: tuple[mapping.HandleDetection, ...]
+    candidates: tuple[mapping.DoorCandidate, ...]
+    frames: tuple[RGBDFrame, ...]
+
+
+def default_head_targets(
+    robot: Robot, *, look_distance_m: float = 1.2, lateral_m: float = 0.8
+) -> list[npt.NDArray[np.float64]]:
+    """Head targets from the robot's own base pose: three low (0.5 m) across, one high (1.6 m).
+
+    Returns
+    -------
+    list of (3,) float64, metres, world frame.
+    """
+    base = robot.base_pose()
+    forward = np.array([np.cos(base.yaw), np.sin(base.yaw), 0.0])
+    left = np.array([-forward[1], forward[0], 0.0])
+    centre = np.array([base.x, base.y, 0.0]) + look_distance_m * forward
+    targets = [centre + s * lateral_m * left + np.array([0.0, 0.0, 0.5]) for s in (1.0, 0.0, -1.0)]
+    targets.append(centre + np.array([0.0, 0.0, 1.6]))
+    return targets
+
+
+def _merge(
+    detections: Sequence[mapping.HandleDetection], radius_m: float
+) -> list[mapping.HandleDetection]:
+    """Greedy merge: best score first; later detections within ``radius_m`` are the same."""
+    kept: list[mapping.HandleDetection] = []
+    for det in sorted(detections, key=lambda d: -d.score):
+        p = det.X_world_handle.position
+        if all(np.linalg.norm(p - k.X_world_handle.position) > radius_m for k in kept):
+            kept.append(det)
+    return kept
+
+
+def _grasp_pose(det: mapping.HandleDetection) -> Pose:
+    """Detection frame (x normal, z along the line) -> map grasp frame (x normal, y along)."""
+    R = det.X_world_handle.rotation_matrix()
+    R_grasp = np.column_stack([R[:, 0], R[:, 2], -R[:, 1]])
+    M = np.eye(4)
+    M[:3, :3] = R_grasp
+    M[:3, 3] = det.X_world_handle.position
+    return Pose.from_matrix(M)
+
+
+def _front_pose(normal: npt.NDArray[np.float64], position: npt.NDArray[np.float64]) -> Pose:
+    x = np.array([normal[0], normal[1], 0.0])
+    x /= np.linalg.norm(x)
+    z = np.array([0.0, 0.0, 1.0])
+    M = np.eye(4)
+    M[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    M[:3, 3] = position
+    return Pose.from_matrix(M)
+
+
+def _bounding_candidate(
+    det: mapping.HandleDetection, candidates: Sequence[mapping.DoorCandidate]
+) -> mapping.DoorCandidate | None:
+    """Smallest well-scored candidate on the handle's front that contains the handle."""
+    p = det.X_world_handle.position
+    normal = det.front.normal
+    inside = [
+        c
+        for c in candidates
+        if c.contains(p)
+        and float(np.dot(c.X_world_door.rotation_matrix()[:, 0], normal)) > 0.95
+        and abs(float(det.front.signed_distance(c.X_world_door.position[None, :])[0])) < 0.05
+    ]
+    if not inside:
+        return None
+    return min(inside, key=lambda c: c.width_m * c.height_m)
+
+
+def scan_room(
+    robot: Robot,
+    smap: SemanticMap,
+    kitchen_iri: str,
+    *,
+    head_targets: Sequence[npt.ArrayLike] | None = None,
+    robot_name: str = "artimap",
+    h_d: float = 0.1,
+    merge_radius_m: float = 0.05,
+    edge_margin_m: float = 0.03,
+    write: bool = True,
+) -> ScanResult:
+    """Scan the room from where the robot stands and write fronts and handles as the prior map.
+
+    Points the head at each target, captures one frame each, fuses them
+    (``mapping.scan_layout``), detects handles on every frame against the fused fronts
+    (``mapping.detect_handles``) and door candidates (``mapping.detect_door_candidates``),
+    merges detections of the same handle across frames (within ``merge_radius_m``, best
+    score kept) and drops detections within ``edge_margin_m`` of a front's border (the
+    edge of a counter top above a front looks like a bar). Each remaining handle becomes
+    one object: its front is the smallest door candidate around the handle when there is
+    one, else a front of nominal size at the handle. The object kind is a guess from the
+    front's shape: wider than tall -> ``"drawer"``, else ``"cabinet_door"``; without a
+    candidate, a horizontal handle -> drawer, a vertical one -> cabinet door. All objects
+    and handles are written in one transaction with ``smap.put`` (IRIs
+    ``<kitchen_iri>/scan/object<i>`` and ``.../handle``).
+
+    Parameters
+    ----------
+    robot : any ``Robot``; only ``base_pose``, ``point_head`` and ``capture`` are used.
+    smap : the map to write into.
+    kitchen_iri : the kitchen the objects belong to (created if missing).
+    head_targets : (3,) points, metres, world frame; default :func:`default_head_targets`.
+    robot_name : provenance of the write.
+    h_d : handle depth bound passed to ``mapping.detect_handles``, metres.
+    write : False to scan without writing to the map.
+    """
+    targets = (
+        default_head_targets(robot)
+        if head_targets is None
+        else [np.asarray(t, dtype=np.float64) for t in head_targets]
+    )
+    if len(targets) == 0:
+        raise InvalidInputError("scan_room needs at least one head target (got none)")
+    for t in targets:
+        if t.shape != (3,) or not np.all(np.isfinite(t)):
+            raise InvalidInputError(f"head targets must be finite (3,) points (got {t!r})")
+    frames: list[RGBDFrame] = []
+    for t in targets:
+        robot.point_head(t)
+        frames.append(robot.capture())
+    layout = mapping.scan_layout(
+        [(f.depth_m, f.intrinsics.matrix(), f.X_world_camera) for f in frames]
+    )
+    fronts = list(layout.fronts)
+    detections: list[mapping.HandleDetection] = []
+    candidates: list[mapping.DoorCandidate] = []
+    for f in frames:
+        K = f.intrinsics.matrix()
+        if fronts:
+            detections += mapping.detect_handles(
+                f.depth_m, f.rgb, K, f.X_world_camera, fronts, h_d=h_d
+            )
+        candidates += mapping.detect_door_candidates(f.depth_m, f.rgb, K, f.X_world_camera)
+    interior = [
+        d
+        for d in detections
+        if bool(d.front.contains(d.X_world_handle.position[None, :], margin_m=edge_margin_m)[0])
+    ]
+    merged = _merge(interior, merge_radius_m)
+    merged.sort(key=lambda d: tuple(np.round(d.X_world_handle.position, 3)))
+    objects: list[ScannedObject] = []
+    for i, det in enumerate(merged):
+        cand = _bounding_candidate(det, candidates)
+        normal = det.front.normal
+        if cand is not None:
+            width, height = cand.width_m, cand.height_m
+            position = cand.X_world_door.position
+            kind = "drawer" if width > height else "cabinet_door"
+        else:
+            line = det.X_world_handle.rotation_matrix()[:, 2]
+            vertical = abs(float(line[2])) > 0.7
+            kind = "cabinet_door" if vertical else "drawer"
+            width = max(det.length_m + 0.1, 0.3)
+            height = 0.6 if vertical else 0.2
+            p = det.X_world_handle.position
+            position = p - float(det.front.signed_distance(p[None, :])[0]) * normal
+        obj_iri = f"{kitchen_iri}/scan/object{i}"
+        record = ArticulatedObjectRecord(
+            obj_iri,
+            kind,  # type: ignore[arg-type]
+            kitchen_iri,
+            _front_pose(normal, position),
+            np.array([width, height, NOMINAL_DEPTH_M]),
+            label=f"scanned {kind} {i}",
+        )
+        handle = HandleRecord(
+            obj_iri + "/handle",
+            obj_iri,
+            det.kind,
+            _grasp_pose(det),
+            specular=bool(det.specular),
+            length=float(det.length_m),
+        )
+        objects.append(ScannedObject(record, handle, det, cand))
+    if write and objects:
+        smap.put(*[r for o in objects for r in (o.record, o.handle)], robot=robot_name)
+    return ScanResult(layout, tuple(objects), tuple(detections), tuple(candidates), tuple(frames))

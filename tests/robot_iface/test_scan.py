@@ -1,0 +1,137 @@
+"""Room scan in the simulated kitchen1: fronts and handles into the map, door candidates.
+
+Ground truth (``SimWorld``) is read here, on the evaluation side only; ``scan_room`` sees
+the ``Robot`` protocol alone.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import mapping
+from knowledge import SemanticMap
+from robot_iface.sim import SimConfig, SimRobot
+from robot_iface.skills._scan import ScanResult, scan_room
+
+pytestmark = pytest.mark.sim
+
+KITCHEN = "https://example.org/kitchen1"
+# Handles below about 1.9 m are reachable (docs/sim.md); upper_door_right's is at 2.0 m.
+REACHABLE = (
+    "drawer_top_left",
+    "drawer_middle_left",  # specular round bar
+    "drawer_bottom_left",
+    "cabinet_door_middle",
+    "dishwasher",  # specular bar
+)
+DOOR = "kitchen1/cabinet_door_middle"
+DOOR_SIZE = (0.6, 0.76)  # width, height of the front (kitchen1.toml)
+
+
+@pytest.fixture(scope="module")
+def robot() -> Iterator[SimRobot]:
+    with SimRobot(SimConfig(kitchen="kitchen1", seed=0)) as r:
+        yield r
+
+
+@pytest.fixture(scope="module")
+def scanned(robot: SimRobot) -> tuple[ScanResult, SemanticMap]:
+    smap = SemanticMap.open("memory:")
+    return scan_room(robot, smap, KITCHEN, robot_name="r1"), smap
+
+
+def _handle_errors(result: ScanResult, robot: SimRobot) -> dict[str, float]:
+    found = np.array([o.handle.pose.position for o in result.objects])  # type: ignore[union-attr]
+    errors = {}
+    for name in REACHABLE:
+        true = robot.world.handle_pose(f"kitchen1/{name}").position
+        errors[name] = float(np.min(np.linalg.norm(found - true, axis=1)))
+    return errors
+
+
+def test_scan_finds_fronts_and_reachable_handles(
+    scanned: tuple[ScanResult, SemanticMap], robot: SimRobot
+) -> None:
+    result, _ = scanned
+    assert len(result.layout.fronts) >= 1
+    assert len(result.frames) == 4
+    errors = _handle_errors(result, robot)
+    print("handle errors (m):", {k: round(v, 4) for k, v in errors.items()})
+    within = [e <= 0.03 for e in errors.values()]
+    assert sum(within) / len(within) >= 0.8, errors
+    # a specular handle is found through its depth hole
+    assert errors["dishwasher"] <= 0.03
+    specular = [o for o in result.objects if o.handle.specular]
+    assert specular
+    # no handle where there is none: every object lies within 5 cm of a true handle
+    truth = [robot.world.handle_pose(f"kitchen1/{n}").position for n in REACHABLE]
+    truth.append(robot.world.handle_pose("kitchen1/upper_door_right").position)
+    for o in result.objects:
+        d = min(np.linalg.norm(o.handle.pose.position - t) for t in truth)  # type: ignore[union-attr]
+        assert d <= 0.05, (o.record.iri, o.handle.pose)
+
+
+def test_scan_writes_the_prior_map(scanned: tuple[ScanResult, SemanticMap]) -> None:
+    result, smap = scanned
+    written = smap.list_objects(kitchen=KITCHEN)
+    assert {o.iri for o in written} == {o.record.iri for o in result.objects}
+    assert smap.validate() == []
+    for o in result.objects:
+        h = smap.handle_of(o.record.iri)
+        assert h.kind == o.handle.kind
+        assert h.specular == o.handle.specular
+        assert h.pose is not None and o.handle.pose is not None
+        assert np.allclose(h.pose.position, o.handle.pose.position, atol=1e-9)
+        # grasp frame: x out of the front, towards the robot (fronts face -y)
+        assert h.pose.rotation_matrix()[1, 0] < -0.95
+
+
+def _door_front_centre(robot: SimRobot, q: float) -> np.ndarray:
+    """True centre of the door leaf's outer surface at opening q (world)."""
+    gt = robot.world.ground_truth(DOOR)
+    closed = np.array([1.2, 2.8, 0.48])
+    R = Rotation.from_rotvec(gt.axis_direction_world * q).as_matrix()
+    return gt.axis_point_world + R @ (closed - gt.axis_point_world)
+
+
+@pytest.mark.parametrize("q", [0.0])
+def test_door_candidates_closed_door(robot: SimRobot, q: float) -> None:
+    robot.world.set_opening(DOOR, q)
+    try:
+        true = _door_front_centre(robot, q)
+        robot.point_head(true)
+        frame = robot.capture()
+        cands = mapping.detect_door_candidates(
+            frame.depth_m, frame.rgb, frame.intrinsics.matrix(), frame.X_world_camera
+        )
+    finally:
+        robot.world.set_opening(DOOR, 0.0)
+    assert cands
+    best = min(cands, key=lambda c: float(np.linalg.norm(c.X_world_door.position - true)))
+    err = float(np.linalg.norm(best.X_world_door.position - true))
+    print(f"q={q}: centre error {err:.3f} m, size {best.width_m:.3f} x {best.height_m:.3f}")
+    # The robot's arm hides the bottom of the front: the candidate is short at the bottom,
+    # so its centre sits a few cm high; across the front it is exact.
+    assert err <= 0.06
+    assert float(np.linalg.norm(best.X_world_door.position[:2] - true[:2])) <= 0.02
+    assert abs(best.width_m - DOOR_SIZE[0]) <= 0.02
+    assert DOOR_SIZE[1] - 0.2 <= best.height_m <= DOOR_SIZE[1] + 0.02
+
+
+def test_door_candidates_on_a_half_open_door_frame_do_not_crash(robot: SimRobot) -> None:
+    # Regression: pixels with a finite normal but no point made the offset histogram NaN
+    # (ValueError). The leaf itself is not yet found as a candidate (see docs/perception.md).
+    robot.world.set_opening(DOOR, 0.5)
+    try:
+        robot.point_head(_door_front_centre(robot, 0.5))
+        frame = robot.capture()
+    finally:
+        robot.world.set_opening(DOOR, 0.0)
+    cands = mapping.detect_door_candidates(
+        frame.depth_m, frame.rgb, frame.intrinsics.matrix(), frame.X_world_camera
+    )
+    assert all(np.isfinite(c.X_world_door.position).all() for c in cands)
