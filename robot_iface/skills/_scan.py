@@ -117,7 +117,12 @@ def _front_pose(normal: npt.NDArray[np.float64], position: npt.NDArray[np.float6
 def _bounding_candidate(
     det: mapping.HandleDetection, candidates: Sequence[mapping.DoorCandidate]
 ) -> mapping.DoorCandidate | None:
-    """Smallest well-scored candidate on the handle's front that contains the handle."""
+    """Largest candidate on the handle's front that contains the handle.
+
+    Largest, because inner edges (a handle's shadow, a panel line) cut smaller rectangles
+    out of a front, while a rectangle over two fronts is split by the gap between them and
+    never becomes a candidate.
+    """
     p = det.X_world_handle.position
     normal = det.front.normal
     inside = [
@@ -129,7 +134,7 @@ def _bounding_candidate(
     ]
     if not inside:
         return None
-    return min(inside, key=lambda c: c.width_m * c.height_m)
+    return max(inside, key=lambda c: c.width_m * c.height_m)
 
 
 def scan_room(
@@ -152,7 +157,7 @@ def scan_room(
     merges detections of the same handle across frames (within ``merge_radius_m``, best
     score kept) and drops detections within ``edge_margin_m`` of a front's border (the
     edge of a counter top above a front looks like a bar). Each remaining handle becomes
-    one object: its front is the smallest door candidate around the handle when there is
+    one object: its front is the largest door candidate around the handle when there is
     one, else a front of nominal size at the handle. The object kind is a guess from the
     front's shape: wider than tall -> ``"drawer"``, else ``"cabinet_door"``; without a
     candidate, a horizontal handle -> drawer, a vertical one -> cabinet door. All objects

@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 import mapping
 from knowledge import SemanticMap
 from robot_iface.sim import SimConfig, SimRobot
-from robot_iface.skills._scan import ScanResult, scan_room
+from robot_iface.skills._scan import ScannedObject, ScanResult, scan_room
 
 pytestmark = pytest.mark.sim
 
@@ -88,6 +88,32 @@ def test_scan_writes_the_prior_map(scanned: tuple[ScanResult, SemanticMap]) -> N
         assert np.allclose(h.pose.position, o.handle.pose.position, atol=1e-9)
         # grasp frame: x out of the front, towards the robot (fronts face -y)
         assert h.pose.rotation_matrix()[1, 0] < -0.95
+
+
+def test_scan_guesses_kinds_and_door_fronts(
+    scanned: tuple[ScanResult, SemanticMap], robot: SimRobot
+) -> None:
+    result, _ = scanned
+
+    def object_at(name: str) -> ScannedObject:
+        true = robot.world.handle_pose(f"kitchen1/{name}").position
+        return min(
+            result.objects,
+            key=lambda o: float(np.linalg.norm(o.handle.pose.position - true)),  # type: ignore[union-attr]
+        )
+
+    for name in ("drawer_top_left", "drawer_middle_left", "drawer_bottom_left"):
+        assert object_at(name).record.kind == "drawer", name
+    # both tall fronts (the dishwasher's too: a kind guessed from the shape alone)
+    for name, centre in (
+        ("cabinet_door_middle", (1.2, 2.8, 0.48)),
+        ("dishwasher", (1.8, 2.8, 0.48)),
+    ):
+        o = object_at(name)
+        assert o.record.kind == "cabinet_door", name
+        assert o.candidate is not None and o.record.pose is not None and o.record.size is not None
+        assert np.linalg.norm(o.record.pose.position - np.array(centre)) <= 0.02, name
+        assert np.allclose(o.record.size[:2], (0.6, 0.76), atol=0.02), name
 
 
 def _door_front_centre(robot: SimRobot, q: float) -> np.ndarray:
