@@ -75,7 +75,9 @@ class DoorConfig:
         less force at 1 cm; if the other took less than this ratio times more, the part is
         not a lever.
     direction_step_m : the twist direction is re-estimated every this much motion.
-    twist_travel_m : largest travel of a twist.
+    twist_travel_m : largest travel of a twist; twist_min_m : a twist is done only after
+        this much travel (0 by default: 2 cm made the counter-clockwise pull door's hand
+        catch under the returning lever in the safe stop; see docs/doors.md).
     push_test_m : depth of the pushability test; door_moved_m : the surface must move away by
         at least this much in the depth data.
     traverse_beyond_m : the base ends this far beyond the door plane.
@@ -100,6 +102,7 @@ class DoorConfig:
     lever_force_ratio: float = 1.15
     direction_step_m: float = 0.02
     twist_travel_m: float = 0.12
+    twist_min_m: float = 0.0
     push_test_m: float = 0.05
     door_moved_m: float = 0.02
     traverse_beyond_m: float = 0.6
@@ -141,6 +144,8 @@ class DoorResult:
     lever_direction : ``"clockwise"`` | ``"counter_clockwise"`` seen from the robot, or None.
     locked : True if both lever ends were rigid.
     pushable : True / False once tested, else None.
+    opens : ``"push"`` once the push test moved the door, else None (pull doors are
+        recognised only as not pushable).
     hinge : ``"left"`` | ``"right"`` as seen from the robot, or None.
     doorway_width_m : the leaf's width measured in the depth data, or None.
     X_world_handle : the lever's grasp frame found by touch (x out of the door), or None.
@@ -155,6 +160,7 @@ class DoorResult:
     lever_direction: str | None = None
     locked: bool = False
     pushable: bool | None = None
+    opens: str | None = None
     hinge: str | None = None
     doorway_width_m: float | None = None
     X_world_handle: Pose | None = None
@@ -465,6 +471,9 @@ def _twist(
         fp = np.array([f @ t, f[2]])
         mag = float(np.linalg.norm(fp))
         if mag > cfg.twist_done_n:
+            # the first contact's spike is not the end stop: done only after some travel
+            if float(np.linalg.norm(arm.position() - contact)) < cfg.twist_min_m:
+                return False
             state["why"] = "done"
             return True
         low = int(state["low"]) + 1 if mag < cfg.lost_n else 0
@@ -651,6 +660,7 @@ def _run(sess: _Session, point: FloatArray, traverse: bool) -> DoorResult:
         sess.learned["pushable"] = False
         return _fail(sess, FailureMode.NOT_PUSHABLE)
     sess.learned["pushable"] = True
+    sess.learned["opens"] = "push"
     # 7. push the leaf open with the hand (above the lever), then drive through
     sess.phase = "push"
     here = arm.position()
