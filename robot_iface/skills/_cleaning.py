@@ -32,6 +32,7 @@ __all__ = [
     "CleaningResult",
     "FreeSpaceGrid",
     "RoundResult",
+    "base_pose_for_handle",
     "clean_handle",
     "cleaning_round",
     "plan_tour",
