@@ -140,7 +140,7 @@ def test_door_candidates_closed_door(robot: SimRobot, q: float) -> None:
     best = min(cands, key=lambda c: float(np.linalg.norm(c.X_world_door.position - true)))
     err = float(np.linalg.norm(best.X_world_door.position - true))
     print(f"q={q}: centre error {err:.3f} m, size {best.width_m:.3f} x {best.height_m:.3f}")
-    # The robot's arm hides the bottom of the front: the candidate is short at the bottom,
+    # The robot's own body hides the bottom of the front: the candidate is short at the bottom,
     # so its centre sits a few cm high; across the front it is exact.
     assert err <= 0.06
     assert float(np.linalg.norm(best.X_world_door.position[:2] - true[:2])) <= 0.02
