@@ -626,14 +626,11 @@ class SemanticMap:
         ground = _ground_data_update(sparql)
         with self._lock:
             plan = None if ground is not None else _modify_as_constructs(sparql)
+            effect = None if plan is None else self._effect_of(plan)
             if ground is not None:
                 delete, insert = ground
-            elif plan is not None:
-                # DELETE/INSERT ... WHERE on the default graph: its effect is two CONSTRUCTs
-                # over the WHERE pattern, run on the store itself (no copy of the map)
-                del_q, ins_q = plan
-                delete = [] if del_q is None else [(*t, None) for t in self._construct(del_q)]
-                insert = [] if ins_q is None else [(*t, None) for t in self._construct(ins_q)]
+            elif effect is not None:
+                delete, insert = effect
             else:
                 before = set(self._backend.quads())
                 stage = OxigraphBackend(None)
@@ -646,11 +643,22 @@ class SemanticMap:
             self._commit(delete, insert, robot=robot)
             self._index_loaded = False
 
-    def _construct(self, sparql: str) -> list[Triple]:
-        try:
-            return list(self._backend.construct(sparql))
-        except InvalidInputError as exc:
-            raise InvalidInputError(f"malformed SPARQL update: {exc}") from exc
+    def _effect_of(
+        self, plan: tuple[str | None, str | None]
+    ) -> tuple[list[Quad], list[Quad]] | None:
+        """(delete, insert) of a DELETE/INSERT ... WHERE on the default graph: two CONSTRUCTs
+        over its WHERE pattern, run on the store itself (no copy of the map). ``None`` if a
+        CONSTRUCT is refused (then the caller stages the update instead)."""
+        out: list[list[Quad]] = []
+        for q in plan:
+            if q is None:
+                out.append([])
+                continue
+            try:
+                out.append([(s, p, o, None) for s, p, o in self._backend.construct(q)])
+            except InvalidInputError:
+                return None
+        return out[0], out[1]
 
     # reads ----------------------------------------------------------------------------------
     def _props(self, node: Node) -> Props:
@@ -1175,7 +1183,7 @@ def _tokens(text: str) -> list[tuple[str, int, int]]:
         elif c == "<":
             j = text.find(">", i)
             # '<' as an operator is followed by a space or a digit in practice; an IRI has no space
-            if j > 0 and not any(ch.isspace() for ch in text[i:j]):
+            if j > 0 and not any(ch.isspace() or ch in '{}"' for ch in text[i:j]):
                 i = j + 1
             else:
                 i += 1
