@@ -97,6 +97,8 @@ class EpisodeConfig:
     max_base_replacements : how often the base may be re-placed when the arm reaches its
         workspace limit during an opening.
     front_clearance_m : the base keeps out of this depth in front of the object's front.
+    base_detour_m : when the straight drive is blocked, the base goes round through a point
+        this much further out from the handle than its target.
     range_end_margin_m : replays stop this far (at the handle) short of the end of the
         observed range.
     regrasp_steps_rad, regrasp_steps_m : after a base re-placement the handle is searched
@@ -122,6 +124,7 @@ class EpisodeConfig:
     max_base_replacements: int = 2
     front_clearance_m: float = 0.3
     base_backoff_m: float = 0.25
+    base_detour_m: float = 0.5
     range_end_margin_m: float = 0.015
     regrasp_steps_rad: tuple[float, ...] = (0.15, 0.3, 0.5)
     regrasp_steps_m: tuple[float, ...] = (0.04, 0.08, 0.15, 0.25)
@@ -276,6 +279,14 @@ def _expected_path(
     return targets, np.array(leaf)
 
 
+#: Failures after which the observed motion still yields a model worth storing.
+_LEARNED_BEFORE = (
+    FailureMode.SLIPPED_DURING_MOTION,
+    FailureMode.TOO_HEAVY_DURING_MOTION,
+    FailureMode.TIMEOUT,
+)
+
+
 class _Phases:
     def __init__(self, robot: Robot) -> None:
         self.robot = robot
@@ -403,6 +414,12 @@ def explore_object(
     trajectory = np.asarray(estimator.trajectory())
     if res.failure is not None and res.failure is not FailureMode.WORKSPACE_LIMIT:
         phases.end("explore", res.failure, res.opening, res.detail)
+        if res.failure in _LEARNED_BEFORE and len(trajectory) >= 10:
+            # the motion observed before the failure is still evidence: keep its model
+            sel_f = select_model(trajectory, noise=cfg.noise, rng=rng)
+            q_c = float(sel_f.best.inverse(trajectory[0]))
+            q_o = float(sel_f.best.inverse(trajectory[-1]))
+            return finish(res.failure, sel_f, trajectory, X_grasp, q_c, q_o)
         return finish(res.failure, traj=trajectory, X_grasp=X_grasp)
     if len(trajectory) < 10:
         phases.end("explore", res.failure or FailureMode.TOO_HEAVY_AT_START, 0.0, res.detail)
@@ -575,6 +592,21 @@ def _drive(
             ):
                 robot.move_base(BasePose(float(p[0]), float(p[1]), now.yaw))
                 break
+    if robot.move_base(target):
+        return True
+    # blocked on the straight way: go round through a point further out from the handle
+    out = target.as_array()[:2] - np.asarray(away_from_world)[:2]
+    norm = float(np.linalg.norm(out))
+    if norm < 1e-6:
+        return False
+    via = target.as_array()[:2] + out / norm * cfg.base_detour_m
+    if not bool(
+        np.asarray(
+            _free_footprints(via[None, :], world, None, cfg.placement, np.array([target.yaw]))
+        )[0]
+    ):
+        return False
+    robot.move_base(BasePose(float(via[0]), float(via[1]), target.yaw))
     return robot.move_base(target)
 
 

@@ -185,3 +185,21 @@ def test_heavy_drawer_is_too_heavy_and_left_safely(task_config: TaskConfig) -> N
         _assert_safe(k, q_home)
     finally:
         k.close()
+
+
+def test_left_door_learned_right_and_left_safely(
+    kitchen1: Kitchen, task_config: TaskConfig
+) -> None:
+    # Hinged on the left. Learned as revolute with the radius within 3 %; from the base poses the
+    # arm does not always get beyond 60 degrees (then: workspace_limit), and a long pull can
+    # slip off the handle (slipped_during_motion); either way stopped safely, model kept.
+    k, obj = kitchen1, "cabinet_door_middle"
+    q_home = k.robot.arm_state().positions.copy()
+    result = tasks.explore(k.smap, k.robot, k.iri(obj), config=task_config)
+    assert result.model is not None and result.model.kind == "revolute", result.episode
+    assert abs(_size_error(k, obj)) <= 0.03
+    assert result.episode.configuration_reached is not None
+    assert result.episode.configuration_reached >= np.deg2rad(30)
+    if not result.succeeded:
+        assert result.episode.failure_mode in ("workspace_limit", "slipped_during_motion")
+    _assert_safe(k, q_home)
