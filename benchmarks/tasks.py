@@ -12,16 +12,23 @@ ratio wall / robot time says how much slower than real time the loop runs here.
 from __future__ import annotations
 
 import argparse
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-from knowledge import SemanticMap
-from robot_iface import tasks
-from robot_iface._cli_demo import object_iri, write_prior_map
-from robot_iface.sim import SimConfig, SimRobot
-from robot_iface.skills import load_or_build_reachability_map
-from robot_iface.tasks import TaskConfig
+# run as a script, this folder comes first on sys.path, and benchmarks/articulation.py
+# would shadow the articulation package: look up the packages from the repository instead
+_HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+sys.path.insert(0, str(_HERE.parent))
+
+from knowledge import SemanticMap  # noqa: E402
+from robot_iface import tasks  # noqa: E402
+from robot_iface._cli_demo import object_iri, write_prior_map  # noqa: E402
+from robot_iface.sim import SimConfig, SimRobot  # noqa: E402
+from robot_iface.skills import load_or_build_reachability_map  # noqa: E402
+from robot_iface.tasks import TaskConfig  # noqa: E402
 
 CASES = [("kitchen1", "drawer_top_left"), ("kitchen2", "door_right_hinged")]
 
