@@ -57,7 +57,8 @@ case "$cmd" in
         echo "== mypy (strict for the packages)"
         "$VENV/bin/mypy"
         echo "== pytest"
-        exec "$VENV/bin/pytest" "$@"
+        # -n auto: one worker per core (pytest-xdist); every test is independent of the others
+        exec "$VENV/bin/pytest" -n auto "$@"
         ;;
     bench)
         setup

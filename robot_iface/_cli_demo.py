@@ -20,6 +20,7 @@ import numpy as np
 
 from knowledge import DEFAULT_STORE, ArticulatedObjectRecord, HandleRecord, SemanticMap
 from robot_iface.tasks import TaskConfig, TaskResult, close, explore, open
+from robot_iface.viz import add_rerun_options, recorder_from_args, replay_learning
 
 __all__ = ["register", "run_demo", "write_prior_map"]
 
@@ -56,6 +57,7 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--objects", nargs="*", default=None, metavar="NAME", help="only these objects (names)"
     )
+    add_rerun_options(p)
     p.set_defaults(handler=run_demo)
 
 
@@ -152,12 +154,20 @@ def run_demo(args: argparse.Namespace) -> int:
 
     cfg = TaskConfig(seed=args.seed)
     smap = SemanticMap.open(args.map)
+    recorder = recorder_from_args(args, application="artimap-demo")
     try:
         if not smap.initialized():
             smap.init()
         rows = []
         with SimRobot(SimConfig(kitchen=args.kitchen, seed=args.seed)) as robot:
             iris = write_prior_map(smap, robot)
+            recorder.set_time(robot.now())
+            recorder.log_map(smap)
+
+            def observe(obs: Any) -> None:
+                recorder.set_time(obs.stamp_s)
+                recorder.log_robot(robot.base_pose(), obs.X_world_gripper)
+
             names = {iri.rsplit("/", 1)[-1]: iri for iri in iris}
             chosen = args.objects or list(names)
             for name in chosen:
@@ -173,7 +183,7 @@ def run_demo(args: argparse.Namespace) -> int:
                 known = smap.current_model(iri) is not None
                 if known:
                     row.from_memory = True
-                    op = open(smap, robot, iri, config=cfg)
+                    op = open(smap, robot, iri, config=cfg, on_observation=observe)
                     row.reopen = _status(op)
                     row.reachable = op.reachable
                     cl = close(smap, robot, iri, config=cfg) if op.succeeded else None
@@ -181,7 +191,10 @@ def run_demo(args: argparse.Namespace) -> int:
                     failed = [r for r in (op, cl) if r is not None and not r.succeeded]
                     row.failure_mode = failed[0].episode.failure_mode if failed else None
                 else:
-                    ex = explore(smap, robot, iri, config=cfg)
+                    t_start = robot.now()
+                    ex = explore(smap, robot, iri, config=cfg, on_observation=observe)
+                    if recorder.enabled and len(ex.trajectory):
+                        replay_learning(recorder, iri, ex.trajectory, t0_s=t_start)
                     row.reachable = ex.reachable
                     row.explore = _status(ex)
                     opens = [e for e in ex.episodes if e.action == "open"]
@@ -194,6 +207,10 @@ def run_demo(args: argparse.Namespace) -> int:
                     if not ex.reachable:
                         row.explore = "skipped"
                 _evaluate(row, robot, sim_id, smap, iri)
+                recorder.set_time(robot.now())
+                recorder.log_object(
+                    smap.get_object(iri), smap.handles_of(iri), smap.current_model(iri)
+                )
                 row.seconds = round(time.monotonic() - t0, 1)
                 rows.append(row)
                 print(
@@ -206,6 +223,7 @@ def run_demo(args: argparse.Namespace) -> int:
         else:
             _print_table(args.kitchen, rows)
     finally:
+        recorder.close()
         smap.close()
     return 0
 

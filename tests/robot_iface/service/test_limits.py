@@ -56,7 +56,9 @@ def test_heavy_aggregate_times_out_while_a_control_loop_and_small_queries_run(
     finally:
         stop.set()
         loop.join()
-    assert max(gaps) < 0.1, f"the control loop stalled for {max(gaps) * 1e3:.0f} ms"
+    # A query that held the GIL would stall the loop for the whole evaluation (over 1 s);
+    # 0.25 s leaves room for a loaded CI machine's scheduling jitter.
+    assert max(gaps) < 0.25, f"the control loop stalled for {max(gaps) * 1e3:.0f} ms"
 
 
 def test_busy_when_every_slot_is_taken(engine: SparqlEngine) -> None:

@@ -1,0 +1,64 @@
+"""The README's main job, ``artimap demo``, on one drawer: learn, then re-open from memory."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from rerun.chunk import RrdReader
+
+from robot_iface.cli import main
+
+pytestmark = pytest.mark.sim
+
+OBJECT = "drawer_top_left"
+
+
+def _entities(path: Path) -> dict[str, list[str]]:
+    out: dict[str, list[str]] = {}
+    for chunk in RrdReader(path).store().stream().to_chunks():
+        out.setdefault(str(chunk.entity_path), []).extend(chunk.timeline_names)
+    return out
+
+
+def test_demo_learns_then_reopens_from_the_map_and_records(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    store = str(tmp_path / "map")
+    rrd = tmp_path / "demo.rrd"
+    args = ["demo", "--kitchen", "kitchen1", "--objects", OBJECT, "--map", store, "--json"]
+
+    assert main([*args, "--seed", "0", "--rrd", str(rrd)]) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert first["kitchen"] == "kitchen1"
+    (row,) = first["objects"]
+    assert row["object"].endswith("/" + OBJECT)
+    assert row["from_memory"] is False
+    assert row["explore"] == "succeeded", row
+    assert row["learned_model"] == row["true_model"] == "prismatic"
+    assert row["model_correct"] is True
+    assert abs(row["size_error_pct"]) <= 3.0, row
+
+    ents = _entities(rrd)
+    assert any(e.startswith("/map/") for e in ents), sorted(ents)
+    assert any("sim_time" in tl for tl in ents.values())
+
+    # The map persisted: a second run on the same store re-opens from memory, no learning.
+    assert main([*args, "--seed", "1"]) == 0
+    second = json.loads(capsys.readouterr().out)
+    (again,) = second["objects"]
+    assert again["from_memory"] is True
+    assert again["explore"] == "skipped"
+    assert again["learned_model"] == "prismatic"
+    assert again["reopen"] in {"succeeded", "failed"}
+    if again["reopen"] == "failed":
+        assert again["failure_mode"] is not None, "a failed re-open names its failure mode"
+
+
+def test_demo_unknown_object_is_a_clear_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = main(["demo", "--objects", "no_such_drawer", "--map", str(tmp_path / "m")])
+    assert code == 2
+    assert "no_such_drawer" in capsys.readouterr().err
