@@ -26,7 +26,7 @@ from functools import lru_cache
 
 import numpy as np
 import numpy.typing as npt
-from scipy.stats import chi2
+from scipy.special import gammaincinv
 
 from articulation._trajectory import NoiseModel
 from articulation._types import FloatArray
@@ -45,8 +45,12 @@ SQRT_2PI = math.sqrt(2.0 * math.pi)
 
 @lru_cache(maxsize=16)
 def chi2_bound(dof: int) -> float:
-    """The chi-square quantile ``OUTLIER_QUANTILE`` with ``dof`` degrees of freedom."""
-    return float(chi2.ppf(OUTLIER_QUANTILE, dof))
+    """The chi-square quantile ``OUTLIER_QUANTILE`` with ``dof`` degrees of freedom.
+
+    Computed as ``2 P^-1(dof / 2, q)`` (inverse regularised incomplete gamma), which equals
+    ``scipy.stats.chi2.ppf`` without importing scipy.stats (seconds of CLI start-up).
+    """
+    return float(2.0 * gammaincinv(dof / 2.0, OUTLIER_QUANTILE))
 
 
 @dataclass(frozen=True, slots=True)
