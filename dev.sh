@@ -57,8 +57,9 @@ case "$cmd" in
         echo "== mypy (strict for the packages)"
         "$VENV/bin/mypy"
         echo "== pytest"
-        # -n auto: one worker per core (pytest-xdist); every test is independent of the others
-        exec "$VENV/bin/pytest" -n auto "$@"
+        # one worker per core (pytest-xdist); --dist loadfile keeps each file on one worker,
+        # so a module-scoped fixture (a served robot, a shared world) sees all of its tests
+        exec "$VENV/bin/pytest" -n auto --dist loadfile "$@"
         ;;
     bench)
         setup
