@@ -1,7 +1,7 @@
 """Run a protocol's trials as independent jobs in worker processes; write the outputs.
 
-Each trial runs in its own child process (forked where the platform allows, so it starts
-in milliseconds), at most ``workers`` at a time. A trial that raises, dies (a segfault in a
+Each trial runs in its own child process (from a forkserver where the platform has one, so
+threads of the calling process cannot deadlock it), at most ``workers`` at a time. A trial that raises, dies (a segfault in a
 native library) or overruns its time limit is recorded as crashed; the run goes on. Every
 record is appended to ``DIR/trials.jsonl`` the moment its trial ends, so ``resume``
 continues an interrupted run with the trials not recorded yet. The tables, the report and
@@ -188,12 +188,19 @@ def _code_version() -> dict[str, Any] | None:
     return {"commit": commit.stdout.strip(), "modified_files": status.stdout.split()[1::2]}
 
 
+#: Seconds the preparation child may take before it is killed (the trials then prepare).
+PREPARE_TIMEOUT_S = 900.0
+
+
 def _prepare(protocol: EvalProtocol) -> None:
     """Run ``protocol.prepare`` in a child process: native state it creates (a renderer
     context, threads) must not be inherited by the forked trial workers."""
     proc = _context().Process(target=protocol.prepare, daemon=True)
     proc.start()
-    proc.join()
+    proc.join(PREPARE_TIMEOUT_S)
+    if proc.is_alive():
+        proc.kill()
+        proc.join()
     if proc.exitcode != 0:
         print(
             f"eval {protocol.name}: preparation failed (exit code {proc.exitcode}); "
@@ -203,8 +210,11 @@ def _prepare(protocol: EvalProtocol) -> None:
 
 
 def _context() -> Any:
+    # A fork of a process that runs threads (zenoh, rerun, a renderer) can deadlock the
+    # child on a lock some thread held at the fork; forkserver forks from a clean,
+    # single-threaded server process instead.
     methods = mp.get_all_start_methods()
-    return mp.get_context("fork" if "fork" in methods else "spawn")
+    return mp.get_context("forkserver" if "forkserver" in methods else "spawn")
 
 
 def _run_pool(  # noqa: PLR0917
@@ -369,6 +379,9 @@ def run_protocol(
         log_dir.mkdir(exist_ok=True)
         for module in proto.preload:
             importlib.import_module(module)
+        # the forkserver (started by the first child) imports them too, once, so every
+        # trial forks with the same code even if files change during the run
+        mp.set_forkserver_preload([type(proto).__module__, *proto.preload])
         _prepare(proto)
         progress.draw()
         try:
