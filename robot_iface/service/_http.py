@@ -6,6 +6,8 @@
 - ``POST /update`` with ``application/sparql-update`` or a form (``update=...``) and the
   header ``Authorization: Bearer TOKEN`` naming a credential with the ``update`` scope.
 - ``GET /health``: ``{"status": "ok"}``.
+- Mounted routes (``SparqlHttpServer.mount``): other resources, e.g. the operator page
+  (``robot_iface.service._web``), answer any path the SPARQL endpoints do not own.
 
 Errors are JSON bodies ``{"error": CODE, "message": ...}`` with a fitting status: 400
 malformed query or update sent as a query, 401 no credential, 403 a credential without the
@@ -17,6 +19,8 @@ from __future__ import annotations
 import json
 import threading
 import urllib.parse
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from types import TracebackType
 from typing import Any
@@ -24,9 +28,48 @@ from typing import Any
 from robot_iface.service._config import ServiceConfig
 from robot_iface.service._sparql import ServiceError, SparqlEngine
 
-__all__ = ["SparqlHttpServer", "parse_host_port"]
+__all__ = ["HttpRequest", "HttpResponse", "Route", "SparqlHttpServer", "parse_host_port"]
 
 _FORM = "application/x-www-form-urlencoded"
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class HttpRequest:
+    """A request as a mounted route sees it.
+
+    Attributes
+    ----------
+    method : ``GET``, ``HEAD`` or ``POST``.
+    path : the URL path without a trailing ``/`` (``/`` for the root).
+    query : the raw query string.
+    headers : request headers, names in lower case.
+    body : the request body (POST; at most the configured request size).
+    """
+
+    method: str
+    path: str
+    query: str
+    headers: Mapping[str, str]
+    body: bytes = b""
+
+    def header(self, name: str) -> str:
+        """A header's value (any case of ``name``), ``""`` if absent."""
+        return str(self.headers.get(name.lower(), "") or "")
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class HttpResponse:
+    """What a mounted route answers: status, body, content type and extra headers."""
+
+    status: int
+    body: bytes
+    content_type: str
+    headers: dict[str, str] = field(default_factory=dict)
+
+
+#: A mounted route: ``(request) -> response``, or ``None`` if the path is not its own.
+#: It may raise ``ServiceError`` (answered as a JSON error with its status).
+Route = Callable[[HttpRequest], HttpResponse | None]
 
 
 def parse_host_port(text: str) -> tuple[str, int]:
@@ -179,8 +222,23 @@ class _Handler(BaseHTTPRequestHandler):
         parts = urllib.parse.urlsplit(self.path)
         return parts.path.rstrip("/") or "/", parts.query
 
+    def _mounted(self, path: str, query: str, body: bytes) -> bool:
+        """Answer through a mounted route; True if one did."""
+        if not self.server.routes:
+            return False
+        headers = {k.lower(): v for k, v in self.headers.items()}
+        request = HttpRequest(self.command, path, query, headers, body)
+        for route in self.server.routes:
+            reply = route(request)
+            if reply is not None:
+                self._send(reply.status, reply.body, reply.content_type, reply.headers)
+                return True
+        return False
+
     def _get(self) -> None:
         path, query = self._route()
+        if path not in ("/health", "/sparql", "/update") and self._mounted(path, query, b""):
+            return
         if path == "/health":
             self._send(200, b'{"status": "ok"}', "application/json")
         elif path == "/sparql":
@@ -197,7 +255,13 @@ class _Handler(BaseHTTPRequestHandler):
             )
 
     def _post(self) -> None:
-        path, _ = self._route()
+        path, query = self._route()
+        if path not in ("/sparql", "/update") and self.server.routes:
+            if self._mounted(path, query, self._body()):
+                return
+            raise ServiceError(
+                "not_found", f"no resource {path!r}; try /sparql or /update", status=404
+            )
         if path not in ("/sparql", "/update"):
             self._body_discard()
             raise ServiceError(
@@ -279,6 +343,7 @@ class _Server(ThreadingHTTPServer):
     ) -> None:
         self.engine = engine
         self.config = config
+        self.routes: list[Route] = []
         super().__init__(address, _Handler)
 
 
@@ -302,6 +367,16 @@ class SparqlHttpServer:
     ) -> None:
         self._server = _Server((host, port), engine, config)
         self._thread: threading.Thread | None = None
+
+    def mount(self, route: Route) -> None:
+        """Also answer requests through ``route`` (tried in order of mounting for every path
+        other than ``/health``, ``/sparql`` and ``/update``); safe while serving."""
+        self._server.routes = [*self._server.routes, route]
+
+    @property
+    def config(self) -> ServiceConfig:
+        """The service configuration (credentials) the endpoint checks."""
+        return self._server.config
 
     @property
     def port(self) -> int:
