@@ -6,7 +6,10 @@
   The query URL is ``http://HOST:PORT/PATH``. The update URL is given by an ``update``
   parameter (``?update=/update`` or a full URL); without one, a path ending in ``/query`` or
   ``/sparql`` maps to the same path ending in ``/update`` (Oxigraph, Fuseki), otherwise the
-  query URL is used for updates too.
+  query URL is used for updates too. A ``journal=DIR`` parameter makes the store
+  *journaled* (``JournaledBackend``): writes are queued durably in ``DIR`` while the server
+  is unreachable and replayed once, in order, when it is back; reads keep working from the
+  last snapshot of the map plus the queued writes.
 
 Every query runs on the store's own engine (Oxigraph's or the server's), never on rdflib's.
 Results come back as SPARQL 1.1 Query Results JSON terms (``{"type": ..., "value": ...}``).
@@ -15,7 +18,10 @@ Results come back as SPARQL 1.1 Query Results JSON terms (``{"type": ..., "value
 from __future__ import annotations
 
 import contextlib
+import http.client
 import json
+import threading
+import time
 import urllib.error
 import urllib.parse
 import urllib.request
@@ -29,16 +35,20 @@ from rdflib import BNode, Graph, Literal, URIRef
 from rdflib.term import Node
 
 from articulation.errors import InvalidInputError, NotFoundError, StoreError
+from knowledge._journal import JournalEntry, UpdateJournal
 
 __all__ = [
     "BINDINGS_MARKER",
     "DEFAULT_STORE",
+    "JOURNAL_GRAPH",
     "Backend",
+    "JournaledBackend",
     "JsonTerm",
     "OxigraphBackend",
     "Quad",
     "RemoteBackend",
     "SelectResult",
+    "StoreUnavailableError",
     "open_backend",
 ]
 
@@ -46,7 +56,18 @@ __all__ = [
 DEFAULT_STORE = "./artimap-data"
 
 XSD_STRING = "http://www.w3.org/2001/XMLSchema#string"
+XSD_INTEGER = "http://www.w3.org/2001/XMLSchema#integer"
 RDF_LANG_STRING = "http://www.w3.org/1999/02/22-rdf-syntax-ns#langString"
+
+#: The named graph where a journaled store marks the journal entries the server applied.
+JOURNAL_GRAPH = "https://w3id.org/artimap/graph/journal"
+JOURNAL_SEQ = "https://w3id.org/artimap#journalSeq"
+
+
+class StoreUnavailableError(StoreError):
+    """The remote store cannot be reached now (connection refused or lost, timeout, HTTP
+    502/503/504): the request may be retried later."""
+
 
 #: Where a named query wants its parameters as a VALUES block on a remote store.
 BINDINGS_MARKER = "#BINDINGS"
@@ -455,10 +476,16 @@ class RemoteBackend:
             msg = detail[0] if detail else exc.reason
             if exc.code == 400:
                 raise InvalidInputError(f"the SPARQL endpoint rejected the request: {msg}") from exc
+            if exc.code in (502, 503, 504):
+                raise StoreUnavailableError(
+                    f"SPARQL endpoint {url} is unavailable (HTTP {exc.code}): {msg}"
+                ) from exc
             raise StoreError(f"SPARQL endpoint {url} answered HTTP {exc.code}: {msg}") from exc
-        except (urllib.error.URLError, OSError) as exc:
+        except (urllib.error.URLError, OSError, http.client.HTTPException) as exc:
             reason = getattr(exc, "reason", exc)
-            raise StoreError(f"cannot reach the SPARQL endpoint {url}: {reason}") from exc
+            raise StoreUnavailableError(
+                f"cannot reach the SPARQL endpoint {url}: {reason}"
+            ) from exc
 
     def _query(self, sparql: str, accept: str) -> tuple[str, bytes]:
         return self._post(self.query_url, sparql, "application/sparql-query", accept)
@@ -567,12 +594,271 @@ class RemoteBackend:
         pass
 
 
+# a remote store behind a durable journal --------------------------------------------------
+class JournaledBackend:
+    """A remote SPARQL store whose writes survive the server being down.
+
+    Every write is appended to an ``UpdateJournal`` (fsync'ed) and then sent; while the
+    server is unreachable writes stay queued (the write still returns: it is durable) and
+    are replayed in order, each once, when the server is back (by the next write, by
+    ``flush``, or by a background thread every ``retry_s`` seconds). Each entry is sent
+    together with a marker triple in ``JOURNAL_GRAPH`` in the same server transaction, and
+    an entry whose outcome is unknown (a crash or a lost reply after sending) is re-sent
+    only if its marker is absent: nothing is lost and nothing is applied twice. Markers are
+    removed once the journal no longer needs them.
+
+    Reads go to the server while it answers and nothing is queued. Otherwise they are
+    answered from a local copy: the map as last read from the server (kept in the journal
+    directory as ``snapshot.nq``, so a restart while the server is down still has it) plus
+    the queued writes. After a replay the local copy is refreshed from the server.
+
+    Parameters
+    ----------
+    remote : the server.
+    journal : the journal directory (one per process using the store).
+    retry_s : period of the background replay (0: no thread).
+    offline_s : after a failed read, how long reads go to the local copy before the
+        server is tried again.
+
+    Raises
+    ------
+    StoreError
+        The server is unreachable and there is no snapshot to start from, or the journal
+        directory is in use or damaged.
+    """
+
+    remote = True
+
+    def __init__(
+        self,
+        remote: RemoteBackend,
+        journal: str | Path,
+        *,
+        retry_s: float = 2.0,
+        offline_s: float = 1.0,
+    ) -> None:
+        self._remote = remote
+        self.url = remote.url
+        self.journal = UpdateJournal(journal)
+        self._offline_s = offline_s
+        self._offline_until = 0.0
+        self._lock = threading.RLock()
+        self._unsure: set[int] = {e.seq for e in self.journal.pending()}  # sent before?
+        self._sent = 1  # sweep markers a crashed run may have left
+        self._behind = bool(self._unsure)
+        self._local = OxigraphBackend(None)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        try:
+            if not self._try_flush():
+                snap = self.journal.load_snapshot()
+                if snap is None:
+                    raise StoreUnavailableError(
+                        f"the SPARQL endpoint {remote.query_url} is unreachable and the "
+                        f"journal {journal} holds no snapshot of the map to start from"
+                    )
+                data, seq = snap
+                self._local._store.load(data, format=ox.RdfFormat.N_QUADS)
+                for entry in self.journal.pending():
+                    if entry.seq <= seq:
+                        continue  # already in the snapshot
+                    with contextlib.suppress(InvalidInputError, StoreError):
+                        self._local.update(entry.update)
+        except BaseException:
+            self.journal.close()
+            raise
+        if retry_s > 0:
+            self._thread = threading.Thread(
+                target=self._retry_loop, args=(retry_s,), name="journal-replay", daemon=True
+            )
+            self._thread.start()
+
+    # state ----------------------------------------------------------------------------------
+    @property
+    def online(self) -> bool:
+        """Whether the server answered last time and nothing is queued."""
+        return not self.journal.has_pending() and time.monotonic() >= self._offline_until
+
+    def pending(self) -> list[JournalEntry]:
+        """The writes waiting for the server, in order."""
+        return self.journal.pending()
+
+    # replay ---------------------------------------------------------------------------------
+    def _marker(self, entry: JournalEntry) -> str:
+        return f"{self._marker_base}{entry.id}"
+
+    @property
+    def _marker_base(self) -> str:
+        return f"https://w3id.org/artimap/journal/{self.journal.id}/"
+
+    def _send(self, entry: JournalEntry) -> None:
+        marker = self._marker(entry)
+        if entry.seq in self._unsure:
+            applied = self._remote.ask(f"ASK {{ GRAPH <{JOURNAL_GRAPH}> {{ <{marker}> ?p ?o }} }}")
+            if applied:
+                self._unsure.discard(entry.seq)
+                self._sent += 1
+                return
+        self._unsure.add(entry.seq)  # from here on the server may hold it
+        text = entry.update.rstrip().rstrip(";")
+        self._remote.update(
+            f"{text}\n;\nINSERT DATA {{ GRAPH <{JOURNAL_GRAPH}> "
+            f'{{ <{marker}> <{JOURNAL_SEQ}> "{entry.seq}"^^<{XSD_INTEGER}> }} }}'
+        )
+        self._unsure.discard(entry.seq)
+        self._sent += 1
+
+    def _try_flush(self, *, settle: bool = False) -> bool:
+        """Send what is queued. Whether the server is reachable and the journal empty.
+
+        After a catch-up (entries had waited) the local copy is refreshed from the server;
+        the markers of sent entries are removed and the file compacted in batches (and
+        with ``settle``)."""
+        with self._lock:
+            try:
+                self.journal.replay(
+                    self._send, unavailable=StoreUnavailableError, refused=InvalidInputError
+                )
+            except StoreError:
+                self._behind = True
+                return False
+            if self.journal.has_pending():
+                if not self._behind:
+                    self._behind = True
+                    self._save_local()  # a restart while the server is down starts here
+                self._offline_until = time.monotonic() + self._offline_s
+                return False
+            try:
+                if self._sent and (settle or self._behind or self._sent >= 100):
+                    self._drop_markers()
+                    self.journal.compact()
+                if self._behind or not self._local_loaded:
+                    self._refresh()
+            except StoreUnavailableError:
+                self._offline_until = time.monotonic() + self._offline_s
+                return False
+            self._behind = False
+            self._offline_until = 0.0
+            return True
+
+    _local_loaded = False
+    _behind = False
+
+    def _drop_markers(self) -> None:
+        """Remove this journal's markers: with nothing pending, none is needed (markers of
+        other journals, i.e. other robots, are left alone)."""
+        self._remote.update(
+            f"DELETE {{ GRAPH <{JOURNAL_GRAPH}> {{ ?m ?p ?o }} }} WHERE {{ GRAPH <{JOURNAL_GRAPH}> "
+            f'{{ ?m ?p ?o }} FILTER(STRSTARTS(STR(?m), "{self._marker_base}")) }}'
+        )
+        self._sent = 0
+
+    def _refresh(self) -> None:
+        """Replace the local copy by the server's map and keep it as the snapshot."""
+        local = OxigraphBackend(None)
+        local.apply([], self._remote.quads())
+        self._local = local
+        self._local_loaded = True
+        self._save_local()
+
+    def _save_local(self) -> None:
+        """Keep the local copy (with every entry appended so far) as the snapshot."""
+        data = self._local._store.dump(format=ox.RdfFormat.N_QUADS) or b""
+        self.journal.save_snapshot(data, self.journal.last_seq)
+
+    def flush(self) -> bool:
+        """Send the queued writes now; whether none is left (the server was reachable)."""
+        return self._try_flush()
+
+    def _retry_loop(self, period_s: float) -> None:
+        while not self._stop.wait(period_s):
+            if self.journal.has_pending():
+                with contextlib.suppress(StoreError):
+                    self._try_flush()
+
+    # reads ----------------------------------------------------------------------------------
+    def _read(self, name: str, *args: Any) -> Any:
+        if self.online:
+            try:
+                return getattr(self._remote, name)(*args)
+            except StoreUnavailableError:
+                self._offline_until = time.monotonic() + self._offline_s
+        return getattr(self._local, name)(*args)
+
+    def select(self, sparql: str, bindings: Mapping[str, Node] | None = None) -> SelectResult:
+        result: SelectResult = self._read("select", sparql, bindings)
+        return result
+
+    def ask(self, sparql: str, bindings: Mapping[str, Node] | None = None) -> bool:
+        return bool(self._read("ask", sparql, bindings))
+
+    def construct(self, sparql: str) -> Graph:
+        result: Graph = self._read("construct", sparql)
+        return result
+
+    def query(self, sparql: str) -> dict[str, Any] | Graph:
+        result: dict[str, Any] | Graph = self._read("query", sparql)
+        return result
+
+    def triples_of(self, subjects: Iterable[Node]) -> list[tuple[Node, Node, Node]]:
+        result: list[tuple[Node, Node, Node]] = self._read("triples_of", list(subjects))
+        return result
+
+    def triples_to(
+        self, objects: Iterable[Node], predicate: Node | None = None
+    ) -> list[tuple[Node, Node, Node]]:
+        result: list[tuple[Node, Node, Node]] = self._read("triples_to", list(objects), predicate)
+        return result
+
+    def quads(self) -> list[Quad]:
+        result: list[Quad] = self._read("quads")
+        return result
+
+    def named_graphs(self) -> list[URIRef]:
+        result: list[URIRef] = self._read("named_graphs")
+        return [g for g in result if str(g) != JOURNAL_GRAPH]
+
+    # writes ---------------------------------------------------------------------------------
+    def apply(self, delete: Sequence[Quad], insert: Sequence[Quad]) -> None:
+        if delete or insert:
+            self.update(data_update(delete, insert))
+
+    def update(self, sparql: str) -> None:
+        """Queue ``sparql`` durably, apply it to the local copy and try to send it.
+
+        Returns once the update is on disk in the journal, whether or not the server could
+        be reached. Raises ``InvalidInputError`` if the update is malformed (nothing is
+        queued) or if the server refused it right away (it is marked rejected).
+        """
+        with self._lock:
+            self._local.update(sparql)  # a malformed update fails here, before queueing
+            entry = self.journal.append(sparql)
+            self._try_flush()
+        for rejected, message in self.journal.rejected():
+            if rejected.seq == entry.seq:
+                raise InvalidInputError(f"the SPARQL endpoint refused the update: {message}")
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=30)
+        with self._lock:
+            with contextlib.suppress(StoreError):
+                if self._try_flush(settle=True):
+                    self._refresh()  # the freshest copy for the next start
+                else:
+                    self._save_local()
+            self.journal.close()
+            self._local.close()
+
+
 def _remote_urls(spec: str) -> tuple[str, str]:
     rest = spec[len("sparql+") :]
     parts = urllib.parse.urlsplit(rest)
     if parts.scheme not in ("http", "https") or not parts.netloc:
         raise InvalidInputError(
-            f"a remote store must look like sparql+http://HOST:PORT/PATH[?update=URL] (got {spec!r})"
+            "a remote store must look like sparql+http://HOST:PORT/PATH[?update=URL]"
+            f"[&journal=DIR] (got {spec!r})"
         )
     params = urllib.parse.parse_qs(parts.query)
     query_url = urllib.parse.urlunsplit((parts.scheme, parts.netloc, parts.path, "", ""))
@@ -604,6 +890,9 @@ def open_backend(spec: str, *, create: bool = True, read_only: bool = False) -> 
         return OxigraphBackend(None)
     if spec.startswith("sparql+"):
         q, u = _remote_urls(spec)
+        journal = urllib.parse.parse_qs(urllib.parse.urlsplit(spec).query).get("journal")
+        if journal:
+            return JournaledBackend(RemoteBackend(q, u), journal[0])
         return RemoteBackend(q, u)
     if "://" in spec or (":" in spec and not Path(spec).drive and not spec.startswith(".")):
         raise InvalidInputError(
