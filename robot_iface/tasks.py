@@ -19,6 +19,7 @@ import numpy as np
 from articulation import ArticulationModel, FloatArray, Pose, PrismaticModel, RevoluteModel
 from articulation.errors import InvalidInputError, NotFoundError
 from knowledge import (
+    ArticulatedObjectRecord,
     DoorFeaturesRecord,
     EpisodeRecord,
     FitQuality,
@@ -48,11 +49,15 @@ from robot_iface.skills._episode import (
     operate_known_object,
 )
 from robot_iface.skills._failure import SkillOutcome
+from robot_iface.skills._geometry import PART_SUFFIX
 from robot_iface.skills._replay import ObservationHook
 
 __all__ = ["TaskConfig", "TaskResult", "close", "explore", "open"]
 
 _DOOR_KINDS = ("cabinet_door", "refrigerator", "dishwasher", "oven", "room_door")
+
+#: Thickness of a door leaf in the collision world, metres.
+LEAF_THICKNESS_M = 0.025
 
 
 @dataclass(frozen=True, slots=True)
@@ -121,15 +126,51 @@ def _object_prior(smap: SemanticMap, obj: str) -> tuple[ObjectPrior, HandleRecor
     return ObjectPrior(obj, rec.kind, rec.pose, (w, h, d), handle.pose), handle
 
 
-def _world(smap: SemanticMap, robot: Robot, cfg: TaskConfig) -> CollisionWorld:
-    """The kitchen as the robot perceives it: the map's boxes and (optionally) a head scan."""
+def _part_box(kind: str, X_world_front: Pose, size: tuple[float, float, float]) -> Box:
+    """The moving part of an object when closed: the drawer's whole body, or the leaf."""
+    w, h, d = size
+    depth = d if kind == "drawer" else min(LEAF_THICKNESS_M, d)
+    centre = X_world_front @ Pose(np.array([-depth / 2, 0.0, 0.0]))
+    return Box(centre, np.array([depth / 2, w / 2, h / 2]))
+
+
+def part_pose(model: ArticulationModel, q_closed: float, q: float, X_closed: Pose) -> Pose:
+    """Where a part (a box at ``X_closed`` when closed) is at configuration ``q``."""
+    return model.forward(q) @ model.forward(q_closed).inverse() @ X_closed
+
+
+def _world(
+    smap: SemanticMap,
+    robot: Robot,
+    cfg: TaskConfig,
+    *,
+    objects: list[ArticulatedObjectRecord] | None = None,
+) -> CollisionWorld:
+    """The kitchen as the robot perceives it: the map's boxes, every object's moving part
+    where the map says it was left (from its current model and last episode), and
+    (optionally) a head scan.
+
+    Each object is a static box (its body, named by its IRI) and a moving part (named
+    ``iri + PART_SUFFIX``: a drawer's body, a door's leaf) that the motions move with the
+    hand and leave where the hand lets go.
+    """
     boxes = []
-    for rec in smap.list_objects():
+    for rec in objects if objects is not None else smap.list_objects():
         if rec.pose is None or rec.size is None:
             continue
         w, h, d = (float(v) for v in rec.size)
         centre = rec.pose @ Pose(np.array([-d / 2, 0.0, 0.0]))
         boxes.append(Box(centre, np.array([d / 2, w / 2, h / 2]), name=rec.iri))
+        part = _part_box(rec.kind, rec.pose, (w, h, d))
+        X_part = part.X_world_box
+        model_rec = smap.current_model(rec.iri)
+        if model_rec is not None and model_rec.range is not None:
+            try:
+                q = _current(smap, rec.iri, model_rec)
+                X_part = part_pose(record_to_model(model_rec), model_rec.range[0], q, X_part)
+            except InvalidInputError:
+                pass  # a model the motions cannot use: the part stays where the map has it
+        boxes.append(Box(X_part, part.half_extents, name=rec.iri + PART_SUFFIX))
     points = scan_points(robot) if cfg.scan else np.zeros((0, 3))
     return CollisionWorld(boxes, points)
 

@@ -82,13 +82,27 @@ class GraspResult:
 
 
 def _solve(
-    motion: Motion, X_world: Pose, seed: FloatArray | None = None, margin_rad: float = 0.1
+    motion: Motion,
+    X_world: Pose,
+    seed: FloatArray | None = None,
+    margin_rad: float = 0.1,
+    *,
+    extra_seeds: int = 4,
+    clear_m: float | None = None,
 ) -> FloatArray | None:
-    """IK for a world pose, refusing solutions within ``margin_rad`` of a joint limit."""
+    """IK for a world pose, refusing solutions within ``margin_rad`` of a joint limit.
+
+    The seeds are tried in turn: ``seed``, the middle of the limits, then (only with
+    ``clear_m``) ``extra_seeds`` random ones from the motion's generator. Without
+    ``clear_m`` the first valid solution is returned; with it, the first whose arm (every
+    link) clears the perceived world by ``clear_m`` and the robot's body, else the clearest.
+    """
     lower, upper = (np.asarray(a, dtype=np.float64) for a in motion.robot.arm_joint_limits())
-    seeds: list[FloatArray | None] = [seed, (lower + upper) / 2] if seed is not None else [None]
-    if seed is None:
-        seeds.append((lower + upper) / 2)
+    seeds: list[FloatArray | None] = [seed] if seed is not None else [None]
+    seeds.append((lower + upper) / 2)
+    if clear_m is not None:
+        seeds.extend(motion.rng.uniform(lower, upper) for _ in range(extra_seeds))
+    best: tuple[float, FloatArray] | None = None
     for s in seeds:
         q = motion.robot.inverse_kinematics(motion.to_base(X_world), q_seed=s)
         if q is None:
@@ -97,9 +111,17 @@ def _solve(
         if np.any(q < lower + margin_rad) or np.any(q > upper - margin_rad):
             continue
         got = motion.robot.base_pose().as_pose() @ motion.robot.forward_kinematics(q)
-        if got.isclose(X_world, atol_m=0.01, atol_rad=0.05):
+        if not got.isclose(X_world, atol_m=0.01, atol_rad=0.05):
+            continue
+        if clear_m is None:
             return q
-    return None
+        kitchen, body = motion.clearances(q)
+        score = min(kitchen - clear_m, body)
+        if score >= 0:
+            return q
+        if best is None or score > best[0]:
+            best = (score, q)
+    return None if best is None else best[1]
 
 
 def grasp_handle(
@@ -117,11 +139,12 @@ def grasp_handle(
     cfg = config or GraspConfig()
     robot = motion.robot
     robot.open_gripper()
+    motion.released()
     best: tuple[Pose, FloatArray] | None = None
     for flip in (False, True):
         X_grasp = gripper_pose_for_handle(X_world_handle, flip=flip)
         X_pre = X_grasp @ Pose(np.array([0.0, 0.0, -cfg.pregrasp_distance_m]))
-        q_pre = _solve(motion, X_pre, q_seed)
+        q_pre = _solve(motion, X_pre, q_seed, clear_m=motion.world.margin_m)
         if q_pre is None:
             continue
         q_in = _solve(motion, X_grasp, q_pre)
@@ -176,6 +199,7 @@ def grasp_handle(
         width = robot.gripper_width()
         if cfg.min_aperture_m <= width <= cfg.max_aperture_m:
             motion.controller.reset()
+            motion.grasped()
             return GraspResult(None, motion.X_world_gripper(), width, depth - backoff, "grasped")
     return GraspResult(
         FailureMode.GRASP_FAILED,

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from articulation import FloatArray, Pose
+from articulation import ArticulationModel, FloatArray, Pose
 from robot_iface.control import (
     EquilibriumPointController,
     ImpedanceConfig,
@@ -16,10 +16,15 @@ from robot_iface.control import (
     PidConfig,
 )
 from robot_iface.robot import Robot
-from robot_iface.skills._geometry import CollisionWorld, GripperGeometry, RobotGeometry
-from robot_iface.skills._planner import PlannerConfig, arm_state_checker, plan_joint_path
+from robot_iface.skills._geometry import (
+    PART_SUFFIX,
+    CollisionWorld,
+    RobotGeometry,
+    default_geometry,
+)
+from robot_iface.skills._planner import PlannerConfig, plan_joint_path
 
-__all__ = ["Motion", "MotionConfig"]
+__all__ = ["HeldPart", "Motion", "MotionConfig"]
 
 _log = logging.getLogger(__name__)
 
@@ -36,6 +41,11 @@ class MotionConfig:
     settle_s : time to let the arm settle after a straight move.
     goal_tolerance_rad : a planned move that ends within this of its goal (every joint)
         counts as done even if the follower did not settle within its own tolerance.
+    part_grasp_radius_m : a grasp within this of a moving part's box (a drawer, a door leaf)
+        holds that part: it moves with the hand, and is left where the hand lets go.
+    self_margin_m : clearance kept between the arm and the robot's own body.
+    escape_retreat_m : when no collision-free path home exists after the retreat, the hand
+        backs off this much further before planning again.
     planner : the joint-space planner's parameters.
     pid : the joint-space follower's parameters.
     impedance : gains of the equilibrium-point controller.
@@ -46,9 +56,45 @@ class MotionConfig:
     retreat_m: float = 0.12
     settle_s: float = 0.3
     goal_tolerance_rad: float = 0.06
+    part_grasp_radius_m: float = 0.12
+    self_margin_m: float = 0.01
+    escape_retreat_m: float = 0.08
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     pid: PidConfig = field(default_factory=PidConfig)
     impedance: ImpedanceConfig = field(default_factory=ImpedanceConfig)
+
+
+@dataclass(slots=True, eq=False)
+class HeldPart:
+    """A moving part held by the gripper: its box in a collision world, and how it moves.
+
+    Attributes
+    ----------
+    name : the box's name (``iri + PART_SUFFIX``).
+    world : the collision world holding the box.
+    X_world_box : the box pose when grasped.
+    X_world_gripper : the gripper pose when grasped.
+    model : the part's articulation model, once known (else the hand's motion moves it).
+    """
+
+    name: str
+    world: CollisionWorld
+    X_world_box: Pose
+    X_world_gripper: Pose
+    model: ArticulationModel | None = None
+
+    def pose_now(self, X_world_gripper: Pose) -> Pose:
+        """Where the box is when the gripper is at ``X_world_gripper``."""
+        if self.model is not None:
+            q0 = float(self.model.inverse(self.X_world_gripper.as_array()))
+            q1 = float(self.model.inverse(X_world_gripper.as_array()))
+            T = self.model.forward(q1) @ self.model.forward(q0).inverse()
+        else:
+            T = X_world_gripper @ self.X_world_gripper.inverse()
+            angle = float(np.linalg.norm(T.rotation.as_rotvec()))
+            if angle < np.radians(10.0):  # a drawer: the hand's small turns are compliance
+                T = Pose(X_world_gripper.position - self.X_world_gripper.position)
+        return T @ self.X_world_box
 
 
 class Motion:
@@ -58,7 +104,8 @@ class Motion:
     ----------
     robot : the robot.
     world : obstacles as perceived (map boxes, point cloud), world frame.
-    geometry : collision spheres of the arm (default: hand and wrist from FK).
+    geometry : collision spheres of the arm (default: every link from the arm's kinematics,
+        ``default_geometry``; the hand alone for an arm it does not know).
     rng : seeded generator for the planner.
     """
 
@@ -73,7 +120,8 @@ class Motion:
     ) -> None:
         self.robot = robot
         self.world = world or CollisionWorld()
-        self.geometry = geometry or GripperGeometry(robot)
+        self.geometry = geometry or default_geometry(robot)
+        self.held: HeldPart | None = None
         self.rng = rng
         self.config = config or MotionConfig()
         self.controller = EquilibriumPointController(robot, self.config.impedance)
@@ -88,46 +136,71 @@ class Motion:
         return self.robot.base_pose().as_pose().inverse() @ X_world
 
     def free_checker(self, world: CollisionWorld | None = None) -> Callable[[FloatArray], bool]:
-        """State checker of the arm against ``world`` (default: the whole perceived world)."""
-        return arm_state_checker(
-            self.geometry, world or self.world, self.robot.base_pose().as_pose()
-        )
-
-    def move_joints(self, q_goal: FloatArray, *, world: CollisionWorld | None = None) -> bool:
-        """Plan a collision-free joint path to ``q_goal`` and follow it. False if none/failed.
-
-        If the start itself is in collision (e.g. the hand next to a front after a grasp),
-        the planner ignores obstacles for the first straight segment of ``retreat``; callers
-        retreat first.
-        """
-        q0 = np.asarray(self.robot.arm_state().positions, dtype=np.float64)
-        lo, hi = self.robot.arm_joint_limits()
+        """State checker of the arm against ``world`` (default: the whole perceived world)
+        and against the robot's own body."""
         w = world or self.world
         X_wb = self.robot.base_pose().as_pose()
 
-        def clearance(q: FloatArray) -> float:
-            sph = np.array(self.geometry.spheres_base(q))
-            sph[:, :3] = X_wb.transform_points(sph[:, :3])
-            return w.clearance(sph)
+        def free(q: FloatArray) -> bool:
+            kitchen, body = self.clearances(q, w, X_wb)
+            return kitchen >= w.margin_m and body >= self.config.self_margin_m
 
-        # a start or goal already closer than the margin (the hand beside a front) may still
-        # move: the allowed clearance is relaxed to what the worse of the two has, less 1 cm
-        need = min(w.margin_m, clearance(q0) - 0.01, clearance(np.asarray(q_goal)) - 0.01)
+        return free
+
+    def clearances(
+        self, q: FloatArray, world: CollisionWorld | None = None, X_world_base: Pose | None = None
+    ) -> tuple[float, float]:
+        """(kitchen, body): the arm's smallest gap (metres) to the perceived world and to the
+        robot's own body at joint positions ``q``."""
+        w = world or self.world
+        X_wb = X_world_base or self.robot.base_pose().as_pose()
+        sph = np.array(self.geometry.spheres_base(np.asarray(q, dtype=np.float64)))
+        sph[:, :3] = X_wb.transform_points(sph[:, :3])
+        return w.clearance(sph), float(self.geometry.self_clearance(q))
+
+    def plan(self, q_goal: FloatArray, *, world: CollisionWorld | None = None) -> FloatArray | None:
+        """A collision-free joint path (M, n) from now to ``q_goal``, or None.
+
+        The whole arm is checked against ``world`` (default: the perceived world) and the
+        robot's body. A start or goal already closer than the margin (the hand beside a front
+        after a release) may still move: each clearance is relaxed to what the worse of the
+        two has, less 1 cm.
+        """
+        q0 = np.asarray(self.robot.arm_state().positions, dtype=np.float64)
+        qg = np.asarray(q_goal, dtype=np.float64)
+        lo, hi = self.robot.arm_joint_limits()
+        w = world or self.world
+        X_wb = self.robot.base_pose().as_pose()
+        k0, b0 = self.clearances(q0, w, X_wb)
+        kg, bg = self.clearances(qg, w, X_wb)
+        need_k = min(w.margin_m, k0 - 0.01, kg - 0.01)
+        need_b = min(self.config.self_margin_m, b0 - 0.01, bg - 0.01)
 
         def free(q: FloatArray) -> bool:
-            return clearance(q) >= need
+            k, b = self.clearances(q, w, X_wb)
+            return k >= need_k and b >= need_b
 
         path = plan_joint_path(
-            q0,
-            np.asarray(q_goal),
-            free=free,
-            lower=lo,
-            upper=hi,
-            rng=self.rng,
-            config=self.config.planner,
+            q0, qg, free=free, lower=lo, upper=hi, rng=self.rng, config=self.config.planner
         )
         if path is None:
-            _log.info("no collision-free joint path (start clearance %.3f m)", clearance(q0))
+            _log.info(
+                "no collision-free joint path (start clearance %.3f m, body %.3f m; goal %.3f,"
+                " %.3f)",
+                k0,
+                b0,
+                kg,
+                bg,
+            )
+        return path
+
+    def move_joints(self, q_goal: FloatArray, *, world: CollisionWorld | None = None) -> bool:
+        """Plan a collision-free joint path to ``q_goal`` (``plan``) and follow it.
+
+        False if no path was found or the arm did not get there.
+        """
+        path = self.plan(q_goal, world=world)
+        if path is None:
             return False
         result = self.follower.follow(path, dt_s=self.config.dt_s)
         self.controller.reset(np.asarray(self.robot.arm_state().positions))
@@ -142,6 +215,36 @@ class Motion:
                 np.round(path[-1], 2),
             )
         return result.completed or err < self.config.goal_tolerance_rad
+
+    # the part in the hand -------------------------------------------------------------------
+    def grasped(self) -> HeldPart | None:
+        """Note that the gripper now holds the nearest moving part's box (if any is within
+        ``part_grasp_radius_m``); it is moved where the hand lets go (``released``)."""
+        X = self.X_world_gripper()
+        parts = [b for b in self.world.boxes if b.name.endswith(PART_SUFFIX)]
+        self.held = None
+        if parts:
+            d = [float(b.distance(X.position[None, :])[0]) for b in parts]
+            i = int(np.argmin(d))
+            if d[i] <= self.config.part_grasp_radius_m:
+                self.held = HeldPart(parts[i].name, self.world, parts[i].X_world_box, X)
+        return self.held
+
+    def part_follows(self, model: ArticulationModel) -> None:
+        """The held part moves along ``model`` (its box is placed by the model on release)."""
+        if self.held is not None:
+            self.held.model = model
+
+    def released(self) -> None:
+        """The gripper let go: leave the held part's box where the part is now."""
+        held, self.held = self.held, None
+        if held is None:
+            return
+        X_box = held.pose_now(self.X_world_gripper())
+        for w in {id(held.world): held.world, id(self.world): self.world}.values():
+            if w.box(held.name) is not None:
+                w.move_box(held.name, X_box)
+        _log.info("part %s left at %s", held.name, np.round(X_box.position, 3))
 
     def move_straight(
         self,
@@ -198,15 +301,23 @@ class Motion:
             self.robot.step(self.config.dt_s)
 
     def safe_stop(self, q_home: FloatArray | None) -> None:
-        """The safe state: gripper opened, hand backed off, arm retracted, base still."""
+        """The safe state: gripper opened, hand backed off, arm retracted, base still.
+
+        The retraction is planned (whole arm against the perceived world, the released part
+        where it was left); without a plan the hand backs off further and plans again, and
+        only then moves straight in joint space, slowly.
+        """
         self.controller.reset()
         self.controller.hold()
         self.robot.open_gripper()
+        self.released()
         self.retreat()
         if q_home is not None and not self.move_joints(q_home):
-            # no collision-free plan from here: retract straight in joint space, slowly
-            q0 = np.asarray(self.robot.arm_state().positions)
-            self.follower.follow(np.linspace(q0, np.asarray(q_home), 10), dt_s=self.config.dt_s)
+            self.retreat(self.config.escape_retreat_m)
+            if not self.move_joints(q_home):
+                _log.info("no collision-free retraction: straight in joint space")
+                q0 = np.asarray(self.robot.arm_state().positions)
+                self.follower.follow(np.linspace(q0, np.asarray(q_home), 10), dt_s=self.config.dt_s)
         self.controller.reset()
         if q_home is not None:
             self.controller.command_joints(np.asarray(q_home))

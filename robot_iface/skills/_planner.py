@@ -40,14 +40,22 @@ class PlannerConfig:
 
 
 def arm_state_checker(
-    geometry: RobotGeometry, world: CollisionWorld, X_world_base: Pose
+    geometry: RobotGeometry,
+    world: CollisionWorld,
+    X_world_base: Pose,
+    *,
+    self_margin_m: float = 0.01,
 ) -> StateChecker:
-    """A state checker of the arm spheres against the perceived world from a base pose."""
+    """A state checker of the arm spheres against the perceived world from a base pose,
+    and against the robot's own body (``geometry.self_clearance`` at least
+    ``self_margin_m``)."""
 
     def free(q: FloatArray) -> bool:
         s = np.array(geometry.spheres_base(q))
         s[:, :3] = X_world_base.transform_points(s[:, :3])
-        return not world.in_collision(s)
+        if world.in_collision(s):
+            return False
+        return bool(geometry.self_clearance(q) >= self_margin_m)
 
     return free
 

@@ -125,6 +125,7 @@ def follow_model(
     """
     cfg = config or ReplayConfig()
     robot = motion.robot
+    motion.part_follows(model)
     X = motion.X_world_gripper()
     q_from = float(model.inverse(X.as_array()))
     X_offset = model.forward(q_from).inverse() @ X
