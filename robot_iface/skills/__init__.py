@@ -6,10 +6,12 @@ simulator's ground truth.
 
 from robot_iface.skills._failure import FailureMode, SkillOutcome
 from robot_iface.skills._geometry import (
+    ArmGeometry,
     Box,
     CollisionWorld,
     GripperGeometry,
     RobotGeometry,
+    default_geometry,
     scan_points,
 )
 from robot_iface.skills._grasp import (
@@ -27,7 +29,7 @@ from robot_iface.skills._learn import (
     open_while_learning,
     opening_direction,
 )
-from robot_iface.skills._motion import Motion, MotionConfig
+from robot_iface.skills._motion import HeldPart, Motion, MotionConfig
 from robot_iface.skills._planner import (
     PlannerConfig,
     arm_state_checker,
@@ -56,6 +58,7 @@ from robot_iface.skills._replay import (
 )
 
 __all__ = [
+    "ArmGeometry",
     "BaseCandidate",
     "BasePlacementConfig",
     "Box",
@@ -66,6 +69,7 @@ __all__ = [
     "GraspConfig",
     "GraspResult",
     "GripperGeometry",
+    "HeldPart",
     "Motion",
     "MotionConfig",
     "Observation",
@@ -82,6 +86,7 @@ __all__ = [
     "build_reachability_map",
     "close_along_model",
     "default_cache_dir",
+    "default_geometry",
     "follow_model",
     "grasp_handle",
     "grasp_orientation",
