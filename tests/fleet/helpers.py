@@ -178,3 +178,42 @@ class ZenohRouter(Proc):
 
     def __exit__(self, *exc: object) -> None:
         self.stop(10)
+
+
+class StubService(Proc):
+    """``python -m tests.fleet.robot_stub ARGS`` (a service with stub robots)."""
+
+    def __init__(self, *args: str, timeout_s: float = 120.0) -> None:
+        super().__init__(
+            [sys.executable, "-m", "tests.fleet.robot_stub", *args], timeout_s=timeout_s
+        )
+
+    def stop_stats(self) -> dict[str, Any]:
+        """SIGTERM; the stats line the stub prints when it stops."""
+        self.stop(60)
+        assert self.proc.stdout is not None
+        lines = [ln for ln in self.proc.stdout.read().splitlines() if ln.startswith("{")]
+        assert lines, self.stderr_text()
+        stats: dict[str, Any] = json.loads(lines[-1])
+        return stats
+
+
+def wait_through_drops(client: Any, robot: str, task: str, *, timeout_s: float) -> dict[str, Any]:
+    """``ZenohClient.wait`` that survives link drops: while no reply comes (the link is
+    down), ask again until ``timeout_s``; returns the final status."""
+    from articulation.errors import RobotLinkError
+
+    deadline = time.monotonic() + timeout_s
+    drops = 0
+    while True:
+        try:
+            final: dict[str, Any] = client.wait(
+                robot, task, timeout_s=max(1.0, deadline - time.monotonic())
+            )
+            final["_drops"] = drops
+            return final
+        except RobotLinkError:
+            drops += 1
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.3)
