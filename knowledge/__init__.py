@@ -40,6 +40,7 @@ from knowledge._records import (
     RigidParameters,
     model_from_selection,
 )
+from knowledge._results import QueryLimitError, QueryResult
 from knowledge._shacl import ShapeResult
 from knowledge._store import DEFAULT_STORE, to_turtle
 from knowledge.namespaces import ARTIMAP, DATA, GRAPH, KNOWROB, SOMA
@@ -77,6 +78,8 @@ __all__ = [  # noqa: RUF022 (plain sorted(), as tests/test_public_api.py checks)
     "Outcome",
     "PartRecord",
     "PrismaticParameters",
+    "QueryLimitError",
+    "QueryResult",
     "Record",
     "RevoluteParameters",
     "RigidParameters",
