@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import re
 import threading
+import time
 import uuid
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from datetime import UTC, datetime
@@ -72,6 +75,7 @@ from knowledge._records import (
     PartRecord,
     Record,
 )
+from knowledge._results import QueryResult, evaluate_limited, result_from_json
 from knowledge._shacl import ShapeResult, validate_graph, validate_triples
 from knowledge._store import (
     DEFAULT_STORE,
@@ -90,6 +94,11 @@ from ontologies import path_of
 __all__ = ["SKOLEM_BASE", "SemanticMap"]
 
 Triple = tuple[Node, Node, Node]
+
+#: A change listener: called with the IRIs of the subjects a committed write changed.
+ChangeListener = Callable[[frozenset[str]], None]
+
+_log = logging.getLogger(__name__)
 
 #: Blank nodes become IRIs under this base before they reach any store.
 SKOLEM_BASE = "https://w3id.org/artimap/.well-known/genid/"
@@ -189,6 +198,7 @@ class SemanticMap:
         self._index_loaded = False
         # writes read, validate, then apply: one at a time per process
         self._lock = threading.RLock()
+        self._listeners: list[ChangeListener] = []
 
     # lifecycle ------------------------------------------------------------------------------
     @classmethod
@@ -538,6 +548,43 @@ class SemanticMap:
             [(s, p, o, None) for s, p, o in d_ins] + list(n_ins),
         )
         self._after_write(changed)
+        self._notify(changed)
+
+    # change subscription --------------------------------------------------------------------
+    def subscribe(self, listener: ChangeListener) -> Callable[[], None]:
+        """Call ``listener`` after every write this map commits from now on.
+
+        The listener receives the IRIs of the subjects the write changed (a ``frozenset``
+        of strings: records written or removed, their poses, ranges, the write's
+        provenance activity). It runs in the writing thread after the write committed,
+        while this map's write lock is held, so listeners see writes in commit order and
+        should be quick. A listener that raises is logged and never fails the write.
+        Writes by other processes to a shared store are not seen.
+
+        Returns
+        -------
+        A function that unsubscribes the listener (calling it twice is harmless).
+        """
+        if not callable(listener):
+            raise InvalidInputError(f"a change listener must be callable (got {listener!r})")
+        with self._lock:
+            self._listeners.append(listener)
+
+        def unsubscribe() -> None:
+            with self._lock, contextlib.suppress(ValueError):
+                self._listeners.remove(listener)
+
+        return unsubscribe
+
+    def _notify(self, changed: set[Node]) -> None:
+        if not self._listeners:
+            return
+        iris = frozenset(str(n) for n in changed if isinstance(n, URIRef))
+        for listener in list(self._listeners):
+            try:
+                listener(iris)
+            except Exception:  # a broken listener must never fail a committed write
+                _log.exception("map change listener %r failed", listener)
 
     def _after_write(self, changed: set[Node]) -> None:
         """Keep the spatial index in step: re-read the positions of touched objects."""
@@ -595,6 +642,56 @@ class SemanticMap:
                     raise
                 return {"head": {}, "boolean": self._backend.ask(sparql, nodes)}
         return self._backend.query(sparql)
+
+    def query_limited(
+        self,
+        sparql: str,
+        *,
+        timeout_s: float | None = None,
+        max_rows: int | None = None,
+        cancel: threading.Event | None = None,
+    ) -> QueryResult:
+        """Run a SPARQL 1.1 query within a time limit and a result-size limit.
+
+        On the embedded and in-memory stores the solutions are streamed from the store's
+        engine and evaluation stops at ``timeout_s``, after ``max_rows`` solutions or
+        triples, or when ``cancel`` is set, without materialising more than the limit (the
+        deadline is checked between solutions: a query that computes long before its first
+        solution, e.g. a big ORDER BY, stops only then). On a remote store the endpoint's
+        answer is read whole (``RemoteBackend`` has its own HTTP time-out) and then held
+        to the same limits.
+
+        Returns
+        -------
+        ``knowledge.QueryResult``: rows, a boolean or triples as SPARQL results JSON terms.
+
+        Raises
+        ------
+        InvalidInputError
+            The query is malformed (updates are refused here).
+        QueryLimitError
+            ``reason`` ``"timeout"``, ``"cancelled"`` or ``"too_many_results"``.
+        StoreError
+            The store failed.
+        """
+        if timeout_s is not None and not (timeout_s > 0 and np.isfinite(timeout_s)):
+            raise InvalidInputError(f"timeout_s must be a positive number (got {timeout_s})")
+        if max_rows is not None and (isinstance(max_rows, bool) or max_rows < 0):
+            raise InvalidInputError(f"max_rows must be an int >= 0 (got {max_rows})")
+        store = self.oxigraph_store
+        if store is not None:
+            return evaluate_limited(
+                store, sparql, timeout_s=timeout_s, max_rows=max_rows, cancel=cancel
+            )
+        t0 = time.monotonic()
+        result = result_from_json(self.query(sparql), max_rows=max_rows)
+        if timeout_s is not None and time.monotonic() - t0 > timeout_s:
+            from knowledge._results import QueryLimitError
+
+            raise QueryLimitError(
+                "timeout", timeout_s, f"the query ran longer than the limit of {timeout_s:g} s"
+            )
+        return result
 
     def sparql_update(self, sparql: str, *, robot: str | None = None) -> None:
         """Run a SPARQL 1.1 Update as one SHACL-checked transaction.

@@ -1,8 +1,8 @@
 """Map-change events: which objects a committed write touched, and how.
 
-Adapter: ``SemanticMap`` has no public change hook, so ``watch_map`` wraps the instance's
-post-commit step (``_after_write``, called with the changed subjects after every
-successful write) and classifies the changed nodes with one SPARQL query.
+``watch_map`` subscribes to the map's changes (``SemanticMap.subscribe``: the changed
+subjects after every committed write) and classifies the changed nodes with one SPARQL
+query.
 """
 
 from __future__ import annotations
@@ -89,16 +89,15 @@ def classify_changes(smap: SemanticMap, nodes: Iterable[Any]) -> list[dict[str, 
     return events
 
 
-def watch_map(smap: SemanticMap, listener: Callable[[list[dict[str, Any]]], None]) -> None:
-    """Call ``listener`` with the events of every write ``smap`` commits from now on."""
-    original = getattr(smap, "_after_write", None)
-    if original is None:  # the map offers no post-commit step: no events, nothing breaks
-        return
+def watch_map(
+    smap: SemanticMap, listener: Callable[[list[dict[str, Any]]], None]
+) -> Callable[[], None]:
+    """Call ``listener`` with the events of every write ``smap`` commits from now on;
+    returns a function that stops it."""
 
-    def after_write(changed: set[Any]) -> None:
-        original(changed)
+    def on_change(changed: frozenset[str]) -> None:
         # a broken listener must never fail a committed write
         with contextlib.suppress(Exception):
-            listener(classify_changes(smap, changed))
+            listener(classify_changes(smap, [URIRef(i) for i in changed]))
 
-    smap._after_write = after_write  # type: ignore[method-assign]
+    return smap.subscribe(on_change)

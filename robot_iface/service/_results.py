@@ -1,18 +1,19 @@
 """SPARQL 1.1 result serializations (JSON, XML, CSV, TSV) and RDF graph formats.
 
-Results are held as SPARQL 1.1 Query Results JSON terms (``{"type": ..., "value": ...}``) so
-that local (Oxigraph) and remote (SPARQL endpoint) results are written by the same code.
+Results are ``knowledge.QueryResult`` values holding SPARQL 1.1 Query Results JSON terms
+(``{"type": ..., "value": ...}``, converted by knowledge), so that local (Oxigraph) and remote
+(SPARQL endpoint) results are written by the same code.
 """
 
 from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from typing import Any, Literal
 from xml.sax.saxutils import escape, quoteattr
 
 import pyoxigraph as ox
+
+from knowledge import QueryResult
 
 __all__ = [
     "GRAPH_FORMATS",
@@ -20,12 +21,9 @@ __all__ = [
     "QueryAnswer",
     "negotiate",
     "serialize_answer",
-    "term_from_ox",
 ]
 
 JsonTerm = dict[str, str]
-
-XSD_STRING = "http://www.w3.org/2001/XMLSchema#string"
 
 #: Media types for SELECT / ASK results, the first one is the default.
 RESULT_FORMATS: tuple[str, ...] = (
@@ -49,55 +47,9 @@ _ALIASES = {
 }
 
 
-@dataclass(frozen=True, slots=True, eq=False)
-class QueryAnswer:
-    """The result of one query: a table (SELECT), a boolean (ASK) or triples (graph).
-
-    Attributes
-    ----------
-    form : ``"select"``, ``"ask"`` or ``"graph"`` (CONSTRUCT / DESCRIBE).
-    variables : projected variable names (SELECT).
-    rows : one dict per solution, variable -> JSON term (unbound variables absent).
-    boolean : the answer of an ASK.
-    triples : (subject, predicate, object) JSON terms (graph queries).
-    """
-
-    form: Literal["select", "ask", "graph"]
-    variables: tuple[str, ...] = ()
-    rows: Sequence[dict[str, JsonTerm]] = ()
-    boolean: bool | None = None
-    triples: Sequence[tuple[JsonTerm, JsonTerm, JsonTerm]] = field(default_factory=tuple)
-
-    @property
-    def size(self) -> int:
-        """Number of solutions or triples (1 for ASK)."""
-        if self.form == "select":
-            return len(self.rows)
-        if self.form == "graph":
-            return len(self.triples)
-        return 1
-
-    def as_json(self) -> dict[str, Any]:
-        """SPARQL 1.1 Query Results JSON (SELECT / ASK)."""
-        if self.form == "ask":
-            return {"head": {}, "boolean": bool(self.boolean)}
-        return {"head": {"vars": list(self.variables)}, "results": {"bindings": list(self.rows)}}
-
-
-def term_from_ox(term: Any) -> JsonTerm:
-    """pyoxigraph term -> SPARQL results JSON term."""
-    if isinstance(term, ox.NamedNode):
-        return {"type": "uri", "value": term.value}
-    if isinstance(term, ox.BlankNode):
-        return {"type": "bnode", "value": term.value}
-    if isinstance(term, ox.Literal):
-        if term.language:
-            return {"type": "literal", "value": term.value, "xml:lang": term.language}
-        dt = term.datatype.value
-        if dt == XSD_STRING:
-            return {"type": "literal", "value": term.value}
-        return {"type": "literal", "value": term.value, "datatype": dt}
-    return {"type": "triple", "value": str(term)}
+#: The result of one query (``knowledge.QueryResult``: rows, a boolean or triples as JSON
+#: terms); the service's name for it.
+QueryAnswer = QueryResult
 
 
 def _media_ranges(accept: str | None) -> list[tuple[str, float]]:

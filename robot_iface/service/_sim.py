@@ -6,13 +6,16 @@ import contextlib
 import importlib
 import inspect
 import threading
+import uuid
 from collections.abc import Sequence
+from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
 
 from articulation.errors import ArtimapError, NotFoundError
 from knowledge import DATA, HANDLE_KINDS, SemanticMap
+from robot_iface.service._guard import TaskCancelled, TaskRobot
 from robot_iface.service._sparql import ServiceError
 from robot_iface.service._tasks import TaskContext, TaskOutcome, TaskRequest
 
@@ -69,14 +72,41 @@ class SimTaskExecutor:
     """Runs tasks with ``robot_iface.tasks`` on a (simulated) robot and the served map.
 
     ``robot_iface.tasks.explore|open|close(map, robot, object, ...)`` return the episode;
-    optional keywords they accept (``to``, ``progress``, ``cancelled``, ``recorder``) are
-    passed when their signature has them.
+    optional keywords they accept (``to``, ``progress``, ``cancelled``, ``recorder``,
+    ``config``) are passed when their signature has them.
+
+    Each task drives a ``TaskRobot`` around ``robot``: a ``cancel`` makes its next motion
+    command raise ``TaskCancelled``; the executor then stops the robot safely (gripper
+    open, hand backed off, arm back where the task started, base still) and writes an
+    episode with outcome ``cancelled`` whose note says where it stopped. With a recorder,
+    the pulling force and camera frames of the task are logged at bounded rates.
+
+    Parameters
+    ----------
+    smap, robot : the served map and robot.
+    recorder : a ``robot_iface.viz.Recorder`` or None.
+    task_config : ``robot_iface.tasks.TaskConfig`` for every task (default: theirs).
+    force_hz, camera_hz : recording rates of ``TaskRobot``.
     """
 
-    def __init__(self, smap: SemanticMap, robot: Any, *, recorder: Any = None) -> None:
+    def __init__(
+        self,
+        smap: SemanticMap,
+        robot: Any,
+        *,
+        recorder: Any = None,
+        task_config: Any = None,
+        force_hz: float = 20.0,
+        camera_hz: float = 0.5,
+    ) -> None:
         self.map = smap
         self.robot = robot
         self.recorder = recorder
+        self.task_config = task_config
+        self.force_hz = force_hz
+        self.camera_hz = camera_hz
+        #: the ``TaskRobot`` of the task running now (or the last one)
+        self.task_robot: TaskRobot | None = None
 
     def resolve(self, request: TaskRequest) -> str:
         return resolve_object(self.map, request)
@@ -98,14 +128,26 @@ class SimTaskExecutor:
             ("cancelled", context.cancelled),
             ("should_stop", context.cancelled),
             ("recorder", self.recorder),
+            ("config", self.task_config),
         ):
             if name in params and value is not None:
                 kwargs[name] = value
         if "on_observation" in params:
             kwargs["on_observation"] = self._observer(context)
         context.progress(0.0, f"{request.action} {object_iri}")
+        robot = TaskRobot(
+            self.robot,
+            should_stop=context.cancelled,
+            recorder=self.recorder,
+            force_hz=self.force_hz,
+            camera_hz=self.camera_hz,
+        )
+        self.task_robot = robot
+        start = datetime.now(UTC)
         try:
-            result = fn(self.map, self.robot, object_iri, **kwargs)
+            result = fn(self.map, robot, object_iri, **kwargs)
+        except TaskCancelled as stop:
+            return self._cancelled(request, object_iri, robot, stop, start)
         except ArtimapError as exc:
             return TaskOutcome(False, object=object_iri, message=f"{type(exc).__name__}: {exc}")
         # robot_iface.tasks returns a TaskResult holding the episode (or the episode itself)
@@ -120,6 +162,60 @@ class SimTaskExecutor:
             message=getattr(episode, "note", None),
             cancelled=outcome == "cancelled",
         )
+
+    def _cancelled(
+        self,
+        request: TaskRequest,
+        object_iri: str,
+        robot: TaskRobot,
+        stop: TaskCancelled,
+        start: datetime,
+    ) -> TaskOutcome:
+        """Safe stop after a cancel, and the ``cancelled`` episode in the map."""
+        from knowledge import EpisodeRecord
+
+        try:
+            robot.safe_stop(world=self._world())
+            safe = "safe stop: gripper opened, hand backed off, arm retracted, base still"
+        except Exception as exc:  # the episode is written whatever happened
+            safe = f"safe stop failed: {type(exc).__name__}: {exc}"
+        note = (
+            f"cancelled on request: stopped at {stop.command} in control cycle {stop.cycle}; {safe}"
+        )
+        episode = EpisodeRecord(
+            f"{object_iri}/episode/{uuid.uuid4().hex[:12]}",
+            object_iri,
+            request.action,  # type: ignore[arg-type]
+            robot.robot_id,
+            start,
+            max(start, datetime.now(UTC)),
+            "cancelled",
+            note=note,
+        )
+        iri: str | None = episode.iri
+        try:
+            self.map.put(episode, robot=robot.robot_id)
+        except ArtimapError as exc:
+            iri = None
+            note += f"; the episode could not be written: {exc}"
+        if self.recorder is not None and getattr(self.recorder, "enabled", False):
+            with contextlib.suppress(Exception):
+                self.recorder.log_text(f"{object_iri}: {request.action} cancelled")
+        return TaskOutcome(False, object=object_iri, episode=iri, message=note, cancelled=True)
+
+    def _world(self) -> Any:
+        """The map's boxes as obstacles for the safe stop's retract."""
+        from articulation import Pose
+        from robot_iface.skills import Box, CollisionWorld
+
+        boxes = []
+        for rec in self.map.list_objects():
+            if rec.pose is None or rec.size is None:
+                continue
+            w, h, d = (float(v) for v in rec.size)
+            centre = rec.pose @ Pose(np.array([-d / 2, 0.0, 0.0]))
+            boxes.append(Box(centre, np.array([d / 2, w / 2, h / 2]), name=rec.iri))
+        return CollisionWorld(boxes)
 
     def _record(self, object_iri: str, result: Any) -> None:
         """Learning (observed vs model, posterior) and the updated object in the recording.

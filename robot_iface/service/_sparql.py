@@ -13,22 +13,16 @@ from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass
-from typing import Any
-
-import pyoxigraph as ox
-from rdflib import Graph
 
 from articulation.errors import ArtimapError, InvalidInputError, ShapeViolationError, StoreError
-from knowledge import SemanticMap
+from knowledge import QueryLimitError, SemanticMap
 from robot_iface.service._config import Limits
 from robot_iface.service._results import (
     GRAPH_FORMATS,
     RESULT_FORMATS,
-    JsonTerm,
     QueryAnswer,
     negotiate,
     serialize_answer,
-    term_from_ox,
 )
 
 __all__ = ["Reply", "ServiceError", "SparqlEngine", "looks_like_update"]
@@ -75,17 +69,6 @@ def looks_like_update(text: str) -> bool:
     return True
 
 
-def _oxigraph_store(smap: SemanticMap) -> ox.Store | None:
-    """The in-process Oxigraph store behind ``smap``, or None for a remote store.
-
-    Adapter: ``SemanticMap.query`` materialises every solution before returning, so the
-    service evaluates queries on the store itself to stop at the time and size limits.
-    """
-    backend = getattr(smap, "_backend", None)
-    store = getattr(backend, "_store", None)
-    return store if isinstance(store, ox.Store) else None
-
-
 class _CancelledError(Exception):
     pass
 
@@ -110,7 +93,6 @@ class SparqlEngine:
         self.map = smap
         self.limits = limits or Limits()
         self._on_update = on_update
-        self._store = _oxigraph_store(smap)
         self._slots = threading.BoundedSemaphore(self.limits.max_concurrent_queries)
         self._pool = ThreadPoolExecutor(
             max_workers=self.limits.max_concurrent_queries, thread_name_prefix="sparql"
@@ -181,89 +163,24 @@ class SparqlEngine:
         )
 
     def _evaluate(self, text: str, deadline: float, cancel: threading.Event) -> QueryAnswer:
-        if self._store is None:
-            return self._evaluate_remote(text)
-        # pyoxigraph result iterators must be dropped on the thread that made them: the
-        # evaluation returns its error as a value so no traceback carries them elsewhere
-        outcome = self._evaluate_local(self._store, text, deadline, cancel)
-        if isinstance(outcome, QueryAnswer):
-            return outcome
-        if outcome is None:
-            raise _CancelledError
-        raise outcome
-
-    def _evaluate_local(
-        self, store: ox.Store, text: str, deadline: float, cancel: threading.Event
-    ) -> QueryAnswer | ServiceError | None:
+        """``SemanticMap.query_limited``: streamed on the embedded store, stopped at the
+        deadline, the result-size limit or ``cancel``."""
         try:
-            return self._evaluate_raw(store, text, deadline, cancel)
-        except ServiceError as exc:
-            return ServiceError(exc.code, exc.message, status=exc.status)
-        except _CancelledError:
-            return None
-
-    def _evaluate_raw(
-        self, store: ox.Store, text: str, deadline: float, cancel: threading.Event
-    ) -> QueryAnswer:
-        try:
-            res = store.query(text)
-        except SyntaxError as exc:
-            raise self._syntax_error(text, str(exc)) from None
-        except OSError as exc:
-            raise ServiceError("store_error", f"the store failed: {exc}", status=500) from None
-        limit = self.limits.max_results
-        try:
-            if isinstance(res, ox.QueryBoolean):
-                return QueryAnswer("ask", boolean=bool(res))
-            if isinstance(res, ox.QuerySolutions):
-                names = tuple(v.value for v in res.variables)
-                rows: list[dict[str, JsonTerm]] = []
-                for n, sol in enumerate(res):
-                    if n % 64 == 0 and (cancel.is_set() or time.monotonic() > deadline):
-                        raise _CancelledError
-                    if len(rows) >= limit:
-                        raise self._too_many()
-                    row = {}
-                    for name in names:
-                        term = sol[name]
-                        if term is not None:
-                            row[name] = term_from_ox(term)
-                    rows.append(row)
-                return QueryAnswer("select", variables=names, rows=rows)
-            triples: list[tuple[JsonTerm, JsonTerm, JsonTerm]] = []
-            for n, t in enumerate(res):
-                if n % 64 == 0 and (cancel.is_set() or time.monotonic() > deadline):
-                    raise _CancelledError
-                if len(triples) >= limit:
-                    raise self._too_many()
-                triples.append(
-                    (term_from_ox(t.subject), term_from_ox(t.predicate), term_from_ox(t.object))
-                )
-            return QueryAnswer("graph", triples=triples)
-        except OSError as exc:
-            raise ServiceError("store_error", f"the store failed: {exc}", status=500) from None
-
-    def _evaluate_remote(self, text: str) -> QueryAnswer:
-        try:
-            res: dict[str, Any] | Graph = self.map.query(text)
+            return self.map.query_limited(
+                text,
+                timeout_s=max(1e-3, deadline - time.monotonic()),
+                max_rows=self.limits.max_results,
+                cancel=cancel,
+            )
+        except QueryLimitError as exc:
+            if exc.reason == "too_many_results":
+                raise self._too_many() from None
+            raise _CancelledError from None
         except InvalidInputError as exc:
             raise self._syntax_error(text, str(exc)) from None
         except StoreError as exc:
-            raise ServiceError("store_error", str(exc), status=502) from None
-        limit = self.limits.max_results
-        if isinstance(res, Graph):
-            if len(res) > limit:
-                raise self._too_many()
-            return QueryAnswer(
-                "graph",
-                triples=[(_rdflib_json(s), _rdflib_json(p), _rdflib_json(o)) for s, p, o in res],
-            )
-        if "boolean" in res:
-            return QueryAnswer("ask", boolean=bool(res["boolean"]))
-        rows = list(res.get("results", {}).get("bindings", []))
-        if len(rows) > limit:
-            raise self._too_many()
-        return QueryAnswer("select", variables=tuple(res["head"].get("vars", [])), rows=rows)
+            status = 502 if self.map.oxigraph_store is None else 500
+            raise ServiceError("store_error", f"the store failed: {exc}", status=status) from None
 
     def _syntax_error(self, text: str, detail: str) -> ServiceError:
         if looks_like_update(text):
@@ -320,22 +237,3 @@ class SparqlEngine:
                 raise ServiceError("store_error", str(exc), status=500) from None
         if self._on_update is not None:
             self._on_update(text)
-
-
-def _rdflib_json(term: Any) -> JsonTerm:
-    from rdflib import BNode, Literal, URIRef
-
-    if isinstance(term, URIRef):
-        return {"type": "uri", "value": str(term)}
-    if isinstance(term, BNode):
-        return {"type": "bnode", "value": str(term)}
-    if isinstance(term, Literal):
-        if term.language:
-            return {"type": "literal", "value": str(term), "xml:lang": term.language}
-        if (
-            term.datatype is not None
-            and str(term.datatype) != "http://www.w3.org/2001/XMLSchema#string"
-        ):
-            return {"type": "literal", "value": str(term), "datatype": str(term.datatype)}
-        return {"type": "literal", "value": str(term)}
-    return {"type": "literal", "value": str(term)}

@@ -204,3 +204,22 @@ def test_cli_on_the_remote_store(server: str, capsys: pytest.CaptureFixture[str]
     assert [b["o"]["value"] for b in data["results"]["bindings"]] == [EX + "drawer1"]
     assert main(["query", "SELECT ?o WHERE {", "--map", server]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+@pytest.mark.net
+def test_remote_limited_query_and_change_subscription(remote: SemanticMap) -> None:
+    from knowledge import QueryLimitError
+
+    seen: list[frozenset[str]] = []
+    remote.subscribe(seen.append)
+    remote.add(drawer("d1", 1.0, 0.0), drawer("d2", 1.0, 1.0))
+    assert seen and EX + "d1" in seen[0]
+    res = remote.query_limited(
+        "SELECT ?o WHERE { ?o a <https://w3id.org/artimap#Drawer> }", timeout_s=10, max_rows=2
+    )
+    assert res.form == "select" and {r["o"]["value"] for r in res.rows} == {EX + "d1", EX + "d2"}
+    with pytest.raises(QueryLimitError) as err:
+        remote.query_limited("SELECT * WHERE { ?s ?p ?o }", max_rows=3)
+    assert err.value.reason == "too_many_results"
+    graph = remote.query_limited(f"DESCRIBE <{EX}d1>", max_rows=1000)
+    assert graph.form == "graph" and graph.size > 3
