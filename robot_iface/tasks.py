@@ -10,14 +10,14 @@ the map in one transaction. Each returns a ``TaskResult`` holding the task's epi
 from __future__ import annotations
 
 import uuid
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import numpy as np
 
 from articulation import ArticulationModel, FloatArray, Pose, PrismaticModel, RevoluteModel
-from articulation.errors import InvalidInputError, NotFoundError
+from articulation.errors import DegenerateDataError, InvalidInputError, NotFoundError
 from knowledge import (
     ArticulatedObjectRecord,
     DoorFeaturesRecord,
@@ -25,13 +25,16 @@ from knowledge import (
     FitQuality,
     HandleRecord,
     ModelRecord,
+    PartRecord,
     PrismaticParameters,
     Record,
     RevoluteParameters,
     SemanticMap,
 )
+from mapping import LinkSphere, link_shape_filter, reconstruct_part, save_part
 from robot_iface.robot import Robot
 from robot_iface.skills import (
+    ArmGeometry,
     Box,
     CollisionWorld,
     ReachabilityConfig,
@@ -50,7 +53,7 @@ from robot_iface.skills._episode import (
 )
 from robot_iface.skills._failure import SkillOutcome
 from robot_iface.skills._geometry import PART_SUFFIX
-from robot_iface.skills._replay import ObservationHook
+from robot_iface.skills._replay import Observation, ObservationHook
 
 __all__ = ["TaskConfig", "TaskResult", "close", "explore", "open"]
 
@@ -71,6 +74,10 @@ class TaskConfig:
     cache_dir : where the reachability map is cached (default: the user cache directory).
     scan : look around with the head camera for obstacles before acting.
     seed : seeds the planners and the articulation estimator.
+    parts_dir : re-opens from the map record the head camera's point cloud along the way,
+        reconstruct the moving part (``mapping.reconstruct_part``) and write it here (PLY)
+        and to the map (``am:ReconstructedPart``) with the episode; None: no reconstruction.
+    part_every_steps : a cloud is recorded at every this many replay steps.
     """
 
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
@@ -78,6 +85,8 @@ class TaskConfig:
     cache_dir: Path | None = None
     scan: bool = True
     seed: int = 0
+    parts_dir: Path | None = None
+    part_every_steps: int = 2
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -95,6 +104,9 @@ class TaskResult:
     reachable : False if no base pose reached the handle.
     trajectory : (N, 7) observed gripper trajectory while learning (world frame).
     disagrees : True if execution disagreed with the stored model.
+    relearned : True if the stored model disagreed with execution and the object was
+        explored again (learning controller); the new model is current, the old one history.
+    part : the reconstructed moving part written with the episode, if any.
     """
 
     episode: EpisodeRecord
@@ -105,6 +117,8 @@ class TaskResult:
     reachable: bool
     trajectory: FloatArray = field(default_factory=lambda: np.zeros((0, 7)))
     disagrees: bool = False
+    relearned: bool = False
+    part: PartRecord | None = None
 
     @property
     def succeeded(self) -> bool:
@@ -450,10 +464,28 @@ def open(
     q_to = min(q_to, hi - min(cfg.episode.range_end_margin_m / speed, 0.5 * (hi - lo)))
     q_from = _current(smap, obj, rec)
     result = _operate(smap, robot, obj, rec, q_from, q_to, "open", cfg, on_observation)
-    if not result.succeeded and result.disagrees:
-        relearned = explore(smap, robot, obj, config=cfg, on_observation=on_observation)
-        return relearned
-    return result
+    if result.succeeded or not result.disagrees:
+        return result
+    # execution disagrees with the model: back to closed along it if the part moved, then
+    # the learning controller; the new model becomes current, the old one stays as history
+    episodes = list(result.episodes)
+    q_left = result.episode.configuration_reached
+    speed = max(float(np.linalg.norm(np.asarray(record_to_model(rec).tangent(lo))[:3])), 1e-6)
+    if q_left is not None and abs(q_left - lo) * speed > cfg.episode.close.closed_tolerance_m:
+        back = close(smap, robot, obj, config=cfg)
+        episodes.extend(back.episodes)
+    relearned = explore(smap, robot, obj, config=cfg, on_observation=on_observation)
+    return TaskResult(
+        relearned.episode,
+        (*episodes, *relearned.episodes),
+        relearned.model,
+        (*result.phases, *relearned.phases),
+        False,
+        relearned.reachable,
+        relearned.trajectory,
+        disagrees=True,
+        relearned=True,
+    )
 
 
 def close(
@@ -494,9 +526,18 @@ def _operate(  # noqa: PLR0917
     prior, _ = _object_prior(smap, obj)
     model = record_to_model(rec)
     assert rec.range is not None
+    # the handle is where the model's path starts (the grasp that learned it); the map's
+    # handle pose gives the orientation (it is the prior's when the exploration failed)
+    X_closed = Pose(model.forward(rec.range[0]).position, prior.X_world_handle.quaternion)
+    prior = replace(prior, X_world_handle=X_closed)
     rng = np.random.default_rng(cfg.seed)
     world = _world(smap, robot, cfg)
     rmap = _rmap(robot, cfg)
+    recorder = (
+        _PartRecorder(robot, cfg.part_every_steps, on_observation)
+        if cfg.parts_dir is not None and action == "open"
+        else None
+    )
     wall_start = _now()
     t0 = robot.now()
     out = operate_known_object(
@@ -510,9 +551,14 @@ def _operate(  # noqa: PLR0917
         world=world,
         rng=rng,
         config=cfg.episode,
-        on_observation=on_observation,
+        on_observation=recorder if recorder is not None else on_observation,
         name=action,
     )
+    note = f"from the map: model {rec.iri} followed in joint space, no learning; {out.phase.detail}"
+    part: PartRecord | None = None
+    if recorder is not None and cfg.parts_dir is not None:
+        part, why = recorder.part(obj, cfg.parts_dir)
+        note += f"; part: {why}"
     ep = _episode(
         obj,
         action,
@@ -521,6 +567,72 @@ def _operate(  # noqa: PLR0917
         _wall(wall_start, t0, out.phase.start_s),
         _wall(wall_start, t0, out.phase.end_s),
         rec.iri,
+        note,
     )
-    smap.put(ep, robot=robot.robot_id)
-    return TaskResult(ep, (ep,), rec, (out.phase,), True, out.reachable, disagrees=out.disagrees)
+    smap.put(ep, *([part] if part is not None else []), robot=robot.robot_id)
+    return TaskResult(
+        ep,
+        (ep,),
+        rec,
+        (out.phase,),
+        True,
+        out.reachable,
+        disagrees=out.disagrees,
+        part=part,
+    )
+
+
+class _PartRecorder:
+    """Observation hook of a re-open: records the head camera's cloud, the gripper pose and
+    the arm's link spheres (the self filter) every few steps, then reconstructs the part."""
+
+    def __init__(self, robot: Robot, every: int, inner: ObservationHook | None) -> None:
+        self.robot = robot
+        self.every = max(1, every)
+        self.inner = inner
+        self.geometry = ArmGeometry.for_robot(robot)
+        self.clouds: list[FloatArray] = []
+        self.poses: list[Pose] = []
+        self.shapes: list[list[LinkSphere]] = []
+
+    def __call__(self, obs: Observation) -> None:
+        if self.inner is not None:
+            self.inner(obs)
+        if obs.index % self.every:
+            return
+        self.robot.point_head(obs.X_world_gripper.position)
+        cloud = self.robot.capture(low_res=True).point_cloud()
+        X_wb = self.robot.base_pose().as_pose()
+        shapes = []
+        if self.geometry is not None:
+            sph = np.array(self.geometry.spheres_base(obs.joints.positions))
+            centres = X_wb.transform_points(sph[:, :3])
+            shapes = [LinkSphere(c, float(r)) for c, r in zip(centres, sph[:, 3], strict=True)]
+        self.clouds.append(cloud)
+        self.poses.append(obs.X_world_gripper)
+        self.shapes.append(shapes)
+
+    def part(self, obj: str, directory: Path) -> tuple[PartRecord | None, str]:
+        """The reconstructed part (files written under ``directory``) and what happened."""
+        if len(self.clouds) < 2:
+            return None, f"not reconstructed ({len(self.clouds)} clouds recorded)"
+        try:
+            rec = reconstruct_part(
+                self.clouds, self.poses, self_filter=link_shape_filter(self.shapes)
+            )
+        except (DegenerateDataError, InvalidInputError) as exc:
+            return None, f"not reconstructed ({exc})"
+        part_iri = _iri(obj, "part")
+        stem = f"{obj.rsplit('/', 1)[-1]}-{part_iri.rsplit('/', 1)[-1]}"
+        files = save_part(rec.part, directory, stem)
+        part = rec.part
+        record = PartRecord(
+            part_iri,
+            obj,
+            files.cloud_path.resolve().as_uri(),
+            "sha256:" + files.cloud_sha256,
+            part.point_count,
+            part.bbox_min,
+            part.bbox_max,
+        )
+        return record, f"{part.point_count} points from {len(self.clouds)} clouds"

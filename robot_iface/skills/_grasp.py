@@ -11,7 +11,13 @@ from articulation import FloatArray, Pose
 from robot_iface.skills._failure import FailureMode
 from robot_iface.skills._motion import Motion
 
-__all__ = ["GraspConfig", "GraspResult", "grasp_handle", "gripper_pose_for_handle"]
+__all__ = [
+    "GraspConfig",
+    "GraspResult",
+    "grasp_handle",
+    "gripper_pose_for_handle",
+    "handle_pose_for_gripper",
+]
 
 # Columns: the gripper's x, y, z axes in the handle frame (handle x out of the front, y along
 # the bar): approach z against the front normal, fingers (y) closing across the bar.
@@ -30,6 +36,12 @@ def gripper_pose_for_handle(X_world_handle: Pose, *, flip: bool = False) -> Pose
     if flip:
         rot = rot * Rotation.from_euler("z", np.pi)
     return X_world_handle @ Pose(np.zeros(3), rot.as_quat())
+
+
+def handle_pose_for_gripper(X_world_gripper: Pose) -> Pose:
+    """The handle frame of a grasping gripper pose (inverse of ``gripper_pose_for_handle``)."""
+    rot = Rotation.from_matrix(_R_HANDLE_GRIPPER)
+    return X_world_gripper @ Pose(np.zeros(3), rot.inv().as_quat())
 
 
 @dataclass(frozen=True, slots=True)

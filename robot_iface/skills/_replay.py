@@ -11,6 +11,7 @@ from articulation import ArticulationModel, FloatArray, Pose
 from robot_iface.control import JointTrajectoryFollower, PidConfig
 from robot_iface.robot import JointState
 from robot_iface.skills._failure import FailureMode
+from robot_iface.skills._grasp import grasp_handle, handle_pose_for_gripper
 from robot_iface.skills._motion import Motion
 
 __all__ = ["Observation", "ReplayConfig", "ReplayResult", "follow_model", "model_waypoints"]
@@ -51,8 +52,15 @@ class ReplayConfig:
     force_limit_n : a wrist force above this ...
     force_time_s : ... for this long stops the replay (too heavy / the model disagrees).
     slip_aperture_m : a gripper closing below this has lost the handle.
-    disagreement_m : the gripper further than this from the model pose (after the grasp
-        offset) means execution disagrees with the model.
+    disagreement_m : the hand further than this from the model's path (after the grasp
+        offset) means execution disagrees with the model: the replay stops at once
+        (``blocked``, ``disagrees``) so the caller can fall back to learning.
+    reach_tolerance_m : the replay has reached its goal when the handle is within this of
+        it along the model (the arm need not settle exactly: the part holds it).
+    end_stop_m : a follower that times out with the handle within this of the goal and
+        not moving has met the part's end stop there: reached (the detail says how short).
+    max_regrasps : after the gripper loses the handle, it grasps again where the model
+        says the handle is and goes on, this many times.
     pid : the follower's gains.
     """
 
@@ -62,7 +70,12 @@ class ReplayConfig:
     force_time_s: float = 0.3
     slip_aperture_m: float = 0.003
     disagreement_m: float = 0.04
-    pid: PidConfig = field(default_factory=lambda: PidConfig(max_velocity_rad_s=0.3))
+    reach_tolerance_m: float = 0.02
+    end_stop_m: float = 0.05
+    max_regrasps: int = 1
+    pid: PidConfig = field(
+        default_factory=lambda: PidConfig(max_velocity_rad_s=0.3, settle_timeout_s=1.5)
+    )
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -110,6 +123,13 @@ def model_waypoints(
     return np.array(out), qs
 
 
+def _path_deviation(model: ArticulationModel, X_offset: Pose, X_world_gripper: Pose) -> float:
+    """Distance (metres) of the hand from the model's path, after the grasp offset."""
+    X_model = X_world_gripper @ X_offset.inverse()
+    q = float(model.inverse(X_model.as_array()))
+    return float(np.linalg.norm(X_model.position - model.forward(q).position))
+
+
 def follow_model(
     motion: Motion,
     model: ArticulationModel,
@@ -122,6 +142,10 @@ def follow_model(
 
     The grasp offset (current gripper pose against the model pose at the current
     configuration) is kept, so a grasp a little off the learned one still tracks the path.
+    The replay has reached ``q_to`` when the handle is within ``reach_tolerance_m`` of it
+    (or stopped at an end stop within ``end_stop_m``); it stops at once when the hand
+    leaves the model's path by ``disagreement_m`` (``disagrees``); after a slip it grasps
+    the handle again where the model puts it (``max_regrasps``) and goes on.
     """
     cfg = config or ReplayConfig()
     robot = motion.robot
@@ -129,6 +153,76 @@ def follow_model(
     X = motion.X_world_gripper()
     q_from = float(model.inverse(X.as_array()))
     X_offset = model.forward(q_from).inverse() @ X
+    speed = max(float(np.linalg.norm(np.asarray(model.tangent(q_from))[:3])), 1e-6)
+    max_force = 0.0
+    steps_done = 0
+    steps_total = 0
+    regrasps = 0
+    q_start = q_from
+    index0 = 0
+    while True:
+        seg = _follow_segment(
+            motion, model, q_start, q_to, X_offset, cfg, on_observation, index0, speed
+        )
+        max_force = max(max_force, seg.max_force_n)
+        steps_done += seg.steps_done
+        steps_total = steps_done + (seg.steps_total - seg.steps_done)
+        index0 += seg.steps_done
+        lost = seg.failure in (FailureMode.SLIPPED_AT_START, FailureMode.SLIPPED_DURING_MOTION)
+        if not lost or regrasps >= cfg.max_regrasps:
+            moved = abs(seg.q_reached - q_from) * speed
+            failure = seg.failure
+            if lost:
+                failure = (
+                    FailureMode.SLIPPED_AT_START
+                    if moved < 0.01
+                    else FailureMode.SLIPPED_DURING_MOTION
+                )
+            return ReplayResult(
+                failure,
+                seg.q_reached,
+                steps_done,
+                steps_total,
+                seg.disagrees,
+                max_force,
+                seg.detail + (f" ({regrasps} re-grasp)" if regrasps else ""),
+            )
+        # the handle slipped out: grasp it again where the model says it is now
+        regrasps += 1
+        X_handle = handle_pose_for_gripper(model.forward(seg.q_reached) @ X_offset)
+        motion.controller.reset()
+        motion.controller.hold()
+        robot.open_gripper()
+        motion.retreat(0.06)
+        g = grasp_handle(motion, X_handle, q_seed=None)
+        if g.failure is not None or g.X_world_grasp is None:
+            return ReplayResult(
+                FailureMode.SLIPPED_DURING_MOTION,
+                seg.q_reached,
+                steps_done,
+                steps_total,
+                seg.disagrees,
+                max_force,
+                f"handle lost during the replay; re-grasp failed: {g.detail}",
+            )
+        motion.part_follows(model)
+        X = g.X_world_grasp
+        q_start = float(model.inverse((X @ X_offset.inverse()).as_array()))
+        X_offset = model.forward(q_start).inverse() @ X
+
+
+def _follow_segment(  # noqa: PLR0917
+    motion: Motion,
+    model: ArticulationModel,
+    q_from: float,
+    q_to: float,
+    X_offset: Pose,
+    cfg: ReplayConfig,
+    on_observation: ObservationHook | None,
+    index0: int,
+    speed: float,
+) -> ReplayResult:
+    robot = motion.robot
     plan = model_waypoints(
         motion,
         model,
@@ -152,7 +246,7 @@ def follow_model(
     follower = JointTrajectoryFollower(robot, cfg.pid)
     over_since: list[float | None] = [None]
     max_force = [0.0]
-    disagrees = [False]
+    deviation = [0.0]
 
     def abort(state: JointState) -> str | None:
         force = float(np.linalg.norm(robot.wrist_wrench().force))
@@ -160,6 +254,10 @@ def follow_model(
         now = robot.now()
         if robot.gripper_width() < cfg.slip_aperture_m:
             return "slip"
+        dev = _path_deviation(model, X_offset, motion.X_world_gripper())
+        deviation[0] = max(deviation[0], dev)
+        if dev > cfg.disagreement_m:
+            return "disagrees"
         if force > cfg.force_limit_n:
             since = now if over_since[0] is None else over_since[0]
             over_since[0] = since
@@ -170,40 +268,56 @@ def follow_model(
         return None
 
     def hook(i: int, state: JointState) -> None:
-        Xw = motion.X_world_gripper()
-        expected = model.forward(float(qs[i])) @ X_offset
-        if float(np.linalg.norm(Xw.position - expected.position)) > cfg.disagreement_m:
-            disagrees[0] = True
         if on_observation is not None:
-            on_observation(Observation(i, float(qs[i]), state, Xw, robot.now()))
+            Xw = motion.X_world_gripper()
+            on_observation(Observation(index0 + i, float(qs[i]), state, Xw, robot.now()))
 
     res = follower.follow(waypoints, dt_s=motion.config.dt_s, on_waypoint=hook, abort=abort)
     motion.controller.reset()
     motion.controller.hold()
-    q_reached = float(model.inverse(motion.X_world_gripper().as_array()))
-    moved = abs(q_reached - q_from) * float(np.linalg.norm(np.asarray(model.tangent(q_from))[:3]))
+    X_end = motion.X_world_gripper()
+    q_reached = float(model.inverse((X_end @ X_offset.inverse()).as_array()))
+    moved = abs(q_reached - q_from) * speed
+    short = abs(q_to - q_reached) * speed
     failure: FailureMode | None = None
+    disagrees = False
     detail = "reached"
     if res.stop_reason == "slip":
         failure = (
             FailureMode.SLIPPED_AT_START if moved < 0.01 else FailureMode.SLIPPED_DURING_MOTION
         )
         detail = "handle lost during the replay"
+    elif res.stop_reason == "disagrees":
+        failure = FailureMode.BLOCKED
+        disagrees = True
+        detail = (
+            f"execution disagrees with the model: the hand left its path by "
+            f"{deviation[0]:.3f} m (> {cfg.disagreement_m} m)"
+        )
     elif res.stop_reason == "force":
         failure = (
             FailureMode.TOO_HEAVY_AT_START if moved < 0.01 else FailureMode.TOO_HEAVY_DURING_MOTION
         )
         detail = f"force above {cfg.force_limit_n} N"
-        disagrees[0] = True
+        disagrees = True
     elif not res.completed:
-        failure = FailureMode.TIMEOUT
-        detail = "the follower did not settle on the last waypoint"
+        still = float(np.max(np.abs(robot.arm_state().velocities))) < 0.05
+        if short <= cfg.reach_tolerance_m:
+            detail = f"reached within {short:.3f} m"
+        elif short <= cfg.end_stop_m and still:
+            detail = f"stopped at an end stop {short:.3f} m short of the goal"
+        else:
+            failure = FailureMode.TIMEOUT
+            detail = (
+                f"the follower did not get the handle to the goal ({short:.3f} m short, "
+                f"reference done at waypoint {res.reached_index + 1} of {len(waypoints)})"
+            )
     return ReplayResult(
         failure,
         q_reached,
         res.reached_index + 1,
         len(waypoints),
-        disagrees[0],
+        disagrees,
         max_force[0],
         detail,
     )
