@@ -11,6 +11,8 @@ Measures, in the same run:
 - the median latency of each named query (whole map and kitchen-scoped variants) through
   ``SemanticMap`` on the embedded store, and of the same SPARQL text (same bindings) on
   rdflib's engine;
+- before/after for the episode queries (never opened, last attempt failed): the SPARQL
+  text on the embedded store (the remote path) vs ``SemanticMap``'s in-memory episode index;
 - the median latency of one SHACL-validated write (object + handle) on the embedded store,
   and the time of ``validate()`` over the whole map.
 
@@ -161,6 +163,15 @@ def median_ms(fn: Callable[[], object], *, reps: int, budget_s: float) -> float:
         if time.perf_counter() - start > budget_s and len(times) >= 3:
             break
     return statistics.median(times) * 1e3
+
+
+#: The named queries the in-memory episode index answers.
+EPISODE_QUERIES = (
+    "never_opened",
+    "never_opened_in_kitchen",
+    "last_attempt_failed",
+    "last_attempt_failed_in_kitchen",
+)
 
 
 def cases(n: int) -> list[tuple[str, str, dict[str, Any]]]:
@@ -353,6 +364,33 @@ def main(argv: list[str] | None = None) -> int:
             ref = None if rdflib_runner is None else rdflib_runner.measure(name, b)
             rows.append((label, emb, ref))
 
+        # before/after: the episode queries as SPARQL on the store (how SemanticMap answered
+        # them before the episode index, and how it still does on a remote store)
+        from rdflib import URIRef
+
+        smap._episode_idx = None  # type: ignore[attr-defined]
+        t = time.perf_counter()
+        smap.objects_never_opened()
+        episode_index_ms = (time.perf_counter() - t) * 1e3
+        after = dict((label, e) for label, e, _ in rows)
+        episode_rows: list[tuple[str, float, float, float]] = []
+        for label, name, b in cases(n):
+            if name not in EPISODE_QUERIES:
+                continue
+            text = NAMED_QUERIES[name][0]
+            binds = {"kitchen": URIRef(b["kitchen"][1])} if "kitchen" in b else None
+            before = median_ms(
+                lambda t=text, bb=binds: backend.select(t, bb), reps=30, budget_s=5.0
+            )
+            call = embedded_call(smap, name, b)
+
+            def uncached(c: Callable[[], object] = call) -> object:
+                smap._episode_idx._cache.clear()  # type: ignore[attr-defined]
+                return c()
+
+            cold = median_ms(uncached, reps=100, budget_s=3.0)
+            episode_rows.append((label, before, after[label], cold))
+
         # the nearest query as SPARQL on Oxigraph (what a remote store runs), for reference
         from rdflib import XSD, Literal
 
@@ -401,6 +439,21 @@ def main(argv: list[str] | None = None) -> int:
             ratio = f"{'> ' + format(limit_s * 1000 / emb, '.0f'):>16s}" if emb else f"{'-':>16s}"
         print(f"{label:30s} {emb:12.3f} {ref_s} {ratio}")
     print("-" * 73)
+    print()
+    print("episode queries: SPARQL on the embedded store (before) vs the episode index (after)")
+    print("(index: answer cached until the next write; after a write: recomputed from the index)")
+    print(
+        f"{'query':30s} {'SPARQL ms':>10s} {'index ms':>10s} {'ratio':>8s} "
+        f"{'after write':>12s} {'ratio':>8s}"
+    )
+    print("-" * 82)
+    for label, before, idx, cold in episode_rows:
+        print(
+            f"{label:30s} {before:10.3f} {idx:10.3f} {before / idx:8.0f} "
+            f"{cold:12.3f} {before / cold:8.0f}"
+        )
+    print("-" * 82)
+    print(f"episode index build on first episode query: {episode_index_ms:.1f} ms")
     print(f"nearest_object as SPARQL on Oxigraph (remote path): {sparql_nearest:.3f} ms")
     print(f"spatial index build on first nearest query: {index_ms:.1f} ms")
     print(f"one SHACL-validated write (object + handle), embedded: {write_ms:.1f} ms")

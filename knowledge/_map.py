@@ -29,6 +29,7 @@ from articulation.errors import (
     StoreError,
 )
 from knowledge import _queries as Q  # noqa: N812
+from knowledge._episode_index import EpisodeIndex, FailedRow
 from knowledge._import import (
     ImportReport,
     import_graph_name,
@@ -199,6 +200,7 @@ class SemanticMap:
         # writes read, validate, then apply: one at a time per process
         self._lock = threading.RLock()
         self._listeners: list[ChangeListener] = []
+        self._episode_idx: EpisodeIndex | None = None
 
     # lifecycle ------------------------------------------------------------------------------
     @classmethod
@@ -587,6 +589,15 @@ class SemanticMap:
                 _log.exception("map change listener %r failed", listener)
 
     def _after_write(self, changed: set[Node]) -> None:
+        """Keep the in-memory indexes in step with a committed write."""
+        if self._episode_idx is not None:
+            try:
+                self._episode_idx.refresh(changed, self._backend.triples_of(changed))
+            except Exception:  # rebuilt from the store on next use
+                self._episode_idx = None
+        self._refresh_spatial(changed)
+
+    def _refresh_spatial(self, changed: set[Node]) -> None:
         """Keep the spatial index in step: re-read the positions of touched objects."""
         if self._index is None or not self._index_loaded:
             return
@@ -942,43 +953,86 @@ class SemanticMap:
             self._index_loaded = True
         return self._index
 
+    def _episodes_index(self) -> EpisodeIndex:
+        """The in-memory episode index (single-process stores), built on first use."""
+        with self._lock:
+            if self._episode_idx is None:
+                q_eps, q_objs, q_kitchens = EpisodeIndex.QUERIES
+                eps = [
+                    {k: json_to_node(v) for k, v in r.items()}
+                    for r in self._backend.select(q_eps).rows
+                ]
+                objs = [r["o"]["value"] for r in self._backend.select(q_objs).rows]
+                kitchens = [
+                    (r["o"]["value"], r["k"]["value"])
+                    for r in self._backend.select(q_kitchens).rows
+                    if r["k"]["type"] == "uri"
+                ]
+                self._episode_idx = EpisodeIndex.from_rows(eps, objs, kitchens)
+            return self._episode_idx
+
     def objects_never_opened(self, *, kitchen: str | None = None) -> list[str]:
-        """Objects no explore/open/teach/traverse episode has succeeded on, by IRI."""
+        """Objects no explore/open/teach/traverse episode has succeeded on, by IRI.
+
+        On the embedded and in-memory stores an in-memory episode index answers (built on
+        first use, refreshed by every write); on a remote store, SPARQL does.
+        """
+        if kitchen is not None:
+            self._check_iri(kitchen)
+        if not self._backend.remote:
+            with self._lock:
+                return self._episodes_index().never_opened(kitchen)
         if kitchen is None:
             rows = self._backend.select(Q.NEVER_OPENED).rows
         else:
-            self._check_iri(kitchen)
             rows = self._backend.select(
                 Q.NEVER_OPENED_IN_KITCHEN, {"kitchen": URIRef(kitchen)}
             ).rows
         return sorted({r["object"]["value"] for r in rows})
 
     def objects_last_failed(self, *, kitchen: str | None = None) -> list[LastFailure]:
-        """Objects whose latest attempt (by start time) failed, with why, by object IRI."""
-        if kitchen is None:
-            rows = self._backend.select(Q.LAST_ATTEMPT_FAILED).rows
-        else:
+        """Objects whose latest attempt (by start time) failed, with why, by object IRI.
+
+        Answered like ``objects_never_opened`` (episode index, or SPARQL on a remote store).
+        """
+        if kitchen is not None:
             self._check_iri(kitchen)
-            rows = self._backend.select(
-                Q.LAST_ATTEMPT_FAILED_IN_KITCHEN, {"kitchen": URIRef(kitchen)}
-            ).rows
+        failed: list[FailedRow]
+        if not self._backend.remote:
+            with self._lock:
+                failed = self._episodes_index().last_failed(kitchen)
+        else:
+            if kitchen is None:
+                rows = self._backend.select(Q.LAST_ATTEMPT_FAILED).rows
+            else:
+                rows = self._backend.select(
+                    Q.LAST_ATTEMPT_FAILED_IN_KITCHEN, {"kitchen": URIRef(kitchen)}
+                ).rows
+            rows.sort(key=lambda r: (r["object"]["value"], r["episode"]["value"]))
+            failed = [
+                (
+                    r["object"]["value"],
+                    r["episode"]["value"],
+                    None if r.get("mode") is None else r["mode"]["value"],
+                    parse_datetime(json_to_node(r["end"])),
+                )
+                for r in rows
+            ]
         out = []
         seen: set[str] = set()
-        rows.sort(key=lambda r: (r["object"]["value"], r["episode"]["value"]))
-        for r in rows:
-            if r["object"]["value"] in seen:  # two latest episodes at the same instant
+        for obj, ep, mode, end in failed:
+            if obj in seen:  # two latest episodes at the same instant
                 continue
-            seen.add(r["object"]["value"])
-            mode = r.get("mode")
+            seen.add(obj)
             out.append(
                 LastFailure(
-                    object=r["object"]["value"],
-                    episode=r["episode"]["value"],
+                    object=obj,
+                    episode=ep,
                     failure_mode=cast(
                         FailureMode | None,
-                        None if mode is None else FAILURE_NAME.get(URIRef(mode["value"])),
+                        None if mode is None else FAILURE_NAME.get(URIRef(mode)),
                     ),
-                    end=parse_datetime(json_to_node(r["end"])),
+                    end=end,
                 )
             )
         return out
