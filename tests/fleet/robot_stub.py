@@ -24,11 +24,11 @@ from knowledge import EpisodeRecord, SemanticMap
 from robot_iface.service import (
     ServeOptions,
     Service,
-    ServiceError,
     TaskContext,
     TaskOutcome,
     TaskRequest,
     load_config,
+    resolve_object,
 )
 from tests.robot_iface.service.helpers import fill_map
 
@@ -43,12 +43,7 @@ class StubExecutor:
         self.runs = 0
 
     def resolve(self, request: TaskRequest) -> str:
-        if request.object is None:
-            raise ServiceError(
-                "unknown_object", "the stub robot takes object IRIs only", status=404
-            )
-        self.smap.get_object(request.object)  # NotFoundError -> the service's error reply
-        return request.object
+        return resolve_object(self.smap, request)
 
     def __call__(self, request: TaskRequest, object_iri: str, context: TaskContext) -> TaskOutcome:
         start = datetime.now(UTC)

@@ -1,0 +1,550 @@
+"""Load benchmark: many SPARQL clients over zenoh and HTTP, a fleet publishing state, a
+robot running tasks, all at once, on loopback. Bounded and self-stopping.
+
+Run: ``.venv/bin/python benchmarks/load.py`` (``--quick`` for a small run; ``--json FILE``
+writes the figures).
+
+Processes:
+
+- the service (this script with ``--serve``): an in-memory map of ``--objects`` drawers,
+  served over zenoh and HTTP with limits (``query_timeout_s`` 5 s, ``max_results`` 2000,
+  4 concurrent evaluations); it serves ``--robots`` robots that publish their state at
+  10 Hz, and one of them (``r0``) runs tasks: a task is 1 s of "motion" and an episode
+  written to the map. A control loop thread in the same process runs at 100 Hz and records
+  its largest gap between two iterations: the service's query work must never starve it.
+- ``--clients`` client processes (this script with ``--client``), half over zenoh, half
+  over HTTP, each sending ``--queries`` queries: 90 % a small named query (one object's
+  handle pose), 9 % a list query (every drawer's label), 1 % a heavy cross product that
+  the result limit must cut off (answered with ``too_many_results``: counted as
+  "limited", not as an error);
+- this process: subscribes to every robot's state (rate per robot), submits tasks to
+  ``r0`` one after the other while the clients run, and measures the small query alone
+  before the load starts (the baseline of the ratio column).
+
+Reported: per transport the number of queries, errors (anything but a result or the
+expected limit), limited, p50/p99/max latency in ms and p50 against the unloaded baseline;
+the control loop's largest gap; the lowest state rate of any robot; tasks run.
+Everything stops after ``--budget-s`` seconds at most (clients are killed, the run
+reports what it got and fails).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import random
+import select
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import urllib.error
+import urllib.parse
+import urllib.request
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+AM = "https://w3id.org/artimap#"
+OBJ = "https://w3id.org/artimap/data/load/object{}"
+KITCHEN = "https://w3id.org/artimap/data/load/kitchen"
+SMALL = (
+    "SELECT ?handle ?x ?y ?z WHERE {{ <{obj}> <" + AM + "hasHandle> ?handle . "
+    "?handle <" + AM + "hasPose> ?p . ?p <" + AM + "x> ?x ; <" + AM + "y> ?y ; <" + AM + "z> ?z }}"
+)
+LIST = "SELECT ?o ?label WHERE { ?o a <" + AM + "Drawer> ; <" + AM + "label> ?label }"
+HEAVY = "SELECT * WHERE { ?a ?b ?c . ?d ?e ?f }"
+TOKEN = "load-benchmark-token-0123456789"
+CONFIG = f"""
+[limits]
+query_timeout_s = 5.0
+max_results = 2000
+max_concurrent_queries = 4
+
+[[credentials]]
+name = "load"
+token = "{TOKEN}"
+scopes = ["update", "task"]
+"""
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+# the service -------------------------------------------------------------------------------
+def serve(args: argparse.Namespace) -> int:
+    from datetime import UTC, datetime
+
+    import numpy as np
+
+    from articulation import Pose
+    from knowledge import ArticulatedObjectRecord, EpisodeRecord, HandleRecord, SemanticMap
+    from robot_iface.service import (
+        ServeOptions,
+        Service,
+        TaskContext,
+        TaskOutcome,
+        TaskRequest,
+        load_config,
+        resolve_object,
+    )
+
+    smap = SemanticMap.open("memory:")
+    records: list[Any] = []
+    q = np.array([0.0, 0.0, 0.0, 1.0])
+    for i in range(args.objects):
+        obj = OBJ.format(i)
+        pos = np.array([0.5 * (i % 20), 0.6 * (i // 20), 0.8])
+        records.append(
+            ArticulatedObjectRecord(
+                obj, "drawer", KITCHEN, Pose(pos, q), np.array([0.5, 0.2, 0.5]), label=f"d{i}"
+            )
+        )
+        records.append(HandleRecord(obj + "/handle", obj, "bar", Pose(pos + 0.03, q)))
+    smap.add(*records)
+
+    class Executor:
+        runs = 0
+
+        def resolve(self, request: TaskRequest) -> str:
+            return resolve_object(smap, request)
+
+        def __call__(self, request: TaskRequest, obj: str, context: TaskContext) -> TaskOutcome:
+            start = datetime.now(UTC)
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < 1.0 and not context.cancelled():
+                context.progress(time.monotonic() - t0)
+                time.sleep(0.02)
+            iri = f"https://w3id.org/artimap/data/load/episode/{time.time_ns()}"
+            smap.put(
+                EpisodeRecord(
+                    iri, obj, request.action, "r0", start, datetime.now(UTC), "succeeded"
+                ),
+                robot="r0",
+            )
+            Executor.runs += 1
+            return TaskOutcome(True, object=obj, episode=iri)
+
+    options = ServeOptions(
+        map="memory:",
+        zenoh_listen=(args.endpoint,),
+        http=f"127.0.0.1:{args.http_port}",
+        config=load_config(Path(args.config)),
+    )
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    gap: dict[str, Any] = {"n": 0, "late": []}
+
+    def control_loop() -> None:
+        last = time.monotonic()
+        while not stop.is_set():
+            time.sleep(0.01)
+            now = time.monotonic()
+            if now - last > 0.02:  # (wall time, gap) of every late iteration
+                gap["late"].append((time.time(), now - last))
+            gap["n"] += 1
+            last = now
+
+    with Service(options, smap=smap) as service:
+        for r in range(args.robots):
+            rid = f"r{r}"
+
+            def state(r: int = r) -> dict[str, Any]:
+                return {"time_robot": time.time(), "base": {"x": 0.1 * r, "y": 0.0, "yaw": 0.0}}
+
+            service.add_robot(rid, executor=Executor() if r == 0 else None, state=state)
+        loop = threading.Thread(target=control_loop, daemon=True)
+        loop.start()
+        assert service.http is not None
+        print(json.dumps({"ready": True, "http": service.http.url}), flush=True)
+        stop.wait()
+        loop.join(timeout=5)
+        print(
+            json.dumps(
+                {"late": gap["late"], "loop_iterations": gap["n"], "tasks_run": Executor.runs}
+            ),
+            flush=True,
+        )
+    smap.close()
+    return 0
+
+
+# a client ----------------------------------------------------------------------------------
+def client(args: argparse.Namespace) -> int:
+    rng = random.Random(args.seed)
+    out: list[tuple[str, float, str]] = []  # (kind, seconds, outcome)
+
+    def pick() -> tuple[str, str]:
+        u = rng.random()
+        if u < 0.01:
+            return "heavy", HEAVY
+        if u < 0.10:
+            return "list", LIST
+        return "small", SMALL.format(obj=OBJ.format(rng.randrange(args.objects)))
+
+    if args.transport == "zenoh":
+        from robot_iface.service import ServiceError, ZenohClient
+
+        with ZenohClient([args.endpoint], timeout_s=30) as c:
+            for _ in range(args.queries):
+                kind, query = pick()
+                t0 = time.perf_counter()
+                try:
+                    c.select(query)
+                    outcome = "ok"
+                except ServiceError as exc:
+                    outcome = exc.code
+                except Exception as exc:  # a lost reply, a broken session: an error
+                    outcome = f"client:{type(exc).__name__}"
+                out.append((kind, time.perf_counter() - t0, outcome))
+    else:
+        import http.client
+
+        host, port = urllib.parse.urlsplit(args.endpoint).netloc.split(":")
+        conn = http.client.HTTPConnection(host, int(port), timeout=30)
+        for _ in range(args.queries):
+            kind, query = pick()
+            body = urllib.parse.urlencode({"query": query})
+            t0 = time.perf_counter()
+            try:
+                conn.request(
+                    "POST",
+                    "/sparql",
+                    body=body,
+                    headers={
+                        "Content-Type": "application/x-www-form-urlencoded",
+                        "Accept": "application/sparql-results+json",
+                    },
+                )
+                resp = conn.getresponse()
+                data = resp.read()
+                if resp.status == 200:
+                    json.loads(data)
+                    outcome = "ok"
+                else:
+                    outcome = str(json.loads(data).get("error", resp.status))
+            except Exception as exc:
+                outcome = f"client:{type(exc).__name__}"
+                conn.close()
+                conn = http.client.HTTPConnection(host, int(port), timeout=30)
+            out.append((kind, time.perf_counter() - t0, outcome))
+        conn.close()
+    print(json.dumps(out), flush=True)
+    return 0
+
+
+# the run -----------------------------------------------------------------------------------
+def _pct(values: list[float], p: float) -> float:
+    if not values:
+        return float("nan")
+    s = sorted(values)
+    return s[min(len(s) - 1, round(p / 100 * (len(s) - 1)))]
+
+
+def run(
+    *,
+    clients: int,
+    queries: int,
+    robots: int,
+    objects: int,
+    budget_s: float,
+    idle_s: float = 5.0,
+) -> dict[str, Any]:
+    """One bounded load run; the figures (see the module docstring)."""
+    import zenoh
+
+    from robot_iface.service import ZenohClient
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    http_port = free_port()
+    deadline = time.monotonic() + budget_s
+    tmp = tempfile.mkdtemp(prefix="artimap-load-")
+    cfg = Path(tmp) / "serve.toml"
+    cfg.write_text(CONFIG, encoding="utf-8")
+    me = str(Path(__file__).resolve())
+    server = subprocess.Popen(
+        [
+            sys.executable,
+            me,
+            "--serve",
+            "--endpoint",
+            endpoint,
+            "--http-port",
+            str(http_port),
+            "--config",
+            str(cfg),
+            "--robots",
+            str(robots),
+            "--objects",
+            str(objects),
+        ],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    procs: list[subprocess.Popen[str]] = []
+    result: dict[str, Any] = {"complete": False}
+    try:
+        assert server.stdout is not None
+        ready, _, _ = select.select([server.stdout], [], [], 120)
+        line = server.stdout.readline() if ready else ""
+        if not line:
+            raise RuntimeError(
+                f"the service did not start: {server.stderr.read() if server.stderr else ''}"
+            )
+        http_url = json.loads(line)["http"]
+        counts: dict[str, int] = {}
+        lock = threading.Lock()
+        with ZenohClient([endpoint], token=TOKEN, timeout_s=30) as zc:
+
+            def on_state(sample: zenoh.Sample) -> None:
+                key = str(sample.key_expr)
+                with lock:
+                    counts[key] = counts.get(key, 0) + 1
+
+            # the machine's own scheduling noise: the control loop with no load at all
+            t_idle = (time.time(), time.time() + idle_s)
+            time.sleep(idle_s)
+            # baseline: the small query alone, before any load
+            base = []
+            for i in range(200):
+                t0 = time.perf_counter()
+                zc.select(SMALL.format(obj=OBJ.format(i % objects)))
+                base.append(time.perf_counter() - t0)
+            sub = zc.session.declare_subscriber("artimap/robot/*/state", on_state)
+            t_start = time.monotonic()
+            t_load0 = time.time()
+            for k in range(clients):
+                transport = "zenoh" if k % 2 == 0 else "http"
+                procs.append(
+                    subprocess.Popen(
+                        [
+                            sys.executable,
+                            me,
+                            "--client",
+                            "--transport",
+                            transport,
+                            "--endpoint",
+                            endpoint if transport == "zenoh" else http_url,
+                            "--queries",
+                            str(queries),
+                            "--objects",
+                            str(objects),
+                            "--seed",
+                            str(k),
+                        ],
+                        cwd=REPO,
+                        stdout=subprocess.PIPE,
+                        stderr=subprocess.PIPE,
+                        text=True,
+                    )
+                )
+            # one robot runs tasks while the clients query
+            tasks = {"ok": 0, "failed": 0}
+
+            def task_loop() -> None:
+                i = 0
+                while any(p.poll() is None for p in procs) and time.monotonic() < deadline:
+                    try:
+                        acc = zc.task("r0", {"action": "open", "object": OBJ.format(i % objects)})
+                        final = zc.wait("r0", acc["task"], timeout_s=60)
+                        tasks["ok" if final["status"] == "succeeded" else "failed"] += 1
+                    except Exception:
+                        tasks["failed"] += 1
+                    i += 1
+
+            tl = threading.Thread(target=task_loop, daemon=True)
+            tl.start()
+            outputs = []
+            for p in procs:
+                left = max(0.1, deadline - time.monotonic())
+                try:
+                    stdout, stderr = p.communicate(timeout=left)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.communicate()
+                    outputs.append(None)
+                    continue
+                if p.returncode != 0 or not stdout:
+                    print(f"a client failed: {stderr[-2000:]}", file=sys.stderr)
+                outputs.append(json.loads(stdout) if p.returncode == 0 and stdout else None)
+            elapsed = time.monotonic() - t_start
+            t_load1 = time.time()
+            tl.join(timeout=max(1.0, deadline - time.monotonic()))
+            sub.undeclare()
+        server.send_signal(signal.SIGTERM)
+        stdout, _ = server.communicate(timeout=60)
+        stats = json.loads([ln for ln in stdout.splitlines() if ln.startswith("{")][-1])
+        rows: dict[str, dict[str, Any]] = {}
+        for k, out in enumerate(outputs):
+            transport = "zenoh" if k % 2 == 0 else "http"
+            row = rows.setdefault(
+                transport, {"queries": 0, "errors": 0, "limited": 0, "lat": [], "codes": {}}
+            )
+            if out is None:
+                row["errors"] += queries
+                row["codes"]["client_died_or_timed_out"] = (
+                    row["codes"].get("client_died_or_timed_out", 0) + 1
+                )
+                continue
+            for kind, seconds, outcome in out:
+                row["queries"] += 1
+                if outcome == "ok" and kind != "heavy":
+                    row["lat"].append(seconds)
+                elif kind == "heavy" and outcome in ("too_many_results", "timeout"):
+                    row["limited"] += 1
+                else:
+                    row["errors"] += 1
+                    row["codes"][f"{kind}:{outcome}"] = row["codes"].get(f"{kind}:{outcome}", 0) + 1
+        base_p50 = statistics.median(base)
+        table = []
+        for transport, row in rows.items():
+            lat = row.pop("lat")
+            table.append(
+                {
+                    "transport": transport,
+                    **row,
+                    "p50_ms": _pct(lat, 50) * 1000,
+                    "p99_ms": _pct(lat, 99) * 1000,
+                    "max_ms": max(lat, default=float("nan")) * 1000,
+                    "x_unloaded": _pct(lat, 50) / base_p50,
+                }
+            )
+
+        def gap_max(t0: float, t1: float) -> float:
+            return max((g for t, g in stats["late"] if t0 <= t <= t1), default=0.02) * 1000
+
+        def late_share(t0: float, t1: float, over_s: float) -> float:
+            """Share of the loop's time spent in gaps longer than ``over_s``."""
+            return sum(g for t, g in stats["late"] if t0 <= t <= t1 and g > over_s) / (t1 - t0)
+
+        rates = {
+            f"r{r}": counts.get(f"artimap/robot/r{r}/state", 0) / elapsed for r in range(robots)
+        }
+        result = {
+            "complete": all(o is not None for o in outputs),
+            "clients": clients,
+            "queries_per_client": queries,
+            "robots": robots,
+            "objects": objects,
+            "elapsed_s": elapsed,
+            "baseline_small_p50_ms": base_p50 * 1000,
+            "rows": table,
+            "errors": sum(r["errors"] for r in table),
+            "loop_gap_max_ms": gap_max(t_load0, t_load1),
+            "loop_gap_idle_max_ms": gap_max(*t_idle),
+            "loop_time_in_gaps_over_100ms": late_share(t_load0, t_load1, 0.1),
+            "loop_time_in_gaps_over_100ms_idle": late_share(*t_idle, 0.1),
+            "loop_iterations": stats["loop_iterations"],
+            "state_rate_min_hz": min(rates.values()),
+            "state_rate_max_hz": max(rates.values()),
+            "tasks_ok": tasks["ok"],
+            "tasks_failed": tasks["failed"],
+        }
+        return result
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+        if server.poll() is None:
+            server.kill()
+            server.wait()
+        with contextlib.suppress(OSError):
+            cfg.unlink()
+            os.rmdir(tmp)
+
+
+def starved(res: dict[str, Any]) -> bool:
+    """The control loop counts as starved if it stopped for longer than 2 s and 5 times its
+    longest stop with no load (the machine's own noise), or a robot's state rate fell
+    below 2 Hz."""
+    gap = res["loop_gap_max_ms"] > max(2000.0, 5 * res["loop_gap_idle_max_ms"])
+    return bool(gap or res["state_rate_min_hz"] < 2.0)
+
+
+def print_table(res: dict[str, Any]) -> None:
+    print(
+        f"load: {res['clients']} clients x {res['queries_per_client']} queries, "
+        f"{res['robots']} robots at 10 Hz, {res['objects']} objects, {res['elapsed_s']:.1f} s"
+    )
+    print("| transport | queries | errors | limited | p50 ms | p99 ms | max ms | p50 x unloaded |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in res["rows"]:
+        print(
+            f"| {r['transport']} | {r['queries']} | {r['errors']} | {r['limited']} | "
+            f"{r['p50_ms']:.2f} | {r['p99_ms']:.2f} | {r['max_ms']:.1f} | {r['x_unloaded']:.1f} |"
+        )
+    print(f"unloaded small query over zenoh (baseline): p50 {res['baseline_small_p50_ms']:.2f} ms")
+    print(
+        f"control loop (100 Hz, in the service process): largest gap under load "
+        f"{res['loop_gap_max_ms']:.1f} ms; with no load at all {res['loop_gap_idle_max_ms']:.1f} ms "
+        f"(the machine's own scheduling noise); {res['loop_iterations']} iterations; time "
+        f"in gaps > 100 ms: {100 * res['loop_time_in_gaps_over_100ms']:.1f} % under load, "
+        f"{100 * res['loop_time_in_gaps_over_100ms_idle']:.1f} % idle"
+    )
+    print(
+        f"robot state: lowest rate {res['state_rate_min_hz']:.1f} Hz, highest "
+        f"{res['state_rate_max_hz']:.1f} Hz (nominal 10)"
+    )
+    print(f"tasks on r0: {res['tasks_ok']} succeeded, {res['tasks_failed']} failed")
+    for r in res["rows"]:
+        if r["codes"]:
+            print(f"errors ({r['transport']}): {r['codes']}")
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--quick", action="store_true", help="4 clients x 100 queries, 20 robots")
+    p.add_argument("--json", type=Path, help="also write the figures as JSON here")
+    p.add_argument("--clients", type=int)
+    p.add_argument("--queries", type=int)
+    p.add_argument("--robots", type=int, default=20)
+    p.add_argument("--objects", type=int, default=200)
+    p.add_argument("--budget-s", type=float)
+    # child roles
+    p.add_argument("--serve", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--client", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--endpoint", help=argparse.SUPPRESS)
+    p.add_argument("--http-port", type=int, help=argparse.SUPPRESS)
+    p.add_argument("--config", help=argparse.SUPPRESS)
+    p.add_argument("--transport", help=argparse.SUPPRESS)
+    p.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
+    args = p.parse_args()
+    if args.serve:
+        return serve(args)
+    if args.client:
+        return client(args)
+    clients = args.clients or (4 if args.quick else 16)
+    queries = args.queries or (100 if args.quick else 1000)
+    budget = args.budget_s or (120.0 if args.quick else 600.0)
+    res = run(
+        clients=clients,
+        queries=queries,
+        robots=args.robots,
+        objects=args.objects,
+        budget_s=budget,
+        idle_s=3.0 if args.quick else 10.0,
+    )
+    print_table(res)
+    if args.json:
+        args.json.write_text(json.dumps(res, indent=1), encoding="utf-8")
+    ok = res["complete"] and res["errors"] == 0 and not starved(res)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

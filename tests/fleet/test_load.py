@@ -1,0 +1,40 @@
+"""Load: ``benchmarks/load.py --quick`` (4 clients over zenoh and HTTP, 20 robots
+publishing state at 10 Hz, one robot running tasks): no error, every heavy query cut off by
+the result limit, the robot's control loop and the state publishers never starved."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.fleet.helpers import REPO
+
+pytestmark = [pytest.mark.net, pytest.mark.slow]
+
+
+def test_quick_load_run_has_no_errors_and_no_starvation(tmp_path: Path) -> None:
+    out = tmp_path / "load.json"
+    proc = subprocess.run(
+        [sys.executable, str(REPO / "benchmarks" / "load.py"), "--quick", "--json", str(out)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=400,
+        check=False,
+    )
+    print(proc.stdout)
+    assert out.exists(), proc.stderr
+    res = json.loads(out.read_text())
+    assert res["complete"], proc.stderr
+    assert res["errors"] == 0, res["rows"]
+    assert sum(r["queries"] for r in res["rows"]) == 4 * 100
+    assert res["tasks_ok"] >= 1 and res["tasks_failed"] == 0
+    # no starvation (generous: the machine is shared): the 100 Hz loop never stopped for
+    # over 2 s and 5 times its stops with no load, every robot kept publishing (> 2 Hz)
+    assert res["loop_gap_max_ms"] < max(2000, 5 * res["loop_gap_idle_max_ms"]), res
+    assert res["state_rate_min_hz"] > 2, res
+    assert proc.returncode == 0, proc.stdout + proc.stderr
