@@ -225,6 +225,7 @@ class ArmGeometry:
     )
     _mount: dict[float, FloatArray] = field(default_factory=dict, repr=False)
     _bodies: dict[float, CollisionWorld] = field(default_factory=dict, repr=False)
+    _last: dict[bytes, FloatArray] = field(default_factory=dict, repr=False)
 
     @classmethod
     def for_robot(cls, robot: Robot, *, tolerance_m: float = 0.002) -> ArmGeometry | None:
@@ -264,7 +265,15 @@ class ArmGeometry:
 
     def spheres_base(self, q: FloatArray) -> FloatArray:
         """(K, 4) sphere centres (metres, base frame) and radii of every link and the hand."""
-        return self._spheres(self.frames_base(q))
+        qa = np.asarray(q, dtype=np.float64)
+        key = qa.tobytes() + np.float64(self.robot.torso_height()).tobytes()
+        hit = self._last.get(key)
+        if hit is not None:
+            return hit.copy()
+        out = self._spheres(self.frames_base(qa))
+        self._last.clear()  # one entry: the collision check and the self check share it
+        self._last[key] = out
+        return out.copy()
 
     def link_of_sphere(self) -> FloatArray:
         """(K,) index of the link (0 = the shoulder ... 9 = the fingertips) of each sphere."""
