@@ -214,3 +214,41 @@ def test_no_server_and_no_snapshot_is_a_clear_error(tmp_path: Path) -> None:
     server.stop()
     with pytest.raises(StoreError, match="no snapshot"):
         JournaledBackend(plain(server), tmp_path / "j", retry_s=0)
+
+
+def test_serve_on_a_journaled_remote_store_acknowledges_updates_while_the_server_is_down(
+    tmp_path: Path,
+) -> None:
+    from robot_iface.service import ZenohClient
+    from tests.fleet.helpers import ServeProcess, free_port
+    from tests.fleet.test_sigkill import episode_update
+    from tests.robot_iface.service.helpers import TOKEN, write_config
+
+    server = OxigraphServer(tmp_path / "ox")
+    store = f"{server.store}?journal={tmp_path / 'journal'}"
+    with SemanticMap.open(server.store) as smap:
+        fill_map(smap, 3)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    cfg = write_config(tmp_path / "serve.toml")
+    serve = ServeProcess("--map", store, "--zenoh-listen", endpoint, "--config", str(cfg))
+    try:
+        with ZenohClient([endpoint], token=TOKEN, timeout_s=20) as client:
+            client.update(episode_update(0))
+            server.stop()
+            for i in range(1, 6):  # acknowledged: on disk in the journal
+                client.update(episode_update(i))
+            # reads keep working from the snapshot plus the queued writes
+            n = client.select(
+                "SELECT (COUNT(?e) AS ?n) WHERE { ?e a <https://w3id.org/artimap#Episode> }"
+            )
+            assert n["results"]["bindings"][0]["n"]["value"] == "6"
+            server.start()
+            client.update(episode_update(6))  # the next write sends the queue first
+        assert serve.stop() == 0
+        ox = plain(server)
+        rows = ox.select("SELECT ?e WHERE { ?e a <https://w3id.org/artimap#Episode> }").rows
+        assert sorted(int(r["e"]["value"].rsplit("-", 1)[1]) for r in rows) == list(range(7))
+        assert not ox.ask(f"ASK {{ GRAPH <{JOURNAL_GRAPH}> {{ ?s ?p ?o }} }}")
+    finally:
+        serve.stop()
+        server.stop()
