@@ -571,7 +571,7 @@ class OperatorWeb:
             raise ServiceError("bad_request", '"request_id" must be a string')
         if rid is not None and rid in self._requests:
             assert self._task is not None
-            return {"task": self._requests[rid], "duplicate": True, **self.status()}
+            return {**self.status(), "accepted": self._requests[rid], "duplicate": True}
         if self._thread is not None and self._thread.is_alive():
             assert self._task is not None
             raise ServiceError(
@@ -597,7 +597,7 @@ class OperatorWeb:
             target=self._run, args=(view, work), name=f"operator-{view.action}", daemon=True
         )
         self._thread.start()
-        return {"task": view.id, "duplicate": False, **self.status()}
+        return {**self.status(), "accepted": view.id, "duplicate": False}
 
     def _run(self, view: TaskView, work: Callable[[Any, TaskView], None]) -> None:
         robot = _Stoppable(self.robot, self._stop)
