@@ -151,9 +151,12 @@ class OxigraphServer:
 
 ROUTER = """
 import json, signal, sys, threading, zenoh
-cfg = zenoh.Config()
+listen, connect, file = json.loads(sys.argv[1]), json.loads(sys.argv[2]), sys.argv[3]
+cfg = zenoh.Config.from_file(file) if file else zenoh.Config()
 cfg.insert_json5("mode", '"router"')
-cfg.insert_json5("listen/endpoints", json.dumps(sys.argv[1:]))
+cfg.insert_json5("listen/endpoints", json.dumps(listen))
+if connect or file:
+    cfg.insert_json5("connect/endpoints", json.dumps(connect))
 cfg.insert_json5("scouting/multicast/enabled", "false")
 s = zenoh.open(cfg)
 stop = threading.Event()
@@ -165,12 +168,28 @@ s.close()
 
 
 class ZenohRouter(Proc):
-    """A zenoh router (a Python zenoh session in router mode) listening on ``endpoint``."""
+    """A zenoh router (a Python zenoh session in router mode) listening on ``endpoint``;
+    with ``config_file``, that zenoh config with its listen (and connect) endpoints
+    replaced by ``endpoint`` (and ``connect``)."""
 
-    def __init__(self, endpoint: str | None = None) -> None:
+    def __init__(
+        self,
+        endpoint: str | None = None,
+        *,
+        connect: tuple[str, ...] = (),
+        config_file: Path | None = None,
+    ) -> None:
         self.endpoint = endpoint or f"tcp/127.0.0.1:{free_port()}"
         super().__init__(
-            [sys.executable, "-c", textwrap.dedent(ROUTER), self.endpoint], timeout_s=60
+            [
+                sys.executable,
+                "-c",
+                textwrap.dedent(ROUTER),
+                json.dumps([self.endpoint]),
+                json.dumps(list(connect)),
+                str(config_file or ""),
+            ],
+            timeout_s=60,
         )
 
     def __enter__(self) -> ZenohRouter:
