@@ -25,6 +25,7 @@ from mapping._doors import (
     pixel_to_point,
     recall,
 )
+from mapping._fronts import split_front, split_fronts
 from mapping._handles import (
     HandleDetection,
     classify_handle_kind,
@@ -58,6 +59,7 @@ from mapping._reconstruct import (
     reconstruct_part,
     save_part,
 )
+from mapping._recorder import PartRecorder
 
 __all__ = [
     "DoorCandidate",
@@ -69,6 +71,7 @@ __all__ = [
     "LinkSphere",
     "OpeningEstimate",
     "PartFiles",
+    "PartRecorder",
     "ReconstructedPart",
     "Reconstruction",
     "SceneLayout",
@@ -100,5 +103,7 @@ __all__ = [
     "save_part",
     "scan_layout",
     "segment_planes",
+    "split_front",
+    "split_fronts",
     "voxel_filter",
 ]

@@ -145,6 +145,9 @@ def detect_handles_geometric(
     max_length_m: float = 0.6,
     max_width_m: float = 0.085,
     line_tolerance_m: float = 0.008,
+    min_protrusion_m: float = 0.025,
+    max_protrusion_m: float = 0.08,
+    max_bar_width_m: float = 0.03,
     rng: np.random.Generator | None = None,
 ) -> list[HandleDetection]:
     """Find handles as clusters of points standing out of front planes.
@@ -162,6 +165,12 @@ def detect_handles_geometric(
     min_offset_m : points closer to the plane than this belong to the front itself, m.
     min_points : smallest accepted cluster.
     min_length_m, max_length_m, max_width_m : accepted handle sizes, metres.
+    min_protrusion_m, max_protrusion_m : bounds on how far the cluster stands out of the
+        front (90th percentile of its points' distances), metres. A handle's grip stands
+        on posts 3-5 cm out; the lip of a counter top just above a front (1-2 cm) and
+        surfaces far in front of it (a fridge's side) fall outside.
+    max_bar_width_m : largest width across a bar (knobs and levers, with their rose, may be up to
+        ``max_width_m``): a counter lip or a plinth edge is a wide, long strip.
     rng : generator for RANSAC (default seeded with 0).
 
     Returns
@@ -169,6 +178,11 @@ def detect_handles_geometric(
     Detections (``specular=False``), best score first.
     """
     pts = check_points(points_world, "points_world")
+    if not 0.0 <= min_protrusion_m < max_protrusion_m:
+        raise InvalidInputError(
+            "0 <= min_protrusion_m < max_protrusion_m must hold "
+            f"(got {min_protrusion_m}, {max_protrusion_m})"
+        )
     if h_d <= min_offset_m:
         raise InvalidInputError(f"h_d must exceed min_offset_m={min_offset_m} (got {h_d})")
     gen = np.random.default_rng(0) if rng is None else rng
@@ -196,6 +210,11 @@ def detect_handles_geometric(
             yz = cand[members, 1:]
             direction, length, width, kind = _line_frame(yz, line_tolerance_m, gen, 0.06)
             if not (min_length_m <= length <= max_length_m and width <= max_width_m):
+                continue
+            if kind == "bar" and width > max_bar_width_m:
+                continue
+            protrusion = float(np.percentile(dist[idx[members]], 90))
+            if not min_protrusion_m <= protrusion <= max_protrusion_m:
                 continue
             cluster_world = pts[idx[members]]
             pose = _handle_pose(front, cluster_world.mean(axis=0), direction)

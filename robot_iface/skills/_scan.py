@@ -34,14 +34,17 @@ class ScannedObject:
     record : the object written to the map (kind guessed from the front's shape).
     handle : the handle written to the map.
     detection : the merged handle detection it came from.
-    candidate : the door candidate that bounds its front, or ``None`` (then the size and
-        kind are guesses from the handle alone).
+    candidate : the door candidate that bounds its front, or ``None``.
+    front : the individual front (``mapping.split_fronts``) around the handle, or ``None``.
+        The record's front comes from the candidate, else this front, else it is a guess
+        from the handle alone.
     """
 
     record: ArticulatedObjectRecord
     handle: HandleRecord
     detection: mapping.HandleDetection
     candidate: mapping.DoorCandidate | None
+    front: mapping.FrontPlane | None = None
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -55,6 +58,8 @@ class ScanResult:
     detections : every handle detection of every frame, before merging.
     candidates : every door candidate of every frame.
     frames : the captured RGB-D frames, one per head target.
+    fronts : the individual fronts: the layout's fronts split along their seams
+        (``mapping.split_fronts``); empty when ``split_fronts=False``.
     """
 
     layout: mapping.SceneLayout
@@ -62,6 +67,7 @@ class ScanResult:
     detections: tuple[mapping.HandleDetection, ...]
     candidates: tuple[mapping.DoorCandidate, ...]
     frames: tuple[RGBDFrame, ...]
+    fronts: tuple[mapping.FrontPlane, ...] = ()
 
 
 def default_head_targets(
@@ -137,6 +143,21 @@ def _bounding_candidate(
     return max(inside, key=lambda c: c.width_m * c.height_m)
 
 
+def _own_front(
+    det: mapping.HandleDetection, fronts: Sequence[mapping.FrontPlane]
+) -> mapping.FrontPlane | None:
+    """The individual front on the handle's plane whose polygon holds the handle."""
+    p = det.X_world_handle.position[None, :]
+    inside = [
+        f
+        for f in fronts
+        if float(f.normal @ det.front.normal) > 0.99
+        and abs(f.offset - det.front.offset) < 0.03
+        and bool(f.contains(p)[0])
+    ]
+    return min(inside, key=lambda f: float(f.extent[0] * f.extent[1])) if inside else None
+
+
 def scan_room(
     robot: Robot,
     smap: SemanticMap,
@@ -148,6 +169,7 @@ def scan_room(
     merge_radius_m: float = 0.05,
     edge_margin_m: float = 0.03,
     write: bool = True,
+    split_fronts: bool = True,
 ) -> ScanResult:
     """Scan the room from where the robot stands and write fronts and handles as the prior map.
 
@@ -173,6 +195,8 @@ def scan_room(
     robot_name : provenance of the write.
     h_d : handle depth bound passed to ``mapping.detect_handles``, metres.
     write : False to scan without writing to the map.
+    split_fronts : split the layout's fronts along their seams (``mapping.split_fronts``);
+        a handle without a bounding door candidate takes its front from them.
     """
     targets = (
         default_head_targets(robot)
@@ -191,6 +215,11 @@ def scan_room(
     layout = mapping.scan_layout(
         [(f.depth_m, f.intrinsics.matrix(), f.X_world_camera) for f in frames]
     )
+    single: tuple[mapping.FrontPlane, ...] = ()
+    if split_fronts:
+        single = mapping.split_fronts(
+            layout, [(f.depth_m, f.rgb, f.intrinsics.matrix(), f.X_world_camera) for f in frames]
+        ).fronts
     fronts = list(layout.fronts)
     detections: list[mapping.HandleDetection] = []
     candidates: list[mapping.DoorCandidate] = []
@@ -211,10 +240,15 @@ def scan_room(
     objects: list[ScannedObject] = []
     for i, det in enumerate(merged):
         cand = _bounding_candidate(det, candidates)
+        own = _own_front(det, single)
         normal = det.front.normal
         if cand is not None:
             width, height = cand.width_m, cand.height_m
             position = cand.X_world_door.position
+            kind = "drawer" if width > height else "cabinet_door"
+        elif own is not None:
+            width, height = float(own.extent[0]), float(own.extent[1])
+            position = own.X_world_plane.position
             kind = "drawer" if width > height else "cabinet_door"
         else:
             line = det.X_world_handle.rotation_matrix()[:, 2]
@@ -241,7 +275,9 @@ def scan_room(
             specular=bool(det.specular),
             length=float(det.length_m),
         )
-        objects.append(ScannedObject(record, handle, det, cand))
+        objects.append(ScannedObject(record, handle, det, cand, own))
     if write and objects:
         smap.put(*[r for o in objects for r in (o.record, o.handle)], robot=robot_name)
-    return ScanResult(layout, tuple(objects), tuple(detections), tuple(candidates), tuple(frames))
+    return ScanResult(
+        layout, tuple(objects), tuple(detections), tuple(candidates), tuple(frames), single
+    )
