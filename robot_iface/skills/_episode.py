@@ -41,10 +41,11 @@ from robot_iface.skills._learn import (
 from robot_iface.skills._motion import Motion, MotionConfig
 from robot_iface.skills._reachability import (
     BasePlacementConfig,
+    CoverageCandidate,
+    PathHypothesis,
     ReachabilityMap,
     _free_footprints,
-    place_base,
-    verified_base_poses,
+    place_base_covering,
 )
 from robot_iface.skills._replay import ObservationHook, ReplayConfig, follow_model
 
@@ -58,6 +59,7 @@ __all__ = [
     "ReplayOutcome",
     "explore_object",
     "handle_pose_from_gripper",
+    "opening_hypotheses",
     "operate_known_object",
 ]
 
@@ -88,10 +90,19 @@ class EpisodeConfig:
 
     Attributes
     ----------
-    pull_out_m : length of the straight pull assumed when placing the base for exploring a
-        drawer.
-    door_prior_angle_rad : opening angle of the guessed hinge path when placing the base for
-        exploring a door.
+    pull_out_m : length of the straight pull of the drawer hypothesis when placing the base
+        for exploring an object.
+    door_prior_angle_rad : opening angle of the door hypotheses (a hinge at either vertical
+        edge of the front, or at its bottom edge) when placing the base.
+    hypothesis_step_m, hypothesis_step_rad : spacing of the target poses along each path
+        hypothesis (and along a learned path when re-placing the base).
+    hand_turn_ratio : the hand turns by this share of a door's rotation along the door
+        hypotheses and a learned revolute path when placing the base for opening (the wrist
+        is compliant while opening, so the handle turns the hand less than the door).
+    replace_goal_rad, replace_goal_m : when the base is re-placed during an opening, the
+        rest of the learned path up to this opening is to be covered.
+    min_progress_rad, min_progress_m : a re-placement is only worth it if the new base
+        reaches at least this much further along the learned path.
     door_done_rad, drawer_done_m : reaching the workspace limit beyond this opening ends the
         exploration as a success (the seed's success bar), without re-placing the base.
     max_base_replacements : how often the base may be re-placed when the arm reaches its
@@ -102,10 +113,13 @@ class EpisodeConfig:
     range_end_margin_m : replays stop this far (at the handle) short of the end of the
         observed range.
     regrasp_steps_rad, regrasp_steps_m : after a base re-placement the handle is searched
-        where it was released, then this much further closed along the learned path.
+        where it was released, then this much further closed along the learned path (and,
+        for the first step, this much further open: a released door may fall open).
     base_backoff_m : before driving to a new base pose the base first backs away this far
         from the handle (clear of open doors and drawers).
     replay_step_m : sampling step of the learned trajectory for joint-space replay.
+    torso_heights_m : torso heights considered besides the current one when placing the
+        base (the torso returns to its height when the sequence ends).
     noise : the tracking noise assumed by the articulation estimator. Its orientation part
         is off by default: the grasp can turn on the handle while pulling, so the gripper's
         orientation is weak evidence of the part's; positions decide the model.
@@ -117,8 +131,15 @@ class EpisodeConfig:
     replay: ReplayConfig = field(default_factory=ReplayConfig)
     motion: MotionConfig = field(default_factory=MotionConfig)
     placement: BasePlacementConfig = field(default_factory=BasePlacementConfig)
-    pull_out_m: float = 0.3
-    door_prior_angle_rad: float = 1.25
+    pull_out_m: float = 0.45
+    door_prior_angle_rad: float = 1.3
+    hypothesis_step_m: float = 0.08
+    hypothesis_step_rad: float = 0.2
+    hand_turn_ratio: float = 0.6
+    replace_goal_rad: float = 1.45
+    replace_goal_m: float = 0.5
+    min_progress_rad: float = 0.15
+    min_progress_m: float = 0.06
     door_done_rad: float = 1.1
     drawer_done_m: float = 0.42
     max_base_replacements: int = 2
@@ -128,6 +149,7 @@ class EpisodeConfig:
     range_end_margin_m: float = 0.015
     regrasp_steps_rad: tuple[float, ...] = (0.15, 0.3, 0.5)
     regrasp_steps_m: tuple[float, ...] = (0.04, 0.08, 0.15, 0.25)
+    torso_heights_m: tuple[float, ...] = (0.0, 0.2, 0.45)
     noise: NoiseModel = field(default_factory=lambda: NoiseModel(0.005, 0.035, orientation=False))
 
 
@@ -216,7 +238,9 @@ def _swept_by_model(
         return np.concatenate([front + d for d in shift])
     axis = np.asarray(model.parameters()["axis_point"])
     direction = np.asarray(model.parameters()["axis_direction"])
-    half = prior.size[1] / 2
+    direction = direction / max(float(np.linalg.norm(direction)), 1e-9)
+    # the leaf spans the front's height along a vertical axis, its width along a horizontal one
+    half = (prior.size[1] if abs(direction[2]) > 0.7 else prior.size[0]) / 2
     pts = []
     for p in path:
         foot = axis + direction * float(np.dot(p - axis, direction))
@@ -226,57 +250,120 @@ def _swept_by_model(
     return np.array(pts)
 
 
-def _expected_path(
-    prior: ObjectPrior, X_grasp: Pose, cfg: EpisodeConfig, frac: float
-) -> tuple[list[Pose], FloatArray]:
-    """A guess of the opening path from the map's facts alone, for placing the base.
+#: Kinds whose door is hinged at the bottom edge of the front.
+_BOTTOM_HINGED = ("dishwasher", "dishwasher_door", "oven", "oven_door")
 
-    Drawers pull straight out. Doors turn about a hinge guessed at the front's edge away
-    from the handle (vertical), or at its bottom edge for dishwashers and ovens. Only the
-    base placement uses this guess; the learned model decides everything after the grasp.
-    Returns gripper targets (world frame) and the points the moving part sweeps.
-    """
-    n_world = prior.X_world_handle.rotation_matrix()[:, 0]
-    if prior.kind == "drawer":
-        length = frac * cfg.pull_out_m
-        targets = [
-            Pose(X_grasp.position + s * n_world, X_grasp.quaternion)
-            for s in np.linspace(0.0, length, 6 if length > 0 else 1)
-        ]
-        front = _front_swept_points(prior, 0.0)
-        swept = np.concatenate([front + s * n_world for s in np.linspace(0.0, cfg.pull_out_m, 6)])
-        return targets, swept
+
+def _leaf_points(
+    prior: ObjectPrior,
+    hinge_local: FloatArray,
+    axis_local: FloatArray,
+    sign: float,
+    angles: FloatArray,
+) -> FloatArray:
+    """Points of the front (and its handle, 5 cm out) turned about a hinge by each angle."""
     w, h, _ = prior.size
-    X_front_handle = prior.X_world_front.inverse() @ prior.X_world_handle
-    if prior.kind in ("dishwasher", "dishwasher_door", "oven", "oven_door"):
-        hinge_local = np.array([0.0, 0.0, -h / 2])
-        axis_local = np.array([0.0, 1.0, 0.0])
-    else:
-        side = 1.0 if X_front_handle.position[1] >= 0 else -1.0
-        hinge_local = np.array([0.0, -side * w / 2, 0.0])
-        axis_local = np.array([0.0, 0.0, 1.0])
+    ys = np.linspace(-w / 2, w / 2, max(2, int(w / 0.08) + 1))
+    zs = np.linspace(-h / 2, h / 2, max(2, int(h / 0.08) + 1))
+    local = np.array([[x, y, z] for x in (0.0, 0.05) for y in ys for z in zs])
     X_wf = prior.X_world_front
+    pts = X_wf.transform_points(local)
     hinge = X_wf.transform_points([hinge_local])[0]
     axis = X_wf.rotation_matrix() @ axis_local
-    angle = frac * cfg.door_prior_angle_rad
-    # turn the way that moves the handle out of the front
-    probe = Rotation.from_rotvec(axis * 0.1).apply(X_grasp.position - hinge) + hinge
+    out = [Rotation.from_rotvec(axis * sign * a).apply(pts - hinge) + hinge for a in angles]
+    return np.concatenate(out)
+
+
+def _door_hypothesis(
+    prior: ObjectPrior,
+    X_grasp: Pose,
+    cfg: EpisodeConfig,
+    hinge: str,
+    weight: float,
+    *,
+    keep_clear: bool,
+) -> PathHypothesis:
+    """A door hinged at the front's ``"left"``, ``"right"`` or ``"bottom"`` edge (in the front
+    frame: y to the right, z up), turning the way that pulls the handle out."""
+    w, h, _ = prior.size
+    if hinge == "bottom":
+        hinge_local, axis_local = np.array([0.0, 0.0, -h / 2]), np.array([0.0, 1.0, 0.0])
+    else:
+        side = -1.0 if hinge == "left" else 1.0
+        hinge_local, axis_local = np.array([0.0, side * w / 2, 0.0]), np.array([0.0, 0.0, 1.0])
+    X_wf = prior.X_world_front
+    p_hinge = X_wf.transform_points([hinge_local])[0]
+    axis = X_wf.rotation_matrix() @ axis_local
+    n_world = prior.X_world_handle.rotation_matrix()[:, 0]
+    probe = Rotation.from_rotvec(axis * 0.1).apply(X_grasp.position - p_hinge) + p_hinge
     sign = 1.0 if float(np.dot(probe - X_grasp.position, n_world)) > 0 else -1.0
+    angle = cfg.door_prior_angle_rad
+    n = max(2, int(np.ceil(angle / cfg.hypothesis_step_rad)) + 1)
     targets = []
-    leaf: list[FloatArray] = []
-    for a in np.linspace(0.0, angle, 6 if angle > 0 else 1):
+    for a in np.linspace(0.0, angle, n):
         rot = Rotation.from_rotvec(axis * sign * a)
-        X_rot = Pose(
-            rot.apply(X_grasp.position - hinge) + hinge, (rot * X_grasp.rotation).as_quat()
-        )
-        targets.append(X_rot)
-    # the base keeps clear of the leaf over the path it must reach (a door opened further
-    # than that is followed after re-placing the base)
-    for a in np.linspace(0.0, max(angle, 0.35), 8):
-        rot = Rotation.from_rotvec(axis * sign * a)
-        for t in np.linspace(0.0, 1.1, 8):
-            leaf.append(rot.apply((X_grasp.position - hinge) * t) + hinge)
-    return targets, np.array(leaf)
+        turn = Rotation.from_rotvec(axis * sign * a * cfg.hand_turn_ratio)
+        position = rot.apply(X_grasp.position - p_hinge) + p_hinge
+        targets.append(Pose(position, (turn * X_grasp.rotation).as_quat()))
+    swept = _leaf_points(prior, hinge_local, axis_local, sign, np.linspace(0.0, angle, 8))
+    return PathHypothesis(f"hinge_{hinge}", weight, tuple(targets), swept, keep_clear)
+
+
+def _drawer_hypothesis(
+    prior: ObjectPrior, X_grasp: Pose, cfg: EpisodeConfig, weight: float, *, keep_clear: bool
+) -> PathHypothesis:
+    """A drawer pulled ``pull_out_m`` straight out along the front normal."""
+    n_world = prior.X_world_handle.rotation_matrix()[:, 0]
+    length = cfg.pull_out_m
+    n = max(2, int(np.ceil(length / cfg.hypothesis_step_m)) + 1)
+    targets = tuple(
+        Pose(X_grasp.position + s * n_world, X_grasp.quaternion) for s in np.linspace(0, length, n)
+    )
+    front = _front_swept_points(prior, 0.0)
+    swept = np.concatenate([front + s * n_world for s in np.linspace(0.0, length, 8)])
+    return PathHypothesis("drawer", weight, targets, swept, keep_clear)
+
+
+def opening_hypotheses(
+    prior: ObjectPrior, X_grasp: Pose, config: EpisodeConfig | None = None
+) -> list[PathHypothesis]:
+    """The plausible ways an unknown object opens, from the map's facts alone.
+
+    A drawer pulled straight out along the front normal; a door hinged at either vertical
+    edge of the front, or at its bottom edge (dishwashers, ovens), turned by
+    ``door_prior_angle_rad``. The kind hint and the handle's place on the front weigh them:
+    a door's hinge is most likely at the edge away from the handle. The base keeps clear of
+    the parts swept by the likely hypotheses and is scored on all of them.
+    Only the base placement uses these guesses; the learned model decides after the grasp.
+    """
+    cfg = config or EpisodeConfig()
+    X_front_handle = prior.X_world_front.inverse() @ prior.X_world_handle
+    y = float(X_front_handle.position[1])
+    w = prior.size[0]
+    far = "left" if y >= 0 else "right"
+    near = "right" if far == "left" else "left"
+    if prior.kind == "drawer":
+        return [
+            _drawer_hypothesis(prior, X_grasp, cfg, 1.0, keep_clear=True),
+            _door_hypothesis(prior, X_grasp, cfg, "left", 0.05, keep_clear=False),
+            _door_hypothesis(prior, X_grasp, cfg, "right", 0.05, keep_clear=False),
+        ]
+    if prior.kind in _BOTTOM_HINGED:
+        return [
+            _door_hypothesis(prior, X_grasp, cfg, "bottom", 1.0, keep_clear=True),
+            _drawer_hypothesis(prior, X_grasp, cfg, 0.1, keep_clear=False),
+        ]
+    if abs(y) < w / 6:  # a handle in the middle: either edge
+        return [
+            _door_hypothesis(prior, X_grasp, cfg, "left", 0.45, keep_clear=True),
+            _door_hypothesis(prior, X_grasp, cfg, "right", 0.45, keep_clear=True),
+            _drawer_hypothesis(prior, X_grasp, cfg, 0.1, keep_clear=False),
+        ]
+    return [
+        _door_hypothesis(prior, X_grasp, cfg, far, 0.85, keep_clear=True),
+        _door_hypothesis(prior, X_grasp, cfg, near, 0.1, keep_clear=False),
+        _drawer_hypothesis(prior, X_grasp, cfg, 0.05, keep_clear=False),
+    ]
 
 
 #: Failures after which the observed motion still yields a model worth storing.
@@ -309,15 +396,26 @@ class _Phases:
 def _choose_base(  # noqa: PLR0917
     robot: Robot,
     rmap: ReachabilityMap,
-    targets: Sequence[Pose],
+    hypotheses: Sequence[PathHypothesis],
+    approach: Sequence[Pose],
     world: CollisionWorld,
-    swept: FloatArray | None,
     cfg: EpisodeConfig,
-) -> tuple[BasePose, FloatArray] | None:
-    """The best verified base pose and the joint solution of the first target."""
-    cands = place_base(rmap, targets, world=world, swept_points_world=swept, config=cfg.placement)
-    verified = verified_base_poses(robot, cands, targets)
-    return (verified[0][0].base, verified[0][1][0]) if verified else None
+) -> CoverageCandidate | None:
+    """The verified base pose (and torso lift, from the current height or one of
+    ``torso_heights_m``) that covers the most of the hypotheses; None if none reaches the
+    approach."""
+    now = robot.torso_height()
+    lifts = [0.0, *[h - now for h in cfg.torso_heights_m if abs(h - now) >= 0.02]]
+    cands = place_base_covering(
+        robot, rmap, hypotheses, approach, world=world, config=cfg.placement, lifts_m=lifts
+    )
+    return cands[0] if cands else None
+
+
+def _set_torso(robot: Robot, chosen: CoverageCandidate) -> None:
+    """Lift the torso as the chosen base pose assumes (the arm must be retracted)."""
+    if abs(chosen.lift_m) > 1e-3:
+        robot.set_torso_height(robot.torso_height() + chosen.lift_m)
 
 
 def explore_object(
@@ -332,10 +430,34 @@ def explore_object(
 ) -> ExploreOutcome:
     """Explore an object the map does not know: the seed system's whole loop.
 
-    Place the base by inverse reachability, look at the handle, grasp, open while learning
-    (re-placing the base at a workspace limit), fit the model, close along it, re-open it in
-    joint space (calling ``on_observation`` at each step), close again, release, retract.
+    Place the base (and torso) by inverse reachability so the plausible opening paths are
+    covered, look at the handle, grasp, open while learning (re-placing the base at a
+    workspace limit), fit the model, close along it, re-open it in joint space (calling
+    ``on_observation`` at each step), close again, release, retract. The torso returns to
+    its height at the start.
     """
+    torso0 = robot.torso_height()
+    try:
+        return _explore_object(
+            robot, prior, rmap=rmap, world=world, rng=rng, config=config,
+            on_observation=on_observation,
+        )  # fmt: skip
+    finally:
+        if abs(robot.torso_height() - torso0) > 1e-3:
+            robot.set_torso_height(torso0)
+
+
+def _explore_object(
+    robot: Robot,
+    prior: ObjectPrior,
+    *,
+    rmap: ReachabilityMap,
+    world: CollisionWorld,
+    rng: np.random.Generator,
+    config: EpisodeConfig | None = None,
+    on_observation: ObservationHook | None = None,
+) -> ExploreOutcome:
+    """``explore_object`` at the torso height it chooses."""
     cfg = config or EpisodeConfig()
     motion = Motion(robot, world=world, rng=rng, config=cfg.motion)
     q_home = np.asarray(robot.arm_state().positions, dtype=np.float64).copy()
@@ -363,22 +485,28 @@ def explore_object(
         np.zeros(3), Rotation.from_matrix(_R_HANDLE_GRIPPER).as_quat()
     )
     X_pre = X_grasp_nominal @ Pose(np.array([0.0, 0.0, -cfg.grasp.pregrasp_distance_m]))
+    # the base pose that covers the most of the plausible opening paths (the rest by
+    # re-placement); if the swept parts leave no free spot, clear only their first part
     chosen = None
-    # the longest expected path that some base pose reaches; the rest by re-placement
-    for frac in (1.0, 0.85, 0.7, 0.5, 0.3, 0.0):
-        targets, swept = _expected_path(prior, X_grasp_nominal, cfg, frac)
-        chosen = _choose_base(robot, rmap, [X_pre, *targets], world, swept, cfg)
+    for cfg_h in (cfg, replace(cfg, door_prior_angle_rad=0.45, pull_out_m=0.15)):
+        hyps = opening_hypotheses(prior, X_grasp_nominal, cfg_h)
+        chosen = _choose_base(robot, rmap, hyps, [X_pre, X_grasp_nominal], world, cfg)
         if chosen is not None:
-            _log.info("base placed for %.0f %% of the expected path", 100 * frac)
+            _log.info(
+                "base placed covering %s (score %.2f)",
+                ", ".join(f"{h.name} {c:.0%}" for h, c in zip(hyps, chosen.coverage, strict=True)),
+                chosen.score,
+            )
             break
     if chosen is None:
         phases.end("explore", FailureMode.WORKSPACE_LIMIT, None, "no base pose reaches the handle")
         return finish(FailureMode.WORKSPACE_LIMIT, reachable=False)
-    base, q_pre = chosen
+    base, q_pre = chosen.base, chosen.joints[0]
     if not _drive(robot, base, prior.X_world_handle.position, cfg, world):
         phases.end("explore", FailureMode.BLOCKED, None, "the base could not drive there")
         return finish(FailureMode.BLOCKED)
     bases.append(robot.base_pose())
+    _set_torso(robot, chosen)
     robot.point_head(prior.X_world_handle.position)
 
     # 3. grasp --------------------------------------------------------------------------------
@@ -496,6 +624,35 @@ def explore_object(
     return finish(ph.failure, sel, trajectory, X_grasp, q_closed, q_open)
 
 
+def _rest_of_path(  # noqa: PLR0917
+    model: ArticulationModel,
+    X_off: Pose,
+    q_from: float,
+    q_to: float,
+    step_m: float,
+    turn_ratio: float = 1.0,
+) -> tuple[FloatArray, list[Pose]]:
+    """Configurations from ``q_from`` to ``q_to`` every ``step_m`` (at the handle) and the
+    gripper poses there (``X_off``: the grasp in the model's frame); the hand turns by
+    ``turn_ratio`` of the part's rotation from ``q_from`` on."""
+    speed = max(float(np.linalg.norm(np.asarray(model.tangent(q_from))[:3])), 1e-6)
+    n = max(2, int(np.ceil(abs(q_to - q_from) * speed / step_m)) + 1)
+    qs = np.linspace(q_from, q_to, n)
+    poses = [model.forward(float(q)) @ X_off for q in qs]
+    if turn_ratio != 1.0:
+        R0 = poses[0].rotation
+        poses = [
+            Pose(
+                p.position,
+                (
+                    Rotation.from_rotvec(turn_ratio * (p.rotation * R0.inv()).as_rotvec()) * R0
+                ).as_quat(),
+            )
+            for p in poses
+        ]
+    return qs, poses
+
+
 def _replace_base(  # noqa: PLR0917
     robot: Robot,
     motion: Motion,
@@ -507,41 +664,62 @@ def _replace_base(  # noqa: PLR0917
     prior: ObjectPrior,
     q_home: FloatArray,
 ) -> BasePose | None:
-    """Release, retreat, move the base so the rest of the opening is reachable, re-grasp."""
+    """Release, retreat, move the base so the rest of the opening is reachable, re-grasp.
+
+    The rest of the path is predicted by the model learned so far, up to
+    ``replace_goal_rad`` / ``replace_goal_m``; the base pose covering the most of it (clear
+    of the part swept from closed to there) is taken if it reaches at least
+    ``min_progress_*`` further than now. None (the arm still holding) if no base pose
+    does; None after releasing if driving or re-grasping failed.
+    """
     X_now = motion.X_world_gripper()
     X_pre = X_now @ Pose(np.array([0.0, 0.0, -cfg.grasp.pregrasp_distance_m]))
-    chosen = None
+    model: ArticulationModel | None = None
     if len(traj) >= 10:
-        sel = select_model(traj, noise=cfg.noise, rng=rng)
-        model = sel.best
+        model = select_model(traj, noise=cfg.noise, rng=rng).best
+        if model.kind == "rigid":
+            model = None
+    chosen = None
+    if model is not None:
         q0, q1 = float(model.inverse(traj[0])), float(model.inverse(traj[-1]))
         sign = 1.0 if q1 >= q0 else -1.0
-        speed = max(float(np.linalg.norm(np.asarray(model.tangent(q1))[:3])), 1e-6)
-        if model.kind == "revolute":
-            goals = (cfg.open.max_opening_rad, cfg.door_done_rad + 0.15, cfg.door_done_rad)
-        else:
-            goals = (cfg.open.max_opening_m, cfg.drawer_done_m + 0.02, cfg.drawer_done_m)
+        revolute = model.kind == "revolute"
+        goal = cfg.replace_goal_rad if revolute else cfg.replace_goal_m
+        need = cfg.min_progress_rad if revolute else cfg.min_progress_m
+        q_end = q0 + sign * goal
+        if (q_end - q1) * sign < need:
+            return None
         X_off = model.forward(q1).inverse() @ X_now
-        # the furthest goal some base pose reaches from here
-        for goal in goals:
-            q_end = q0 + sign * goal
-            if (q_end - q1) * sign <= 0:
-                continue
-            n = max(2, int(abs(q_end - q1) * speed / 0.05) + 1)
-            targets = [model.forward(float(q)) @ X_off for q in np.linspace(q1, q_end, n)]
-            swept = _swept_by_model(model, q0, q_end, prior)
-            chosen = _choose_base(robot, rmap, [X_pre, *targets], world, swept, cfg)
-            if chosen is not None:
-                break
+        ratio = cfg.hand_turn_ratio if revolute else 1.0
+        qs, targets = _rest_of_path(model, X_off, q1, q_end, cfg.hypothesis_step_m, ratio)
+        hyp = PathHypothesis(
+            "learned", 1.0, tuple(targets), _swept_by_model(model, q0, q_end, prior)
+        )
+        chosen = _choose_base(robot, rmap, [hyp], [X_pre, X_now], world, cfg)
+        if chosen is not None:
+            k = max(0, round(chosen.coverage[0] * len(qs)) - 1)
+            gain = (float(qs[k]) - q1) * sign
+            _log.info("re-placed base reaches %.3f further (%s)", gain, model.kind)
+            if gain < need:
+                chosen = None
     else:
+        # no model yet: keep pulling straight along the motion so far
+        d = X_now.position - np.asarray(traj[0][:3]) if len(traj) else np.zeros(3)
+        if float(np.linalg.norm(d)) < 1e-3:
+            d = prior.X_world_handle.rotation_matrix()[:, 0]
+        d = d / float(np.linalg.norm(d))
+        targets = [Pose(X_now.position + s * d, X_now.quaternion) for s in np.linspace(0, 0.2, 5)]
         swept = _front_swept_points(prior, cfg.front_clearance_m)
-        chosen = _choose_base(robot, rmap, [X_pre, X_now], world, swept, cfg)
+        hyp = PathHypothesis("straight", 1.0, tuple(targets), swept)
+        chosen = _choose_base(robot, rmap, [hyp], [X_pre, X_now], world, cfg)
+        if chosen is not None and chosen.coverage[0] < 0.4:
+            chosen = None
     if chosen is None:
         _log.info("no base pose reaches the rest of the opening")
         return None
-    base, q_pre = chosen
+    base, q_pre = chosen.base, chosen.joints[0]
     # the open part is an obstacle now (the map's box is the closed object)
-    if len(traj) >= 10:
+    if model is not None:
         part = _swept_by_model(model, q1, q1, prior)
         motion.world = CollisionWorld(
             world.boxes, np.concatenate([world.points_world, part]), world.margin_m
@@ -551,16 +729,20 @@ def _replace_base(  # noqa: PLR0917
     if not _drive(robot, base, X_now.position, cfg, world):
         _log.info("the base could not drive to %s", base.as_array())
         return None
+    _set_torso(robot, chosen)
+    robot.point_head(X_now.position)
     # a released part may have moved (a door swings, a self-closing drawer retracts): look
-    # for the handle where it was left, then along the learned path towards closed
+    # for the handle where it was left, then along the learned path towards closed (and one
+    # step further open: a heavy door may fall open)
     tries: list[Pose] = [X_now]
-    if len(traj) >= 10:
+    if model is not None:
         steps = cfg.regrasp_steps_rad if model.kind == "revolute" else cfg.regrasp_steps_m
-        for dq in steps:
+        for i, dq in enumerate(steps):
             q_try = q1 - sign * dq
-            if (q_try - q0) * sign < 0:
-                break
-            tries.append(model.forward(q_try) @ X_off)
+            if (q_try - q0) * sign >= 0:
+                tries.append(model.forward(q_try) @ X_off)
+            if i == 0:
+                tries.append(model.forward(q1 + sign * dq) @ X_off)
     for X_try in tries:
         g = grasp_handle(motion, handle_pose_from_gripper(X_try), cfg.grasp, q_seed=q_pre)
         if g.failure is None:
@@ -628,12 +810,40 @@ def operate_known_object(
     """Open or close a known object along ``model`` from ``q_from`` to ``q_to`` in joint space.
 
     ``prior.X_world_handle`` is the handle's pose when closed (at ``q_closed``); the object
-    is assumed to stand at ``q_from`` (where the last episode left it). The base is placed
-    so the sampled trajectory is reachable and clear of the swept part; if no base pose
-    reaches all of it, the longest reachable part is done first and the base re-placed for
-    the rest (at most ``max_base_replacements`` times). Each segment: grasp, follow in joint
-    space, release, retract.
+    is assumed to stand at ``q_from`` (where the last episode left it). The base (and torso)
+    is placed to cover as much of the sampled trajectory as it can, clear of the swept part;
+    the covered part is followed, and the base re-placed for the rest (at most
+    ``max_base_replacements`` times). Each segment: grasp, follow in joint space, release,
+    retract. The torso returns to its height at the start.
     """
+    torso0 = robot.torso_height()
+    try:
+        return _operate_known_object(
+            robot, model, prior=prior, q_closed=q_closed, q_from=q_from, q_to=q_to,
+            rmap=rmap, world=world, rng=rng, config=config, on_observation=on_observation,
+            name=name,
+        )  # fmt: skip
+    finally:
+        if abs(robot.torso_height() - torso0) > 1e-3:
+            robot.set_torso_height(torso0)
+
+
+def _operate_known_object(
+    robot: Robot,
+    model: ArticulationModel,
+    *,
+    prior: ObjectPrior,
+    q_closed: float,
+    q_from: float,
+    q_to: float,
+    rmap: ReachabilityMap,
+    world: CollisionWorld,
+    rng: np.random.Generator,
+    config: EpisodeConfig | None = None,
+    on_observation: ObservationHook | None = None,
+    name: str = "reopen",
+) -> ReplayOutcome:
+    """``operate_known_object`` at the torso height it chooses."""
     cfg = config or EpisodeConfig()
     motion = Motion(robot, world=world, rng=rng, config=cfg.motion)
     q_home = np.asarray(robot.arm_state().positions, dtype=np.float64).copy()
@@ -648,17 +858,23 @@ def operate_known_object(
     base: BasePose | None = None
     disagrees = False
     for _segment in range(cfg.max_base_replacements + 1):
+        # the base pose covering the most of the rest of the trajectory (clear of the part
+        # swept along all of it); the covered part is done from there, the rest after
+        # re-placing the base
+        qs, targets = _rest_of_path(model, X_off, q_cur, q_to, cfg.hypothesis_step_m)
+        X_pre = targets[0] @ Pose(np.array([0.0, 0.0, -cfg.grasp.pregrasp_distance_m]))
+        hyp = PathHypothesis(
+            "model", 1.0, tuple(targets), _swept_by_model(model, q_cur, q_to, prior)
+        )
+        best = _choose_base(robot, rmap, [hyp], [X_pre, targets[0]], world, cfg)
         chosen = None
         q_end = q_to
-        for frac in (1.0, 0.7, 0.5, 0.3):
-            q_end = q_cur + frac * (q_to - q_cur)
-            n = max(2, int(abs(q_end - q_cur) * speed / 0.05) + 1)
-            targets = [model.forward(float(q)) @ X_off for q in np.linspace(q_cur, q_end, n)]
-            X_pre = targets[0] @ Pose(np.array([0.0, 0.0, -cfg.grasp.pregrasp_distance_m]))
-            swept = _swept_by_model(model, q_cur, q_end, prior)
-            chosen = _choose_base(robot, rmap, [X_pre, *targets], world, swept, cfg)
-            if chosen is not None:
-                break
+        if best is not None:
+            k = round(best.coverage[0] * len(qs)) - 1
+            if k >= 1:
+                chosen = best
+                q_end = float(qs[min(k, len(qs) - 1)])
+                _log.info("%s: base covers %.0f %% of the rest", name, 100 * best.coverage[0])
         X_world_handle = handle_pose_from_gripper(model.forward(q_cur) @ X_off)
         if chosen is None:
             ph = phases.end(
@@ -666,11 +882,12 @@ def operate_known_object(
             )
             motion.safe_stop(q_home)
             return ReplayOutcome(ph, disagrees, base, base is not None)
-        base, q_pre = chosen
+        base, q_pre = chosen.base, chosen.joints[0]
         if not _drive(robot, base, X_world_handle.position, cfg, world):
             ph = phases.end(name, FailureMode.BLOCKED, q_cur, "the base could not drive there")
             motion.safe_stop(q_home)
             return ReplayOutcome(ph, disagrees, None, True)
+        _set_torso(robot, chosen)
         robot.point_head(X_world_handle.position)
         g = grasp_handle(motion, X_world_handle, cfg.grasp, q_seed=q_pre)
         # the part may have moved towards closed since it was left (a retracting arm, a

@@ -393,17 +393,25 @@ class CloseConfig:
     closed_tolerance_m : closer than this (at the handle) to the closed configuration is closed.
     stall_speed_m_s, stall_time_s : not moving for this long ends the closing.
     timeout_s : the closing may take at most this long.
+    turn_with_model : the equilibrium orientation turns as the model predicts (with the
+        grasp offset at the start); off by default: it is the measured orientation, so the
+        wrist is compliant in rotation as while opening (the hand turned less than the part
+        while opening, and the model's orientation at the closed end may be out of reach).
+    ik_retries : cycles in a row without an IK solution for the next equilibrium point
+        (each retried half as far ahead) before the closing ends at the workspace limit.
     """
 
     dt_s: float = 0.01
     speed_m_s: float = 0.1
-    max_lead_m: float = 0.05
-    force_max_n: float = 40.0
+    max_lead_m: float = 0.08
+    force_max_n: float = 45.0
     overshoot_m: float = 0.01
     closed_tolerance_m: float = 0.02
     stall_speed_m_s: float = 0.004
     stall_time_s: float = 0.8
     timeout_s: float = 40.0
+    turn_with_model: bool = False
+    ik_retries: int = 20
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -447,6 +455,7 @@ def close_along_model(
     poses: list[FloatArray] = []
     window: deque[tuple[float, float]] = deque()
     stalled_since: float | None = None
+    misses = 0
     while True:
         now = robot.now()
         X = motion.X_world_gripper()
@@ -489,12 +498,20 @@ def close_along_model(
         if (q_cmd - q_goal) * sign > 0:
             q_cmd = q_goal
         X_eq = model.forward(q_cmd) @ X_offset
-        if not ctrl.command(motion.to_base(X_eq)):
+        if not cfg.turn_with_model:
+            X_eq = Pose(X_eq.position, X.quaternion)
+        if ctrl.command(motion.to_base(X_eq)):
+            misses = 0
+        else:
+            # no IK that far ahead: retry nearer the hand, hold meanwhile
+            misses += 1
+            q_cmd = q_now + (q_cmd - q_now) / 2
             ctrl.hold()
-            return CloseResult(
-                FailureMode.WORKSPACE_LIMIT,
-                q_now,
-                np.array(poses),
-                "no IK solution along the closing path",
-            )
+            if misses > cfg.ik_retries:
+                return CloseResult(
+                    FailureMode.WORKSPACE_LIMIT,
+                    q_now,
+                    np.array(poses),
+                    "no IK solution along the closing path",
+                )
         robot.step(cfg.dt_s)

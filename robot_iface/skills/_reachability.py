@@ -33,6 +33,8 @@ from robot_iface.skills._geometry import CollisionWorld
 __all__ = [
     "BaseCandidate",
     "BasePlacementConfig",
+    "CoverageCandidate",
+    "PathHypothesis",
     "ReachabilityConfig",
     "ReachabilityMap",
     "build_reachability_map",
@@ -40,6 +42,7 @@ __all__ = [
     "grasp_orientation",
     "load_or_build_reachability_map",
     "place_base",
+    "place_base_covering",
     "robot_fingerprint",
     "verified_base_poses",
 ]
@@ -198,6 +201,24 @@ class ReachabilityMap:
         iy = np.mod(np.floor(phi / (2 * np.pi / n_y) + 0.5).astype(np.int64), n_y)
         inside = (ir >= 0) & (ir < n_r) & (iz >= 0) & (iz < n_z)
         out = self.scores[np.clip(ir, 0, n_r - 1), np.clip(iz, 0, n_z - 1), iy]
+        return np.where(inside, out.astype(np.float64), 0.0)
+
+    def lookup_any_heading(self, positions_base: FloatArray) -> FloatArray:
+        """(N,) best score over all approach headings at (N, 3) positions (base frame).
+
+        A position-only estimate, for gripper poses whose approach is far from horizontal
+        (the map holds horizontal approaches only).
+        """
+        cfg = self.config
+        p = np.asarray(positions_base, dtype=np.float64).reshape(-1, 3)
+        d = p[:, :2] - self.axis_xy
+        r = np.hypot(d[:, 0], d[:, 1])
+        n_r, n_z, _ = self.scores.shape
+        ir = np.floor(r / cfg.resolution_m).astype(np.int64)
+        iz = np.floor((p[:, 2] - cfg.z_range_m[0]) / cfg.resolution_m).astype(np.int64)
+        inside = (ir >= 0) & (ir < n_r) & (iz >= 0) & (iz < n_z)
+        best = self.scores.max(axis=2)
+        out = best[np.clip(ir, 0, n_r - 1), np.clip(iz, 0, n_z - 1)]
         return np.where(inside, out.astype(np.float64), 0.0)
 
     def score_poses(self, X_base_gripper: Sequence[Pose]) -> FloatArray:
@@ -550,4 +571,336 @@ def verified_base_poses(
             seed = q
         if len(path) == len(targets_world):
             out.append((cand, np.array(path)))
+    return out
+
+
+# coverage of opening hypotheses (the seed's second use of inverse reachability) --------------
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class PathHypothesis:
+    """One way a part may move, as gripper poses along its path (for placing the base).
+
+    Attributes
+    ----------
+    name : a label (``"drawer"``, ``"hinge_left"``, ``"learned"``, ...).
+    weight : how plausible it is (>= 0); the coverage score weighs hypotheses by this.
+    targets : gripper poses along the path in order, world frame; the first is the grasp.
+    swept_world : (N, 3) points the moving part sweeps along this path, world frame.
+    keep_clear : the base footprint must clear ``swept_world`` (else it is only scored).
+    """
+
+    name: str
+    weight: float
+    targets: tuple[Pose, ...]
+    swept_world: FloatArray
+    keep_clear: bool = True
+
+    def __post_init__(self) -> None:
+        if not self.targets:
+            raise InvalidInputError(f"hypothesis {self.name!r} needs at least one target pose")
+        if not (np.isfinite(self.weight) and self.weight >= 0):
+            raise InvalidInputError(f"weight must be finite and >= 0 (got {self.weight})")
+        pts = np.asarray(self.swept_world, dtype=np.float64).reshape(-1, 3)
+        object.__setattr__(self, "swept_world", pts)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class CoverageCandidate:
+    """A base pose and how much of each hypothesis it reaches.
+
+    Attributes
+    ----------
+    base : the base pose.
+    score : weighted mean coverage over the hypotheses, in [0, 1].
+    coverage : per hypothesis (in the order given), the fraction of its targets that IK
+        reaches in order from the grasp (a path is followed from its start, so the first
+        unreachable target ends it).
+    joints : (A, n) joint solutions of the approach poses (pre-grasp ... grasp), with the
+        arm lifted by ``lift_m``.
+    map_score : the reachability map's estimate of ``score`` (before IK).
+    lift_m : the torso lift this candidate assumes, relative to the current torso height.
+    """
+
+    base: BasePose
+    score: float
+    coverage: tuple[float, ...]
+    joints: FloatArray
+    map_score: float
+    lift_m: float = 0.0
+
+
+def _prefix_fraction(ok: np.ndarray) -> np.ndarray:
+    """(C,) fraction of leading True values along the last axis of (C, T)."""
+    if ok.shape[-1] == 0:
+        return np.ones(ok.shape[:-1])
+    return np.asarray(np.cumprod(ok, axis=-1).sum(axis=-1) / ok.shape[-1], dtype=np.float64)
+
+
+def _scores_in_bases(
+    rmap: ReachabilityMap,
+    poses: Sequence[Pose],
+    cand: FloatArray,
+    yaw_b: FloatArray,
+    tol_rad: float,
+    *,
+    lift_m: float = 0.0,
+) -> FloatArray:
+    """(C, T) map scores of world poses seen from bases (C, 2) with headings (C,), the arm
+    lifted by ``lift_m`` above the height the map was built at.
+
+    Poses whose approach axis is further than ``tol_rad`` from horizontal (a bottom-hinged
+    door turns the hand down) get the position-only score (best heading)."""
+    pos_w, yaw_w, _ = _pose_features(poses)
+    mats = Rotation.from_quat(np.array([p.quaternion for p in poses])).as_matrix()
+    pitched = np.abs(mats[:, 2, 2]) > np.sin(tol_rad)
+    c, s = np.cos(yaw_b), np.sin(yaw_b)
+    dx = pos_w[None, :, 0] - cand[:, None, 0]
+    dy = pos_w[None, :, 1] - cand[:, None, 1]
+    lx = c[:, None] * dx + s[:, None] * dy
+    ly = -s[:, None] * dx + c[:, None] * dy
+    lz = np.broadcast_to(pos_w[None, :, 2] - lift_m, lx.shape)
+    lyaw = yaw_w[None, :] - yaw_b[:, None]
+    n_c, n_t = lx.shape
+    pts = np.stack([lx, ly, lz], axis=-1).reshape(-1, 3)
+    sc = rmap.lookup(pts, lyaw.ravel()).reshape(n_c, n_t)
+    if pitched.any():
+        anyh = rmap.lookup_any_heading(pts).reshape(n_c, n_t)
+        sc = np.where(pitched[None, :], anyh, sc)
+    return sc
+
+
+def _ik_prefix(
+    robot: Robot,
+    X_base_world: Pose,
+    targets: Sequence[Pose],
+    seed: FloatArray | None,
+    limits: tuple[FloatArray, FloatArray, float, float],
+) -> list[FloatArray]:
+    """Joint solutions of the leading targets IK reaches in order (the first seeded by
+    ``seed``, each further one by the last; no jump between them above the limit).
+
+    ``limits``: (lower, upper, max_joint_jump_rad, joint_margin_rad)."""
+    lower, upper, max_joint_jump_rad, joint_margin_rad = limits
+    path: list[FloatArray] = []
+    for target in targets:
+        q = robot.inverse_kinematics(X_base_world @ target, q_seed=seed)
+        if q is None:
+            break
+        q = np.asarray(q, dtype=np.float64)
+        if path and float(np.max(np.abs(q - path[-1]))) > max_joint_jump_rad:
+            break
+        if np.any(q < lower + joint_margin_rad) or np.any(q > upper - joint_margin_rad):
+            break
+        path.append(q)
+        seed = q
+    return path
+
+
+def _track_prefix(
+    robot: Robot,
+    X_base_world: Pose,
+    targets: Sequence[Pose],
+    seed: FloatArray,
+    limits: tuple[FloatArray, FloatArray, float, float],
+    *,
+    iterations: int = 8,
+) -> list[FloatArray]:
+    """Joint solutions of the leading targets a local IK tracker reaches in order.
+
+    Damped least squares on a numerical Jacobian from forward kinematics, started at the
+    previous solution and kept ``joint_margin_rad`` inside the limits: the way the
+    equilibrium-point controller moves along a path (no branch flips), and much cheaper
+    than a global IK where the path leaves the workspace. A target counts as reached
+    within 2 mm and 0.02 rad after at most ``iterations`` steps.
+    """
+    lower, upper, max_jump, margin = limits
+    lo, hi = lower + margin, upper - margin
+    q = np.clip(np.asarray(seed, dtype=np.float64), lo, hi)
+    n = len(q)
+    eps = 1e-4
+    rot_scale = 0.3  # metres per radian when weighing orientation against position errors
+    path: list[FloatArray] = []
+    for target in targets:
+        X_t = X_base_world @ target
+        R_t = X_t.rotation
+        q_start = q.copy()
+        reached = False
+        for _ in range(iterations + 1):
+            X = robot.forward_kinematics(q)
+            e_p = X_t.position - X.position
+            e_r = (R_t * X.rotation.inv()).as_rotvec()
+            if float(np.linalg.norm(e_p)) < 0.002 and float(np.linalg.norm(e_r)) < 0.02:
+                reached = True
+                break
+            J = np.zeros((6, n))
+            for j in range(n):
+                dq = np.zeros(n)
+                dq[j] = eps
+                Xj = robot.forward_kinematics(q + dq)
+                J[:3, j] = (Xj.position - X.position) / eps
+                J[3:, j] = rot_scale * (Xj.rotation * X.rotation.inv()).as_rotvec() / eps
+            e = np.concatenate([e_p, rot_scale * e_r])
+            step = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(6), e)
+            norm = float(np.max(np.abs(step)))
+            if norm > 0.3:
+                step *= 0.3 / norm
+            q = np.clip(q + step, lo, hi)
+        if not reached or float(np.max(np.abs(q - q_start))) > max_jump:
+            break
+        path.append(q.copy())
+    return path
+
+
+def place_base_covering(
+    robot: Robot,
+    rmap: ReachabilityMap,
+    hypotheses: Sequence[PathHypothesis],
+    approach_world: Sequence[Pose],
+    *,
+    world: CollisionWorld | None = None,
+    config: BasePlacementConfig | None = None,
+    lifts_m: Sequence[float] = (0.0,),
+    max_checks: int = 10,
+    verify_weight: float = 0.2,
+    bound_slack: float = 0.05,
+    max_joint_jump_rad: float = 0.6,
+    joint_margin_rad: float = 0.1,
+    diversity_m: float = 0.12,
+    diversity_rad: float = 0.3,
+) -> list[CoverageCandidate]:
+    """Base poses (best first) that reach the approach and as much of the paths as possible.
+
+    Every candidate reaches all of ``approach_world`` (pre-grasp ... grasp); its score is
+    the weighted mean over ``hypotheses`` of the fraction of each path it reaches in order
+    from the grasp. The footprint clears the world and the swept points of every
+    hypothesis with ``keep_clear``.
+
+    The reachability map scores every candidate of the grid (positions, headings and torso
+    lifts ``lifts_m``); candidates are then verified with IK in that order (along the
+    approach and along each hypothesis of at least ``verify_weight`` (normalised), seeded
+    by the previous solution; no joint jump above ``max_joint_jump_rad``, no joint within
+    ``joint_margin_rad`` of a limit; lighter hypotheses keep the map's estimate). The
+    search stops after ``max_checks`` verified candidates (spread by ``diversity_m`` /
+    ``diversity_rad``), or as soon as the best verified score is within ``bound_slack`` of
+    the next candidate's map estimate (the map's estimate bounds what IK finds).
+
+    A lift scores the arm as if the torso stood that much higher than now (the torso lifts
+    the arm vertically: the map is looked up, and IK solved, for the targets lowered by
+    the lift); the map must have been built at the current torso height.
+
+    Returns
+    -------
+    The verified candidates, sorted by score, then the map's estimate. Empty if no
+    candidate's IK reaches the approach.
+    """
+    cfg = config or BasePlacementConfig()
+    if not approach_world:
+        raise InvalidInputError("approach_world must hold at least one pose")
+    if not hypotheses:
+        raise InvalidInputError("hypotheses must hold at least one path")
+    weights = np.array([h.weight for h in hypotheses], dtype=np.float64)
+    if weights.sum() <= 0:
+        raise InvalidInputError("at least one hypothesis needs a weight > 0")
+    weights = weights / weights.sum()
+    clear = [h.swept_world for h in hypotheses if h.keep_clear and len(h.swept_world)]
+    swept = np.concatenate(clear) if clear else None
+    pos_a, _, _ = _pose_features(approach_world)
+    centre = pos_a.mean(axis=0)
+    r = cfg.max_distance_m
+    gx = np.arange(centre[0] - r, centre[0] + r + 1e-9, cfg.step_m)
+    gy = np.arange(centre[1] - r, centre[1] + r + 1e-9, cfg.step_m)
+    xx, yy = np.meshgrid(gx, gy, indexing="ij")
+    cand = np.column_stack([xx.ravel(), yy.ravel()])
+    dist = np.linalg.norm(cand - centre[:2], axis=1)
+    cand = cand[(dist <= r) & (dist >= 0.2)]
+    cand = np.asarray(_free_footprints(cand, world, swept, cfg))
+    if len(cand) == 0:
+        return []
+    tol = rmap.config.horizontal_tolerance_rad
+    all_pos = np.concatenate([pos_a, *[_pose_features(h.targets)[0] for h in hypotheses]])
+    look_at = all_pos.mean(axis=0)
+    facing = np.arctan2(look_at[1] - cand[:, 1], look_at[0] - cand[:, 0])
+    # (estimate, mean approach score, x, y, yaw, lift, per-hypothesis estimates)
+    ranked: list[tuple[float, float, float, float, float, float, tuple[float, ...]]] = []
+    for off in cfg.yaw_offsets_rad:
+        yaw_all = facing + off
+        free = np.asarray(_free_footprints(cand, world, swept, cfg, yaw_all))
+        if not free.any():
+            continue
+        cand_y, yaw_b = cand[free], yaw_all[free]
+        for lift in lifts_m:
+            sa = _scores_in_bases(rmap, approach_world, cand_y, yaw_b, tol, lift_m=lift)
+            ok_a = sa.min(axis=1) >= cfg.min_score
+            if not ok_a.any():
+                continue
+            per = np.stack(
+                [
+                    _prefix_fraction(
+                        _scores_in_bases(rmap, h.targets, cand_y, yaw_b, tol, lift_m=lift)
+                        >= cfg.min_score
+                    )
+                    for h in hypotheses
+                ],
+                axis=1,
+            )
+            est = per @ weights
+            mean_a = sa.mean(axis=1)
+            for k in np.nonzero(ok_a)[0]:
+                ranked.append(
+                    (
+                        float(est[k]),
+                        float(mean_a[k]),
+                        float(cand_y[k, 0]),
+                        float(cand_y[k, 1]),
+                        float(yaw_b[k]),
+                        float(lift),
+                        tuple(float(v) for v in per[k]),
+                    )
+                )
+    # best estimate first; among equals the better approach, then the smaller torso move
+    ranked.sort(key=lambda t: (-t[0], -t[1], abs(t[5])))
+    lower, upper = (np.asarray(a, dtype=np.float64) for a in robot.arm_joint_limits())
+    limits = (lower, upper, max_joint_jump_rad, joint_margin_rad)
+    out: list[CoverageCandidate] = []
+    tried: list[FloatArray] = []
+    for est_k, _mean, x, y, yaw, lift, per_k in ranked:
+        if len(tried) >= max_checks:
+            break
+        if out and max(c.score for c in out) >= est_k - bound_slack:
+            break
+        b = np.array([x, y, yaw, lift])
+        if any(
+            abs(b[3] - t[3]) < 1e-6
+            and np.hypot(*(b[:2] - t[:2])) < diversity_m
+            and abs(np.angle(np.exp(1j * (b[2] - t[2])))) < diversity_rad
+            for t in tried
+        ):
+            continue
+        tried.append(b)
+        base = BasePose(x, y, yaw)
+        # the arm lifted by `lift` reaches what the arm now reaches that much lower
+        X_bw = Pose(np.array([0.0, 0.0, -lift])) @ base.as_pose().inverse()
+        # IK returns the first solution it finds, which may lie near a joint limit: seed
+        # it again from the middle of the joint ranges before giving up
+        q_app: list[FloatArray] = []
+        for seed in (None, (lower + upper) / 2):
+            q_app = _ik_prefix(robot, X_bw, approach_world, seed, limits)
+            if len(q_app) == len(approach_world):
+                break
+        if len(q_app) < len(approach_world):
+            continue
+        cov = []
+        for w, h, e in zip(weights, hypotheses, per_k, strict=True):
+            if w < verify_weight:
+                cov.append(e)
+                continue
+            # the path starts at the grasp (the last approach pose): skip a repeat of it
+            tg = list(h.targets)
+            skip = 1 if tg[0].isclose(approach_world[-1], atol_m=1e-4, atol_rad=1e-3) else 0
+            q_h = _track_prefix(robot, X_bw, tg[skip:], q_app[-1], limits)
+            cov.append((len(q_h) + skip) / len(tg))
+        score = float(np.dot(weights, cov))
+        out.append(CoverageCandidate(base, score, tuple(cov), np.array(q_app), est_k, lift))
+    out.sort(key=lambda c: (-c.score, -c.map_score, abs(c.lift_m)))
     return out

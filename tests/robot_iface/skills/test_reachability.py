@@ -24,6 +24,7 @@ from robot_iface.skills import (
     verified_base_poses,
 )
 from robot_iface.skills import _reachability as reach_mod
+from robot_iface.skills._reachability import PathHypothesis, place_base_covering
 from tests.robot_iface.fakes import KinematicRobot
 
 SMALL = ReachabilityConfig(samples=20000)
@@ -146,3 +147,58 @@ def test_map_round_trip(tmp_path: Path, rmap: ReachabilityMap) -> None:
     back = ReachabilityMap.load(tmp_path / "m.npz")
     assert back.key == rmap.key and np.array_equal(back.scores, rmap.scores)
     assert back.config == rmap.config
+
+
+def test_place_base_covering_scores_each_hypothesis_and_clears_the_likely_one(
+    rmap: ReachabilityMap,
+) -> None:
+    robot = KinematicRobot()
+    grasp = Pose((1.9, 0.0, 0.8), grasp_orientation(0.0).as_quat())
+    pre = Pose((1.78, 0.0, 0.8), grasp_orientation(0.0).as_quat())
+    # likely: a drawer pulled 0.4 m along -x; unlikely: a path climbing out of reach
+    pulled = tuple(
+        Pose((1.9 - s, 0.0, 0.8), grasp_orientation(0.0).as_quat()) for s in np.linspace(0, 0.4, 6)
+    )
+    climb = tuple(
+        Pose((1.9, 0.0, 0.8 + s), grasp_orientation(0.0).as_quat()) for s in np.linspace(0, 2, 6)
+    )
+    swept = np.array(
+        [[x, y, 0.5] for x in np.linspace(1.5, 2.0, 6) for y in np.linspace(-0.3, 0.3, 5)]
+    )
+    hyps = [
+        PathHypothesis("drawer", 0.7, pulled, swept),
+        PathHypothesis("climb", 0.3, climb, np.zeros((0, 3)), keep_clear=False),
+    ]
+    cands = place_base_covering(
+        robot, rmap, hyps, [pre, grasp], joint_margin_rad=0.0, bound_slack=-1.0, max_checks=4
+    )
+    assert cands
+    best = cands[0]
+    assert best.coverage[0] == pytest.approx(1.0)
+    assert best.coverage[1] < 0.7  # the arm cannot climb 2 m
+    assert best.score == pytest.approx(0.7 * best.coverage[0] + 0.3 * best.coverage[1])
+    assert all(a.score >= b.score for a, b in itertools.pairwise(cands))
+    assert np.min(np.hypot(swept[:, 0] - best.base.x, swept[:, 1] - best.base.y)) >= 0.33 - 1e-9
+    assert best.joints.shape == (2, 6)
+    X_bw = best.base.as_pose().inverse()
+    assert robot.forward_kinematics(best.joints[1]).isclose(
+        X_bw @ grasp, atol_m=2e-3, atol_rad=0.02
+    )
+    with pytest.raises(InvalidInputError):
+        place_base_covering(robot, rmap, hyps, [])
+    with pytest.raises(InvalidInputError):
+        PathHypothesis("empty", 1.0, (), np.zeros((0, 3)))
+
+
+def test_place_base_covering_with_a_torso_lift(rmap: ReachabilityMap) -> None:
+    # a handle too high for the arm at its torso height, reachable with the torso lifted
+    robot = KinematicRobot()
+    high = 0.8 + 1.5
+    grasp = Pose((1.9, 0.0, high), grasp_orientation(0.0).as_quat())
+    pre = Pose((1.78, 0.0, high), grasp_orientation(0.0).as_quat())
+    hyp = PathHypothesis("still", 1.0, (grasp,), np.zeros((0, 3)), keep_clear=False)
+    assert place_base_covering(robot, rmap, [hyp], [pre, grasp], joint_margin_rad=0.0) == []
+    cands = place_base_covering(
+        robot, rmap, [hyp], [pre, grasp], lifts_m=(0.0, 1.5), joint_margin_rad=0.0
+    )
+    assert cands and cands[0].lift_m == pytest.approx(1.5)
