@@ -151,15 +151,25 @@ def mixture(
     *,
     gamma: float | None = None,
     iterations: int = 30,
+    start: float | None = None,
 ) -> tuple[float, float, FloatArray]:
-    """Log-likelihood, outlier ratio (by EM unless given) and inlier weights."""
+    """Log-likelihood, outlier ratio (by EM unless given) and inlier weights.
+
+    EM starts from ``start`` (clipped to the bounds) when given, else from 0.1: a warm
+    start near the fixed point converges in a few iterations.
+    """
     ln_norm = log_norm(noise, dim)
     ln_in = ln_norm + correction - 0.5 * e
     ln_out = ln_norm - 0.5 * chi2_bound(dim)
     # Work relative to the outlier density: ratio = p_in / p_out.
     log_ratio = np.minimum(ln_in - ln_out, 700.0)
     ratio = np.exp(log_ratio)
-    g = 0.1 if gamma is None else gamma
+    if gamma is not None:
+        g = gamma
+    elif start is not None:
+        g = min(GAMMA_MAX, max(GAMMA_MIN, start))
+    else:
+        g = 0.1
     n_iter = iterations if gamma is None else 0
     for _ in range(n_iter):
         w = (1.0 - g) * ratio / ((1.0 - g) * ratio + g)

@@ -92,6 +92,12 @@ def _subsample(n: int, limit: int) -> IndexArray:
     return np.unique(np.linspace(0, n - 1, limit).round().astype(int))
 
 
+def _inlier_index(inliers: BoolArray) -> IndexArray:
+    """Indices of the inliers, or of every pose when there is none."""
+    idx = np.flatnonzero(inliers)
+    return idx if len(idx) else np.arange(len(inliers))
+
+
 def _spread_samples(
     pos: FloatArray, k: int, count: int, noise: NoiseModel, rng: np.random.Generator
 ) -> Iterator[IndexArray]:
@@ -151,17 +157,38 @@ class _ModelBase:
         traj = validate_trajectory(trajectory, min_poses=min_poses)
         return make_data(traj, self.noise, model_orientation=self.has_orientation)
 
-    def _evaluate(self, data: Data, *, gamma: float | None = None) -> Evaluation:
+    def _q_and_e(self, data: Data) -> tuple[FloatArray, FloatArray]:
+        """Configurations (N,) and normalised squared residuals (N,) of the poses."""
         q = self._configurations(data)
-        e = self._residual_e(data, q)
-        dof = data.dim if self._sigma_q(data.dim) is None else data.dim - 1
+        return q, self._residual_e(data, q)
+
+    def _evaluate(
+        self, data: Data, *, gamma: float | None = None, warm: bool = False
+    ) -> Evaluation:
+        """Per-pose results on ``data``; ``warm``: EM for the outlier ratio starts from
+        this model's ``outlier_ratio`` (the online estimator's cheap re-evaluations)."""
+        q, e = self._q_and_e(data)
+        return self._evaluation(q, e, data.dim, gamma=gamma, warm=warm)
+
+    def _evaluation(
+        self,
+        q: FloatArray,
+        e: FloatArray,
+        dim: int,
+        *,
+        gamma: float | None = None,
+        warm: bool = False,
+    ) -> Evaluation:
+        """The evaluation from per-pose configurations and normalised squared residuals."""
+        sigma_q = self._sigma_q(dim)
+        dof = dim if sigma_q is None else dim - 1
         inliers = e <= chi2_bound(dof)
-        sigma_q = self._sigma_q(data.dim)
         corr: FloatArray | float = 0.0
         extra = 0
         if sigma_q is not None:
             corr, extra = latent_prior(q, inliers, sigma_q)
-        ll, g, w = mixture(e, corr, self.noise, data.dim, gamma=gamma)
+        start = self.outlier_ratio if warm else None
+        ll, g, w = mixture(e, corr, self.noise, dim, gamma=gamma, start=start)
         return Evaluation(ll, g, w, q, e, inliers, extra)
 
     def log_likelihood(self, trajectory: npt.ArrayLike) -> float:
@@ -233,8 +260,17 @@ class _ModelBase:
     def _refine(self, data: Data, weights: FloatArray, **kw: Any) -> Self:
         raise NotImplementedError
 
-    def _canonical(self, data: Data, inliers: BoolArray) -> Self:
-        return self  # type: ignore[return-value]
+    def _canonical(
+        self,
+        data: Data,
+        inliers: BoolArray,
+        q: FloatArray | None = None,
+        gamma: float | None = None,
+    ) -> Self:
+        """The same model with q = 0 at the first inlier and q growing along the motion
+        (``q``: the configurations of ``data`` when already known; ``gamma``: a new
+        ``outlier_ratio``)."""
+        return self if gamma is None else self._with_gamma(gamma)  # type: ignore[return-value]
 
     @classmethod
     def _fit_data(
@@ -532,16 +568,19 @@ class PrismaticModel(_ModelBase):
         rot = qmean(data.quaternions, weights) if data.quaternions is not None else self.rotation
         return PrismaticModel(mean, d, rot, self.noise, self.outlier_ratio, self.has_orientation)
 
-    def _canonical(self, data: Data, inliers: BoolArray) -> PrismaticModel:
-        idx = np.flatnonzero(inliers)
-        if len(idx) == 0:
-            idx = np.arange(data.n)
-        q = self._configurations(data)
+    def _canonical(
+        self,
+        data: Data,
+        inliers: BoolArray,
+        q: FloatArray | None = None,
+        gamma: float | None = None,
+    ) -> PrismaticModel:
+        idx = _inlier_index(inliers)
+        q = self._configurations(data) if q is None else q
         d = self.direction if q[idx[-1]] >= q[idx[0]] else -self.direction
         origin = self.origin + q[idx[0]] * self.direction
-        return PrismaticModel(
-            origin, d, self.rotation, self.noise, self.outlier_ratio, self.has_orientation
-        )
+        ratio = self.outlier_ratio if gamma is None else gamma
+        return PrismaticModel(origin, d, self.rotation, self.noise, ratio, self.has_orientation)
 
     def _with_gamma(self, gamma: float) -> PrismaticModel:
         return PrismaticModel(
@@ -568,44 +607,60 @@ def _circle_through(
 def _damped_gauss_newton_step(
     residuals: Callable[[FloatArray], FloatArray], p0: FloatArray
 ) -> FloatArray:
-    """One Levenberg-Marquardt step from ``p0`` (forward-difference Jacobian)."""
-    r0 = residuals(p0)
+    """One Levenberg-Marquardt step from ``p0`` (forward-difference Jacobian).
+
+    ``residuals`` maps a batch of parameter vectors (K, P) to residuals (K, M), so the
+    Jacobian's P + 1 evaluations and the four damping trials are two vectorised calls.
+    The step is the least-damped trial that lowers the cost (``p0`` if none does).
+    """
+    n_par = len(p0)
+    h = 1e-6 * np.maximum(1.0, np.abs(p0))
+    res = residuals(np.vstack([p0, p0 + np.diag(h)]))
+    r0 = res[0]
     cost = float(r0 @ r0)
-    jac = np.empty((len(r0), len(p0)))
-    for j in range(len(p0)):
-        h = 1e-6 * max(1.0, abs(float(p0[j])))
-        pj = p0.copy()
-        pj[j] += h
-        jac[:, j] = (residuals(pj) - r0) / h
+    jac = ((res[1:] - r0) / h[:, None]).T
     a = jac.T @ jac
     g = jac.T @ r0
-    damping = 1e-3
-    for _ in range(4):
-        try:
-            dp = -np.linalg.solve(a + damping * np.diag(np.diag(a)) + 1e-12 * np.eye(len(p0)), g)
-        except np.linalg.LinAlgError:
-            return p0
-        p1 = p0 + dp
-        r1 = residuals(p1)
-        if float(r1 @ r1) < cost:
-            return p1
-        damping *= 10.0
-    return p0
+    damping = 1e-3 * 10.0 ** np.arange(4)
+    lhs = a[None] + damping[:, None, None] * np.diag(np.diag(a))[None] + 1e-12 * np.eye(n_par)
+    try:
+        dp = -np.linalg.solve(lhs, np.broadcast_to(g[:, None], (len(damping), n_par, 1)))[..., 0]
+    except np.linalg.LinAlgError:
+        return p0
+    trials = p0 + dp
+    r1 = residuals(trials)
+    better = np.flatnonzero(np.einsum("km,km->k", r1, r1) < cost)
+    return trials[better[0]] if len(better) else p0
 
 
 def _rev_eval(  # noqa: PLR0917
-    c: FloatArray, rc: FloatArray, r: float, roff: FloatArray, data: Data, noise: NoiseModel
+    c: FloatArray,
+    rc: FloatArray,
+    r: float | FloatArray,
+    roff: FloatArray,
+    data: Data,
+    noise: NoiseModel,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Configurations (N,), position residuals (N, 3) and rotation residuals (N, 3) or empty."""
+    """Configurations (N,), position residuals (N, 3) and rotation residuals (N, 3) or empty.
+
+    A batch of K models (``c`` (K, 3), ``rc`` (K, 4), ``r`` (K,), ``roff`` (K, 4)) gives
+    (K, N), (K, N, 3) and (K, N, 3) (the online estimator's Jacobian in one call).
+    """
     x = qrotate(rc, np.array([1.0, 0.0, 0.0]))
     y = qrotate(rc, np.array([0.0, 1.0, 0.0]))
-    v = data.positions - c
-    vx = v @ x
-    vy = v @ y
+    pos = data.positions
+    if c.ndim == 1:
+        v = pos - c
+        vx = v @ x
+        vy = v @ y
+    else:
+        v = pos - c[:, None, :]
+        vx = np.einsum("kni,ki->kn", v, x)
+        vy = np.einsum("kni,ki->kn", v, y)
     q = np.arctan2(vy, vx)
     quats = data.quaternions
     if quats is not None:
-        m = qmul(qmul(qconj(rc), quats), qconj(roff))
+        m = qmul(qmul(qconj(rc)[..., None, :], quats), qconj(roff)[..., None, :])
         q_rot = twist_about_z(m)
         rho2 = vx * vx + vy * vy
         info_pos = rho2 / noise.sigma_position_m**2
@@ -614,11 +669,12 @@ def _rev_eval(  # noqa: PLR0917
         q = wrap_angle(q)
     cq = np.cos(q)
     sq = np.sin(q)
-    pos_model = c + r * (cq[:, None] * x + sq[:, None] * y)
-    res_p = data.positions - pos_model
+    radial = cq[..., None] * x[..., None, :] + sq[..., None] * y[..., None, :]
+    pos_model = c[..., None, :] + np.asarray(r)[..., None, None] * radial
+    res_p = pos - pos_model
     if quats is None:
-        return q, res_p, np.zeros((len(q), 0))
-    model_q = qmul(qmul(rc, qz(q)), roff)
+        return q, res_p, np.zeros((*q.shape, 0))
+    model_q = qmul(qmul(rc[..., None, :], qz(q)), roff[..., None, :])
     res_r = qlog(qmul(qconj(model_q), quats))
     return q, res_p, res_r
 
@@ -696,7 +752,7 @@ class RevoluteModel(_ModelBase):
             "rotation_offset": self.rotation_offset.tolist(),
         }
 
-    def _configurations(self, data: Data) -> FloatArray:
+    def _rev(self, data: Data) -> tuple[FloatArray, FloatArray, FloatArray]:
         return _rev_eval(
             self.axis_point,
             self.centre_rotation,
@@ -704,39 +760,21 @@ class RevoluteModel(_ModelBase):
             self.rotation_offset,
             data,
             self.noise,
-        )[0]
+        )
+
+    def _configurations(self, data: Data) -> FloatArray:
+        return self._rev(data)[0]
 
     def _residual_e(self, data: Data, q: FloatArray) -> FloatArray:
-        _, res_p, res_r = _rev_eval(
-            self.axis_point,
-            self.centre_rotation,
-            self.radius,
-            self.rotation_offset,
-            data,
-            self.noise,
-        )
-        e = np.sum(res_p**2, axis=1) / self.noise.sigma_position_m**2
-        if res_r.shape[1]:
-            e = e + np.sum(res_r**2, axis=1) / self.noise.sigma_orientation_rad**2
-        return np.asarray(e, dtype=np.float64)
+        return self._q_and_e(data)[1]
 
-    def _evaluate(self, data: Data, *, gamma: float | None = None) -> Evaluation:
+    def _q_and_e(self, data: Data) -> tuple[FloatArray, FloatArray]:
         # One pass computes q and residuals together (the base class would do it twice).
-        q, res_p, res_r = _rev_eval(
-            self.axis_point,
-            self.centre_rotation,
-            self.radius,
-            self.rotation_offset,
-            data,
-            self.noise,
-        )
-        e = np.sum(res_p**2, axis=1) / self.noise.sigma_position_m**2
-        if res_r.shape[1]:
-            e = e + np.sum(res_r**2, axis=1) / self.noise.sigma_orientation_rad**2
-        inliers = e <= chi2_bound(data.dim - 1)
-        corr, extra = latent_prior(q, inliers, self._sigma_q(data.dim))
-        ll, g, w = mixture(e, corr, self.noise, data.dim, gamma=gamma)
-        return Evaluation(ll, g, w, q, e, inliers, extra)
+        q, res_p, res_r = self._rev(data)
+        e = np.sum(res_p**2, axis=-1) / self.noise.sigma_position_m**2
+        if res_r.shape[-1]:
+            e = e + np.sum(res_r**2, axis=-1) / self.noise.sigma_orientation_rad**2
+        return q, np.asarray(e, dtype=np.float64)
 
     def _sigma_q(self, dim: int) -> float:
         info = self.radius**2 / self.noise.sigma_position_m**2
@@ -878,13 +916,17 @@ class RevoluteModel(_ModelBase):
         sp = self.noise.sigma_position_m
         so = self.noise.sigma_orientation_rad
 
-        def unpack(p: FloatArray) -> tuple[FloatArray, FloatArray, float, FloatArray]:
-            c = c0 + p[0] * x0 + p[1] * y0 + p[2] * z0
-            rc = qmul(rc0, qexp(np.array([p[3], p[4], 0.0])))
-            off = qmul(qexp(p[6:9]), off0) if ori else off0
+        def unpack(p: FloatArray) -> tuple[FloatArray, FloatArray, float | FloatArray, FloatArray]:
+            # p is one parameter vector (P,) or a batch (K, P).
+            c = c0 + p[..., 0:1] * x0 + p[..., 1:2] * y0 + p[..., 2:3] * z0
+            tilt = np.zeros((*p.shape[:-1], 3))
+            tilt[..., :2] = p[..., 3:5]
+            rc = qmul(rc0, qexp(tilt))
+            off = qmul(qexp(p[..., 6:9]), off0) if ori else np.broadcast_to(off0, rc.shape)
             # r = r_max * sigmoid(s): bounded radius, unconstrained parameter, so the
             # fast MINPACK Levenberg-Marquardt applies.
-            r = r_max / (1.0 + math.exp(-min(max(float(p[5]), -700.0), 700.0)))
+            s = np.clip(p[..., 5], -700.0, 700.0)
+            r = r_max / (1.0 + (math.exp(-float(s)) if p.ndim == 1 else np.exp(-s)))
             return c, rc, r, off
 
         def residuals(p: FloatArray) -> FloatArray:
@@ -893,7 +935,7 @@ class RevoluteModel(_ModelBase):
             parts = [(res_p / sp) * sw]
             if ori:
                 parts.append((res_r / so) * sw)
-            return np.concatenate(parts, axis=1).ravel()
+            return np.concatenate(parts, axis=-1).reshape(*p.shape[:-1], -1)
 
         frac = min(max(self.radius / r_max, 1e-4), 0.999)
         n_par = 9 if ori else 6
@@ -912,14 +954,18 @@ class RevoluteModel(_ModelBase):
         z = qrotate(rc, np.array([0.0, 0.0, 1.0]))
         ref = qrotate(rc, np.array([1.0, 0.0, 0.0]))
         return RevoluteModel(
-            c, z, r, ref, off, self.noise, self.outlier_ratio, self.has_orientation
+            c, z, float(r), ref, off, self.noise, self.outlier_ratio, self.has_orientation
         )
 
-    def _canonical(self, data: Data, inliers: BoolArray) -> RevoluteModel:
-        idx = np.flatnonzero(inliers)
-        if len(idx) == 0:
-            idx = np.arange(data.n)
-        q = np.unwrap(self._configurations(data)[idx])
+    def _canonical(
+        self,
+        data: Data,
+        inliers: BoolArray,
+        q: FloatArray | None = None,
+        gamma: float | None = None,
+    ) -> RevoluteModel:
+        idx = _inlier_index(inliers)
+        q = np.unwrap((self._configurations(data) if q is None else q)[idx])
         rc = self.centre_rotation
         off = self.rotation_offset
         # Zero at the first inlier: rotate the centre frame about its z by q[0].
@@ -939,7 +985,7 @@ class RevoluteModel(_ModelBase):
             ref,
             off,
             self.noise,
-            self.outlier_ratio,
+            self.outlier_ratio if gamma is None else gamma,
             self.has_orientation,
         )
 

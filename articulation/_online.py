@@ -2,20 +2,30 @@
 
 from __future__ import annotations
 
+import itertools
 import math
-from dataclasses import dataclass, field
+from collections.abc import Iterator
+from dataclasses import dataclass, field, replace
+from typing import Final, cast
 
 import numpy as np
 import numpy.typing as npt
 
-from articulation._likelihood import Data, make_data
-from articulation._models import MAX_RADIUS_M, ArticulationModel, _subsample
+from articulation._likelihood import Data, Evaluation, make_data
+from articulation._models import (
+    MAX_RADIUS_M,
+    MODEL_CLASSES,
+    ArticulationModel,
+    _subsample,
+)
 from articulation._pose import Pose
 from articulation._quat import qconj, qlog, qmean, qmul
-from articulation._select import KINDS, MIN_POSES, compare, fit_all
+from articulation._select import KINDS, MIN_POSES, compare
 from articulation._trajectory import NoiseModel, pose_row
-from articulation._types import Trajectory
+from articulation._types import FloatArray, Trajectory
 from articulation.errors import InvalidInputError
+
+_DONE: Final = object()
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -32,6 +42,8 @@ class EstimatorState:
     moving : bool; False once the recent displacement is within the noise (motion stopped).
     n_poses : poses received so far.
     bic : dict kind -> BIC of the latest comparison (empty before the first fit).
+    predicted : the pose ``step`` beyond ``q`` in the direction of motion when ``update``
+        was given a ``step`` (see ``OnlineEstimator.predict``); None otherwise.
     """
 
     model: ArticulationModel | None
@@ -42,31 +54,50 @@ class EstimatorState:
     moving: bool
     n_poses: int
     bic: dict[str, float] = field(default_factory=dict)
+    predicted: Pose | None = None
+
+
+#: Cost of scoring one hypothesis of each kind, in revolute scorings (the search's budget
+#: unit); measured on the 60-pose refinement subset.
+_HYPOTHESIS_COST = {"rigid": 0.25, "prismatic": 0.35, "revolute": 1.0}
+#: Cost of one warm refinement round of a challenger, and of one duel, in the same unit.
+_ROUND_COST = {"rigid": 0.5, "prismatic": 0.6, "revolute": 3.0}
+_DUEL_COST = {"rigid": 0.5, "prismatic": 0.7, "revolute": 2.0}
 
 
 class OnlineEstimator:
-    """Incremental model selection over a growing trajectory.
+    """Incremental model selection over a growing trajectory, at a bounded cost per update.
 
-    Every ``update`` appends one pose and re-scores all models on the whole trajectory.
-    The models themselves are refined cheaply each cycle, warm-started, on at most
-    ``refine_subsample`` poses (the newest 20 and an even spread of the rest): one EM step,
-    closed form for rigid and prismatic and one damped Gauss-Newton step for revolute.
-    Every ``sample_every`` updates a few fresh minimal samples are tried too, and a full
-    MLESAC with scipy least squares runs when the trajectory has grown by ``growth`` since
-    the last one (and when ``min_poses`` poses first arrive), so a poor warm start cannot
-    hold the posterior on the wrong model while the cost stays low on most cycles.
+    Every ``update`` appends one pose and does a fixed amount of work, so no control cycle
+    pays for a whole refit:
+
+    1. each model is refined warm, one step on at most ``refine_subsample`` poses (the
+       newest 20 and an even spread of the rest): the closed-form EM step for rigid and
+       prismatic, one damped Gauss-Newton step for revolute;
+    2. a slice of an MLESAC search that runs continuously, spread over updates: at most
+       ``search_budget`` units of work per update (a unit is scoring one revolute
+       hypothesis; a rigid one costs a quarter). A search draws ``search_scale`` times the
+       minimal samples of ``select_model`` for each kind, scores them on the subset as it
+       was when the search began, refines the best of each kind warm (one round per update,
+       ``challenger_rounds`` rounds for revolute) and swaps it in when it explains the
+       current subset better than the model in use; then the next search begins. A poor warm
+       start therefore cannot hold the posterior on the wrong model for long;
+    3. all three models are re-scored on the whole trajectory (BIC and posterior).
+
+    The schedule depends only on the number of updates and the seeded ``rng``, so a run is
+    reproducible pose for pose.
 
     Parameters
     ----------
     noise : observation noise (default ``NoiseModel()``).
     rng : seeded generator for the MLESAC samples.
     min_poses : poses needed before the first model is reported (>= 3).
-    stop_window : poses over which motion is judged (the last ``stop_window`` poses).
-    growth : a full MLESAC refit runs when the pose count reaches ``growth`` times the count
-        at the previous one.
-    refine_subsample : most poses the per-cycle refinement looks at.
+    stop_window : poses over which motion is judged (the last ``stop_window`` poses, >= 4).
+    refine_subsample : most poses the per-update refinement and the search look at (>= 20).
     max_radius_m : largest revolute radius considered (metres).
-    sample_every : every this many updates a few fresh minimal samples are tried.
+    search_budget : search work per update (> 0; units of one revolute hypothesis scoring).
+    search_scale : minimal samples per search relative to ``select_model`` (0 < s <= 1).
+    challenger_rounds : warm refinement rounds of a search's best revolute hypothesis (>= 1).
     """
 
     def __init__(
@@ -76,30 +107,45 @@ class OnlineEstimator:
         rng: np.random.Generator,
         min_poses: int = 10,
         stop_window: int = 20,
-        growth: float = 1.25,
         refine_subsample: int = 60,
         max_radius_m: float = MAX_RADIUS_M,
-        sample_every: int = 10,
+        search_budget: float = 4.0,
+        search_scale: float = 0.25,
+        challenger_rounds: int = 6,
     ) -> None:
         if min_poses < MIN_POSES:
             raise InvalidInputError(f"min_poses must be >= {MIN_POSES} (got {min_poses})")
         if stop_window < 4:
             raise InvalidInputError(f"stop_window must be >= 4 (got {stop_window})")
-        if not growth > 1.0:
-            raise InvalidInputError(f"growth must be > 1 (got {growth})")
+        if refine_subsample < 20:
+            raise InvalidInputError(f"refine_subsample must be >= 20 (got {refine_subsample})")
+        if not (math.isfinite(search_budget) and search_budget > 0):
+            raise InvalidInputError(f"search_budget must be > 0 (got {search_budget})")
+        if not 0 < search_scale <= 1:
+            raise InvalidInputError(f"search_scale must be in (0, 1] (got {search_scale})")
+        if challenger_rounds < 1:
+            raise InvalidInputError(f"challenger_rounds must be >= 1 (got {challenger_rounds})")
+        if not isinstance(rng, np.random.Generator):
+            raise InvalidInputError(f"rng must be a numpy Generator (got {type(rng).__name__})")
         self.noise = noise or NoiseModel()
         self.rng = rng
         self.min_poses = int(min_poses)
         self.stop_window = int(stop_window)
-        self.growth = float(growth)
         self.refine_subsample = int(refine_subsample)
         self.max_radius_m = float(max_radius_m)
-        self.sample_every = int(sample_every)
+        self.search_budget = float(search_budget)
+        self.search_scale = float(search_scale)
+        self.challenger_rounds = int(challenger_rounds)
         self._buf = np.zeros((64, 7))
         self._n = 0
         self._width = 0
         self._models: dict[str, ArticulationModel] | None = None
-        self._next_full = self.min_poses
+        self._sub: Data | None = None
+        self._search: Iterator[None] | None = None
+        self._searches = 0
+        self._phase = 0
+        self._budget = 0.0
+        self._cache: dict[str, tuple[ArticulationModel, FloatArray, FloatArray]] = {}
         self._state = self._empty_state()
 
     # ------------------------------------------------------------------------------------
@@ -112,6 +158,11 @@ class OnlineEstimator:
         """The state after the latest update."""
         return self._state
 
+    @property
+    def searches_completed(self) -> int:
+        """How many amortised MLESAC searches have finished so far."""
+        return self._searches
+
     def trajectory(self) -> Trajectory:
         """The poses received so far, (N, 7) (or (N, 3) if positions were given)."""
         out = np.array(self._buf[: self._n, : self._width or 7])
@@ -119,26 +170,42 @@ class OnlineEstimator:
         return out
 
     def reset(self) -> None:
-        """Forget every pose and model."""
+        """Forget every pose and model (the generator ``rng`` keeps its state)."""
         self._n = 0
         self._width = 0
         self._models = None
-        self._next_full = self.min_poses
+        self._sub = None
+        self._search = None
+        self._searches = 0
+        self._phase = 0
+        self._cache.clear()
         self._state = self._empty_state()
 
-    def update(self, pose: Pose | npt.ArrayLike) -> EstimatorState:
+    def update(self, pose: Pose | npt.ArrayLike, *, step: float | None = None) -> EstimatorState:
         """Add the latest observed grasp pose and return the new state.
 
         Parameters
         ----------
         pose : ``Pose`` (or a (7,) row ``x y z qx qy qz qw``, or a (3,) position; the first
             pose fixes which) of the grasp in the world frame.
+        step : when given, the state's ``predicted`` is ``predict(step)`` (metres or
+            radians beyond the current configuration).
 
         Raises
         ------
         InvalidInputError
-            NaN/inf, non-unit quaternion, or a different width than earlier poses.
+            NaN/inf, non-unit quaternion, a different width than earlier poses, or a
+            non-finite ``step``.
         """
+        if step is not None and not math.isfinite(step):
+            raise InvalidInputError(f"step must be finite (got {step})")
+        state = self._update(pose)
+        if step is None or state.model is None:
+            return state
+        self._state = replace(state, predicted=self.predict(step))
+        return self._state
+
+    def _update(self, pose: Pose | npt.ArrayLike) -> EstimatorState:
         row = pose_row(pose)
         width = len(row)
         if self._width and width != self._width:
@@ -154,16 +221,23 @@ class OnlineEstimator:
             self._state = self._empty_state()
             return self._state
         data = make_data(self._buf[: self._n, :width], self.noise)
-        if self._models is None or self._n >= self._next_full:
-            self._models = self._refine(data, hyp_scale=1.0, rounds=3, max_nfev=30)
-            self._next_full = max(self._n + 1, math.ceil(self._n * self.growth))
-        elif self._n % self.sample_every == 0:
-            # A few fresh minimal samples now and then let the posterior switch as soon as
-            # the data allow, even when the warm start sits in a poor local optimum.
-            self._models = self._refine(data, hyp_scale=0.05, rounds=1, max_nfev=1, one_step=True)
+        sub = self._sub = data.subset(self._subset_index(data.n))
+        if self._models is None:
+            self._models = self._initial_models(sub)
+            self._phase = 0
         else:
-            self._models = self._refine(data, hyp_scale=0.0, rounds=1, max_nfev=1, one_step=True)
-        sel = compare(self._models, data)
+            # A fixed plan of three updates, each about the same cost: track revolute;
+            # track prismatic and rigid and search half a budget; search a full budget.
+            phase, self._phase = self._phase, (self._phase + 1) % 3
+            if phase == 0:
+                self._models["revolute"] = self._track(self._models["revolute"], sub)
+            elif phase == 1:
+                for kind in ("prismatic", "rigid"):
+                    self._models[kind] = self._track(self._models[kind], sub)
+                self._advance_search(0.5 * self.search_budget)
+            else:
+                self._advance_search(self.search_budget)
+        sel = compare(self._models, data, evaluations=self._evaluations(data))
         best = sel.best
         q_now = float(best._configurations(data.subset(slice(self._n - 1, self._n)))[0])
         self._state = EstimatorState(
@@ -178,27 +252,123 @@ class OnlineEstimator:
         )
         return self._state
 
-    def _refine(
-        self, data: Data, *, hyp_scale: float, rounds: int, max_nfev: int, one_step: bool = False
-    ) -> dict[str, ArticulationModel]:
-        n = data.n
+    # -- the work of one update ---------------------------------------------------------------
+    def _subset_index(self, n: int) -> npt.NDArray[np.intp]:
         # The newest poses matter most for a controller; keep them all, thin the rest.
         recent = np.arange(max(0, n - 20), n)
         older = _subsample(max(0, n - 20), max(1, self.refine_subsample - len(recent)))
-        idx = np.unique(np.concatenate([older, recent])).astype(int)
-        sub = data.subset(idx)
-        return fit_all(
-            sub,
-            noise=self.noise,
-            rng=self.rng,
-            warm=self._models,
-            mlesac=hyp_scale > 0,
-            max_radius_m=self.max_radius_m,
-            rounds=rounds,
-            max_nfev=max_nfev,
-            hyp_scale=hyp_scale,
-            one_step=one_step,
-        )
+        return np.unique(np.concatenate([older, recent])).astype(np.intp)
+
+    def _round(self, model: ArticulationModel, data: Data) -> tuple[ArticulationModel, Evaluation]:
+        """One warm EM round (weights, then one refinement step), kept only if it helps."""
+        ev = model._evaluate(data, warm=True)
+        cand = model._refine(data, ev.weights, one_step=True, max_radius_m=self.max_radius_m)
+        cand_ev = cand._evaluate(data, warm=True)
+        if cand_ev.log_likelihood + 1e-9 < ev.log_likelihood:
+            return model, ev
+        return cand, cand_ev
+
+    def _track(self, model: ArticulationModel, data: Data) -> ArticulationModel:
+        """The warm refinement every update gives the model in use (canonical q = 0)."""
+        m, ev = self._round(model, data)
+        return m._canonical(data, ev.inliers, ev.q, ev.gamma)
+
+    def _initial_models(self, data: Data) -> dict[str, ArticulationModel]:
+        """First models from the deterministic hypotheses (principal line, widest tangent
+        circles, median pose), refined once; the searches take it from there."""
+        models: dict[str, ArticulationModel] = {}
+        for kind in KINDS:
+            cls = MODEL_CLASSES[kind]
+            first = itertools.islice(
+                cls._hypotheses(data, self.noise, self.rng, max_radius_m=self.max_radius_m),
+                2 if kind == "revolute" else 1,
+            )
+            best = cast(
+                ArticulationModel, max(first, key=lambda h: h._evaluate(data).log_likelihood)
+            )
+            models[kind] = self._track(best, data)
+        return models
+
+    def _evaluations(self, data: Data) -> dict[str, Evaluation]:
+        """Every model's evaluation on the whole trajectory. A pose's configuration and
+        residual depend on that pose alone, so a model unchanged since the last update
+        only computes them for the new poses."""
+        assert self._models is not None
+        out: dict[str, Evaluation] = {}
+        for kind, model in self._models.items():
+            cached = self._cache.get(kind)
+            if cached is not None and cached[0] is model and len(cached[1]) <= data.n:
+                q_new, e_new = model._q_and_e(data.subset(slice(len(cached[1]), data.n)))
+                q = np.concatenate([cached[1], q_new])
+                e = np.concatenate([cached[2], e_new])
+            else:
+                q, e = model._q_and_e(data)
+            self._cache[kind] = (model, q, e)
+            out[kind] = model._evaluation(q, e, data.dim, warm=True)
+        return out
+
+    def _advance_search(self, budget: float) -> None:
+        self._budget = budget
+        if self._search is None:
+            self._search = self._search_steps()
+        if next(self._search, _DONE) is _DONE:
+            self._search = None
+            self._searches += 1
+
+    def _search_steps(self) -> Iterator[None]:
+        """One MLESAC restart for every kind, yielding whenever ``search_budget`` is spent
+        (each resumption is a later update, on more data)."""
+        assert self._sub is not None
+        snapshot = self._sub
+        spent = 0.0
+        for kind in KINDS:
+            cls = MODEL_CLASSES[kind]
+            best: ArticulationModel | None = None
+            best_ll = -math.inf
+            hyps = cls._hypotheses(
+                snapshot,
+                self.noise,
+                self.rng,
+                hyp_scale=self.search_scale,
+                max_radius_m=self.max_radius_m,
+            )
+            for hyp in hyps:
+                if spent and spent + _HYPOTHESIS_COST[kind] > self._budget:
+                    yield
+                    spent = 0.0
+                spent += _HYPOTHESIS_COST[kind]
+                ll = hyp._evaluate(snapshot).log_likelihood
+                if ll > best_ll:
+                    best, best_ll = hyp, ll
+            if best is None:
+                continue
+            # Refine the challenger warm on the data of each later update, then let it
+            # duel the model in use on the same data.
+            challenger: ArticulationModel = best
+            rounds = self.challenger_rounds if kind == "revolute" else 3
+            prev = -math.inf
+            for _ in range(rounds):
+                if spent and spent + _ROUND_COST[kind] > self._budget:
+                    yield
+                    spent = 0.0
+                spent += _ROUND_COST[kind]
+                assert self._sub is not None
+                challenger, ev = self._round(challenger, self._sub)
+                if ev.log_likelihood - prev < 1e-3:
+                    break
+                prev = ev.log_likelihood
+            if spent and spent + _DUEL_COST[kind] > self._budget:
+                yield
+                spent = 0.0
+            spent += _DUEL_COST[kind]
+            self._duel(kind, challenger)
+
+    def _duel(self, kind: str, challenger: ArticulationModel) -> None:
+        assert self._sub is not None and self._models is not None
+        sub = self._sub
+        ev = challenger._evaluate(sub)
+        if ev.log_likelihood > self._models[kind]._evaluate(sub).log_likelihood:
+            self._models[kind] = challenger._canonical(sub, ev.inliers, ev.q, ev.gamma)
 
     def _moving(self) -> bool:
         """Is the grasp still moving? Compares the means of the two halves of the window.

@@ -9,13 +9,11 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from articulation._likelihood import Data, make_data
+from articulation._likelihood import Data, Evaluation, make_data
 from articulation._models import (
     MAX_RADIUS_M,
+    MODEL_CLASSES,
     ArticulationModel,
-    PrismaticModel,
-    RevoluteModel,
-    RigidModel,
 )
 from articulation._trajectory import NoiseModel, validate_trajectory
 from articulation.errors import InvalidInputError
@@ -76,14 +74,20 @@ def posterior_from_bic(bic: dict[str, float]) -> dict[str, float]:
     return {k: w / total for k, w in weights.items()}
 
 
-def compare(models: dict[str, ArticulationModel], data: Data) -> ModelSelection:
-    """Score fitted models on the same data and build the selection."""
+def compare(
+    models: dict[str, ArticulationModel],
+    data: Data,
+    *,
+    evaluations: dict[str, Evaluation] | None = None,
+) -> ModelSelection:
+    """Score fitted models on the same data and build the selection (``evaluations``:
+    the models' evaluations on ``data`` when the caller already has them)."""
     n = data.n
     lls: dict[str, float] = {}
     bic: dict[str, float] = {}
     evals = {}
     for kind, model in models.items():
-        ev = model._evaluate(data)
+        ev = evaluations[kind] if evaluations is not None else model._evaluate(data)
         evals[kind] = ev
         lls[kind] = ev.log_likelihood
         k = model.n_parameters + ev.prior_parameters
@@ -109,55 +113,16 @@ def fit_all(
     *,
     noise: NoiseModel,
     rng: np.random.Generator,
-    warm: dict[str, ArticulationModel] | None = None,
-    mlesac: bool = True,
     max_radius_m: float = MAX_RADIUS_M,
-    rounds: int = 3,
-    max_nfev: int = 25,
-    hyp_scale: float = 1.0,
-    one_step: bool = False,
 ) -> dict[str, ArticulationModel]:
-    """Fit every model kind to ``data`` (warm-started from ``warm`` when given)."""
-    warm = warm or {}
+    """Fit every model kind to ``data`` (MLESAC then refinement), in ``KINDS`` order."""
     ori = data.quaternions is not None
-    models: dict[str, ArticulationModel] = {}
-    rigid = warm.get("rigid")
-    models["rigid"] = RigidModel._fit_data(
-        data,
-        noise=noise,
-        rng=rng,
-        warm=rigid if isinstance(rigid, RigidModel) else None,
-        mlesac=mlesac,
-        rounds=rounds,
-        has_orientation=ori,
-        hyp_scale=hyp_scale,
-    )
-    pris = warm.get("prismatic")
-    models["prismatic"] = PrismaticModel._fit_data(
-        data,
-        noise=noise,
-        rng=rng,
-        warm=pris if isinstance(pris, PrismaticModel) else None,
-        mlesac=mlesac,
-        rounds=rounds,
-        has_orientation=ori,
-        hyp_scale=hyp_scale,
-    )
-    rev = warm.get("revolute")
-    models["revolute"] = RevoluteModel._fit_data(
-        data,
-        noise=noise,
-        rng=rng,
-        warm=rev if isinstance(rev, RevoluteModel) else None,
-        mlesac=mlesac,
-        rounds=rounds,
-        has_orientation=ori,
-        max_radius_m=max_radius_m,
-        max_nfev=max_nfev,
-        hyp_scale=hyp_scale,
-        one_step=one_step,
-    )
-    return models
+    return {
+        kind: MODEL_CLASSES[kind]._fit_data(
+            data, noise=noise, rng=rng, has_orientation=ori, max_radius_m=max_radius_m
+        )
+        for kind in KINDS
+    }
 
 
 def select_model(
@@ -195,6 +160,7 @@ def select_model(
     Examples
     --------
     >>> import numpy as np
+    >>> from articulation import RevoluteModel
     >>> door = RevoluteModel(np.zeros(3), (0, 0, 1), 0.4)
     >>> sel = select_model(door.sample(0.0, 1.0, 0.02), rng=np.random.default_rng(0))
     >>> sel.best.kind, round(sel.best.radius, 3)

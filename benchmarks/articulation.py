@@ -8,9 +8,11 @@ Run: ``.venv/bin/python benchmarks/articulation.py`` (``--quick`` for a smoke ru
    baseline measured in the same run is the same selector fed positions only (what the
    classic implementation used); the ratio column is distance-to-95 % of the baseline over
    ours. Targets: 95 % by 3 cm (drawers) and 10 cm (doors).
-2. Latency: full ``select_model`` for N = 50, 200, 500, 2000 poses and one
-   ``OnlineEstimator.update`` at the same N (median, p95 and max over updates), with the
-   ratio batch / online.
+2. Latency (run first, while the process is small): full ``select_model`` for N = 50,
+   200, 500, 2000 poses, and the distribution of ``OnlineEstimator.update`` (median, p95,
+   p99, max; CPU and wall time) over the 100 updates up to N = 100, 500, 1000, 2000 poses
+   of one opening, against a baseline measured in the same run: a full ``select_model``
+   refit per update. The load average is printed with it. ``--latency-only`` skips 1.
 
 A PNG of the learning curve is written to ``benchmarks/out/`` (``--out`` to change).
 """
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -121,43 +124,71 @@ def distance_to(curve: list[float], distances: list[float], level: float = 0.95)
     return math.inf
 
 
-def latency(sizes: list[int], repeats: int) -> list[tuple[int, float, float, float, float]]:
-    """(N, batch ms, online median ms, online p95 ms, online max ms) per N, CPU time.
-
-    CPU time of this process (``time.process_time``), not wall time: the numbers then do
-    not depend on what else runs on a shared machine.
-    """
-    rows = []
-    rng = np.random.default_rng(7)
+def door_track(n: int, seed: int = 7) -> np.ndarray:
+    """A noisy door opening of ``n`` poses (0.45 m radius, 1.4 rad), 5 mm / 2 degrees."""
+    rng = np.random.default_rng(seed)
     door = RevoluteModel(np.zeros(3), (0, 0, 1), 0.45, (1, 0, 0))
+    traj = door.forward_many(np.linspace(0.0, 1.4, n))
+    traj[:, :3] += rng.normal(0, SIGMA_P, size=(n, 3))
+    traj[:, 3:] = qmul(traj[:, 3:], qexp(rng.normal(0, SIGMA_O, size=(n, 3))))
+    return traj
+
+
+def full_fit_latency(sizes: list[int], repeats: int) -> list[tuple[int, float]]:
+    """(N, median ms CPU) of one ``select_model`` on N poses of a door."""
+    rows = []
     for n in sizes:
-        q = np.linspace(0.0, 1.4, n)
-        traj = door.forward_many(q)
-        traj[:, :3] += rng.normal(0, SIGMA_P, size=(n, 3))
-        traj[:, 3:] = qmul(traj[:, 3:], qexp(rng.normal(0, SIGMA_O, size=(n, 3))))
-        batch = []
+        traj = door_track(n)
+        times = []
         for r in range(repeats):
             t0 = time.process_time()
             select_model(traj, rng=np.random.default_rng(r))
-            batch.append(time.process_time() - t0)
-        est = OnlineEstimator(rng=np.random.default_rng(0))
-        online = []
-        for i, row in enumerate(traj):
+            times.append(time.process_time() - t0)
+        rows.append((n, float(np.median(times)) * 1e3))
+    return rows
+
+
+def stats_ms(seconds: list[float]) -> tuple[float, float, float, float]:
+    """(median, p95, p99, max) in milliseconds."""
+    a = np.asarray(seconds) * 1e3
+    return (
+        float(np.median(a)),
+        float(np.percentile(a, 95)),
+        float(np.percentile(a, 99)),
+        float(a.max()),
+    )
+
+
+def update_latency(
+    sizes: list[int], window: int, baseline_updates: int
+) -> list[tuple[int, tuple[float, ...], tuple[float, ...], tuple[float, ...]]]:
+    """Per N: online ``update`` CPU and wall statistics over the ``window`` updates up to N
+    poses, and the baseline's CPU statistics (a full ``select_model`` refit per update, over
+    the last ``baseline_updates`` updates up to N).
+
+    One estimator runs over the whole opening, as a controller would use it. CPU time of
+    this process (``time.process_time``) depends less on what else runs on a shared
+    machine than wall time, which is reported beside it.
+    """
+    traj = door_track(max(sizes))
+    est = OnlineEstimator(rng=np.random.default_rng(0))
+    cpu: list[float] = []
+    wall: list[float] = []
+    for row in traj:
+        pose = Pose.from_array(row)
+        t0, w0 = time.process_time(), time.perf_counter()
+        est.update(pose)
+        cpu.append(time.process_time() - t0)
+        wall.append(time.perf_counter() - w0)
+    rows = []
+    for n in sizes:
+        lo = max(0, n - window)
+        base = []
+        for i in range(n - baseline_updates, n):
             t0 = time.process_time()
-            est.update(Pose.from_array(row))
-            dt = time.process_time() - t0
-            if i >= n - min(n, 100):  # the last 100 updates, at about N poses
-                online.append(dt)
-        on = np.array(online) * 1e3
-        rows.append(
-            (
-                n,
-                float(np.median(batch)) * 1e3,
-                float(np.median(on)),
-                float(np.percentile(on, 95)),
-                float(on.max()),
-            )
-        )
+            select_model(traj[: i + 1], rng=np.random.default_rng(i))
+            base.append(time.process_time() - t0)
+        rows.append((n, stats_ms(cpu[lo:n]), stats_ms(wall[lo:n]), stats_ms(base)))
     return rows
 
 
@@ -205,15 +236,41 @@ def main(argv: list[str] | None = None) -> int:
         help="handle travel between poses, metres (default 0.001)",
     )
     parser.add_argument("--out", type=Path, default=REPO / "benchmarks" / "out")
+    parser.add_argument(
+        "--latency-only", action="store_true", help="only the latency tables (no learning curve)"
+    )
     args = parser.parse_args(argv)
     if args.quick:
         distances = [1.0, 3.0, 10.0]
         trials = args.trials or 6
         sizes, repeats = [50, 200], 1
+        online_sizes, window, base_updates = [100, 500], 100, 3
     else:
         distances = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 15.0, 20.0, 25.0]
         trials = args.trials or 100
         sizes, repeats = [50, 200, 500, 2000], 3
+        online_sizes, window, base_updates = [100, 500, 1000, 2000], 100, 10
+
+    print(f"# load average (1, 5, 15 min) at start: {os.getloadavg()}, {os.cpu_count()} CPUs")
+    print("\n# latency (ms CPU): one full select_model on N door poses (median)")
+    print("     N  select_model")
+    for n, ms in full_fit_latency(sizes, repeats):
+        print(f"{n:6d}  {ms:12.1f}")
+    print(
+        f"\n# OnlineEstimator.update latency over the {window} updates up to N poses (one "
+        "estimator over the whole opening), against the baseline measured here: a full "
+        f"select_model refit per update (last {base_updates} updates up to N); ms"
+    )
+    print("     N  what           median     p95     p99     max  baseline/online (median)")
+    for n, cpu, wall, base in update_latency(online_sizes, window, base_updates):
+        for name, st in (("online CPU", cpu), ("online wall", wall), ("refit CPU", base)):
+            ratio = f"{base[0] / cpu[0]:8.0f}" if name == "online CPU" else ""
+            print(
+                f"{n:6d}  {name:12s} {st[0]:7.2f} {st[1]:7.2f} {st[2]:7.2f} {st[3]:7.2f}  {ratio}"
+            )
+    print(f"# load average at the end of the latency runs: {os.getloadavg()}")
+    if args.latency_only:
+        return 0
 
     t0 = time.perf_counter()
     curves = learning_curve(distances, trials, args.seed, args.spacing)
@@ -243,11 +300,6 @@ def main(argv: list[str] | None = None) -> int:
     png = args.out / "articulation_learning_curve.png"
     plot(curves, distances, png)
     print(f"\nplot: {png}")
-
-    print("\n# latency (ms CPU): full select_model vs one OnlineEstimator.update at N poses")
-    print("     N  batch_median  online_median  online_p95  online_max  batch/online")
-    for n, batch, med, p95, mx in latency(sizes, repeats):
-        print(f"{n:6d}  {batch:12.1f}  {med:13.2f}  {p95:10.2f}  {mx:10.1f}  {batch / med:12.1f}")
     return 0
 
 

@@ -5,7 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from articulation import EstimatorState, OnlineEstimator, Pose
+from articulation import (
+    EstimatorState,
+    ModelSelection,
+    OnlineEstimator,
+    Pose,
+    PrismaticModel,
+    RevoluteModel,
+    RigidModel,
+    axis_angle_error,
+    select_model,
+)
 from articulation.errors import InvalidInputError
 from tests.articulation._synth import DOOR, DRAWER, HANDLE, noisy
 
@@ -67,6 +77,23 @@ def test_predict_continues_the_motion(rng: np.random.Generator) -> None:
     assert pred.isclose(DOOR.forward(-0.1), atol_m=0.02, atol_rad=0.08)
 
 
+def test_update_returns_the_predicted_pose(rng: np.random.Generator) -> None:
+    q = np.linspace(0.0, 0.8, 200)
+    traj = noisy(DOOR.forward_many(q), rng)
+    est = OnlineEstimator(rng=np.random.default_rng(3))
+    assert est.update(traj[0], step=0.1).predicted is None  # no model yet
+    for row in traj[1:-1]:
+        est.update(row)
+    state = est.update(traj[-1], step=0.1)
+    ahead = est.predict(0.1)
+    assert state.predicted is not None and ahead is not None and state is est.state
+    assert state.predicted.isclose(ahead, atol_m=1e-12, atol_rad=1e-12)
+    assert state.predicted.isclose(DOOR.forward(0.9), atol_m=0.02, atol_rad=0.08)
+    with pytest.raises(InvalidInputError, match="finite"):
+        est.update(traj[-1], step=float("nan"))
+    assert est.state.n_poses == 200  # the rejected call added nothing
+
+
 def test_position_only_updates(rng: np.random.Generator) -> None:
     est = OnlineEstimator(rng=rng)
     traj = noisy(DRAWER.forward_many(np.linspace(0, 0.2, 100)), rng)[:, :3]
@@ -106,3 +133,85 @@ def test_locked_handle_is_rigid_and_still(rng: np.random.Generator) -> None:
     assert last.q == 0.0
     ahead = est.predict(0.05)
     assert ahead is not None and ahead.isclose(HANDLE.pose(), atol_m=0.005, atol_rad=0.03)
+
+
+def _run_both(traj: np.ndarray, seed: int) -> tuple[OnlineEstimator, ModelSelection]:
+    est = OnlineEstimator(rng=np.random.default_rng(seed))
+    for row in traj:
+        est.update(row)
+    return est, select_model(traj, rng=np.random.default_rng(seed))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_online_door_reaches_the_batch_fit(seed: int) -> None:
+    rng = np.random.default_rng([seed, 3])
+    traj = noisy(DOOR.forward_many(np.linspace(0.0, 1.2, 500)), rng, slips=0.02)
+    est, batch = _run_both(traj, seed)
+    state = est.state
+    assert state.model is not None and state.model.kind == batch.best.kind == "revolute"
+    assert isinstance(state.model, RevoluteModel) and isinstance(batch.best, RevoluteModel)
+    assert state.model.radius == pytest.approx(batch.best.radius, abs=0.01)
+    assert axis_angle_error(state.model, batch.best) < np.radians(2.0)
+    # The axes are the same line: the centres differ only along it.
+    d = state.model.axis_point - batch.best.axis_point
+    d -= (d @ batch.best.axis_direction) * batch.best.axis_direction
+    assert np.linalg.norm(d) < 0.01
+    assert state.q_range[1] - state.q_range[0] == pytest.approx(
+        batch.configuration_range[1] - batch.configuration_range[0], abs=0.03
+    )
+    assert state.confidence == pytest.approx(batch.confidence, abs=1e-6)
+    assert est.searches_completed >= 5  # the amortised MLESAC ran again and again
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_online_drawer_and_still_handle_reach_the_batch_fit(seed: int) -> None:
+    rng = np.random.default_rng([seed, 4])
+    traj = noisy(DRAWER.forward_many(np.linspace(0.0, 0.35, 400)), rng, slips=0.02)
+    est, batch = _run_both(traj, seed)
+    model = est.state.model
+    assert model is not None and model.kind == batch.best.kind == "prismatic"
+    assert isinstance(model, PrismaticModel) and isinstance(batch.best, PrismaticModel)
+    assert axis_angle_error(model, batch.best) < np.radians(1.0)
+    assert float(model.direction @ batch.best.direction) > 0  # both point the way it opened
+    lo, hi = est.state.q_range
+    assert hi - lo == pytest.approx(np.ptp(batch.configuration_range), abs=0.01)
+    still = noisy(HANDLE.forward_many(np.zeros(150)), rng)
+    est, batch = _run_both(still, seed)
+    model = est.state.model
+    assert model is not None and model.kind == batch.best.kind == "rigid"
+    assert isinstance(model, RigidModel) and isinstance(batch.best, RigidModel)
+    assert np.linalg.norm(model.position - batch.best.position) < 0.002
+
+
+def test_online_is_deterministic_pose_for_pose(rng: np.random.Generator) -> None:
+    traj = noisy(DOOR.forward_many(np.linspace(0.0, 0.6, 150)), rng, slips=0.03)
+    a = _run(OnlineEstimator(rng=np.random.default_rng(5)), traj)
+    b = _run(OnlineEstimator(rng=np.random.default_rng(5)), traj)
+    assert [s.posterior for s in a] == [s.posterior for s in b]
+    assert [s.q for s in a] == [s.q for s in b]
+
+
+def test_search_replaces_a_wrong_warm_start(rng: np.random.Generator) -> None:
+    # Ten still poses make the first revolute model a wide guess; when the door then turns,
+    # the searches (not the warm steps alone) must bring the right circle in.
+    q = np.concatenate([np.zeros(10), np.linspace(0.0, 0.6, 150)])
+    traj = noisy(DOOR.forward_many(q), rng)
+    est = OnlineEstimator(rng=np.random.default_rng(2))
+    states = _run(est, traj)
+    model = states[-1].model
+    assert isinstance(model, RevoluteModel)
+    assert model.radius == pytest.approx(DOOR.radius, abs=0.02)
+    assert states[-1].confidence > 0.99
+    assert est.searches_completed >= 2
+
+
+def test_options_are_validated(rng: np.random.Generator) -> None:
+    for kw, word in (
+        ({"search_budget": 0.0}, "search_budget"),
+        ({"search_scale": 1.5}, "search_scale"),
+        ({"challenger_rounds": 0}, "challenger_rounds"),
+        ({"refine_subsample": 5}, "refine_subsample"),
+        ({"stop_window": 3}, "stop_window"),
+    ):
+        with pytest.raises(InvalidInputError, match=word):
+            OnlineEstimator(rng=rng, **kw)  # type: ignore[arg-type]
