@@ -161,3 +161,86 @@ def test_door_candidates_on_a_half_open_door_frame_do_not_crash(robot: SimRobot)
         frame.depth_m, frame.rgb, frame.intrinsics.matrix(), frame.X_world_camera
     )
     assert all(np.isfinite(c.X_world_door.position).all() for c in cands)
+
+
+# --- the five seed kitchens: individual fronts, handle precision and recall -------------------
+
+#: Fronts the seam split separates in each kitchen (the rest, and why, in docs/perception.md):
+#: kitchen2's fridge is seen only up to 1.3 m; kitchen4's middle drawer merges with the fixed
+#: panel below it (no gap); kitchen5's right-hand column and upper cabinets are not separated.
+SEPARATED = {
+    "kitchen1": (
+        "drawer_top_left",
+        "drawer_middle_left",
+        "drawer_bottom_left",
+        "cabinet_door_middle",
+        "dishwasher",
+    ),
+    "kitchen2": ("drawer_top", "drawer_pots", "door_left_hinged", "door_right_hinged"),
+    "kitchen3": ("drawer_heavy", "drawer_upper", "door_right_hinged", "door_left_hinged"),
+    "kitchen4": ("drawer_top", "door_left_hinged"),
+    "kitchen5": ("drawer_top", "drawer_middle", "drawer_heavy", "dishwasher", "door_pair_left"),
+}
+
+
+@pytest.fixture(scope="module")
+def kitchen_scans() -> dict[str, tuple[ScanResult, dict[str, object]]]:
+    out = {}
+    for name in sorted(SEPARATED):
+        with SimRobot(SimConfig(kitchen=name, seed=0)) as r:
+            result = scan_room(r, SemanticMap.open("memory:"), f"https://example.org/{name}")
+            truth = {o.name: o for o in r.world.kitchen.objects}
+            handles = {n: r.world.handle_pose(o.object_id).position for n, o in truth.items()}
+        out[name] = (result, {"objects": truth, "handles": handles})
+    return out
+
+
+def test_each_front_of_a_counter_run_gets_its_own_polygon(kitchen_scans) -> None:
+    for name, (result, truth) in kitchen_scans.items():
+        objects = truth["objects"]
+        matched = set()
+        for obj_name in SEPARATED[name]:
+            o = objects[obj_name]
+            centre = np.array(o.position)
+            best = min(
+                result.fronts,
+                key=lambda f: float(np.linalg.norm(f.X_world_plane.position - centre)),
+            )
+            err = float(np.linalg.norm(best.X_world_plane.position - centre))
+            dw, dh = best.extent[0] - o.width_m, best.extent[1] - o.height_m
+            print(f"{name}/{obj_name}: centre {err:.3f} m, width {dw:+.3f}, height {dh:+.3f}")
+            assert err <= 0.045, (name, obj_name, err)
+            assert abs(dw) <= 0.045, (name, obj_name, dw)
+            assert abs(dh) <= 0.09, (name, obj_name, dh)
+            matched.add(id(best))
+        assert len(matched) == len(SEPARATED[name]), name  # one polygon per front
+        # before the split, each counter run was one front
+        assert len(result.fronts) > len(result.layout.fronts), name
+
+
+def test_handle_precision_and_recall_over_the_seed_kitchens(kitchen_scans) -> None:
+    tp = fp = found = total = 0
+    for result, truth in kitchen_scans.values():
+        handles = truth["handles"]
+        T = np.array(list(handles.values()))
+        for o in result.objects:
+            e = float(np.min(np.linalg.norm(T - o.handle.pose.position, axis=1)))  # type: ignore[union-attr]
+            tp, fp = (tp + 1, fp) if e <= 0.03 else (tp, fp + 1)
+        for p in handles.values():
+            errs = [np.linalg.norm(o.handle.pose.position - p) for o in result.objects]  # type: ignore[union-attr]
+            found += int(bool(errs) and min(errs) <= 0.03)
+            total += 1
+    precision, recall = tp / (tp + fp), found / total
+    print(
+        f"handles: precision {precision:.3f} ({tp}/{tp + fp}), recall {recall:.3f} ({found}/{total})"
+    )
+    # measured: 28/29 and 28/29 (before the protrusion/width limits: 28/31 and 28/29)
+    assert precision >= 0.95
+    assert recall >= 0.93
+    # kitchen1: the five reachable handles within 2 cm
+    result, truth = kitchen_scans["kitchen1"]
+    for n in REACHABLE:
+        errs = [
+            np.linalg.norm(o.handle.pose.position - truth["handles"][n]) for o in result.objects
+        ]  # type: ignore[union-attr]
+        assert min(errs) <= 0.02, n
