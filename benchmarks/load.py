@@ -8,7 +8,7 @@ Processes:
 
 - the service (this script with ``--serve``): an in-memory map of ``--objects`` drawers,
   served over zenoh and HTTP with limits (``query_timeout_s`` 5 s, ``max_results`` 2000,
-  4 concurrent evaluations); it serves ``--robots`` robots that publish their state at
+  ``--max-concurrent`` evaluations at once, default 4); it serves ``--robots`` robots that publish their state at
   10 Hz, and one of them (``r0``) runs tasks: a task is 1 s of "motion" and an episode
   written to the map. A control loop thread in the same process runs at 100 Hz and records
   its largest gap between two iterations: the service's query work must never starve it.
@@ -21,6 +21,12 @@ Processes:
   ``r0`` one after the other while the clients run, and measures the small query alone
   before the load starts (the baseline of the ratio column).
 
+With ``--split`` the run takes the building layout of docs/deployment.md instead: the map
+in an ``oxigraph serve``, a map service (the planners' queries) and a robot process (the
+robots, their tasks and the control loop) as separate processes, all through a zenoh
+router; the robots' keys use the prefix ``fleet`` so that the planners' queries reach the
+map service only.
+
 Reported: per transport the number of queries, errors (anything but a result or the
 expected limit), limited, p50/p99/max latency in ms and p50 against the unloaded baseline;
 the control loop's largest gap; the lowest state rate of any robot; tasks run.
@@ -31,11 +37,10 @@ reports what it got and fails).
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
-import os
 import random
 import select
+import shutil
 import signal
 import socket
 import statistics
@@ -64,15 +69,15 @@ SMALL = (
 LIST = "SELECT ?o ?label WHERE { ?o a <" + AM + "Drawer> ; <" + AM + "label> ?label }"
 HEAVY = "SELECT * WHERE { ?a ?b ?c . ?d ?e ?f }"
 TOKEN = "load-benchmark-token-0123456789"
-CONFIG = f"""
+CONFIG = """
 [limits]
 query_timeout_s = 5.0
 max_results = 2000
-max_concurrent_queries = 4
+max_concurrent_queries = {concurrent}
 
 [[credentials]]
 name = "load"
-token = "{TOKEN}"
+token = "{token}"
 scopes = ["update", "task"]
 """
 
@@ -101,7 +106,7 @@ def serve(args: argparse.Namespace) -> int:
         resolve_object,
     )
 
-    smap = SemanticMap.open("memory:")
+    smap = SemanticMap.open(args.map)
     records: list[Any] = []
     q = np.array([0.0, 0.0, 0.0, 1.0])
     for i in range(args.objects):
@@ -113,7 +118,8 @@ def serve(args: argparse.Namespace) -> int:
             )
         )
         records.append(HandleRecord(obj + "/handle", obj, "bar", Pose(pos + 0.03, q)))
-    smap.add(*records)
+    if not smap.list_objects():
+        smap.add(*records)
 
     class Executor:
         runs = 0
@@ -139,8 +145,9 @@ def serve(args: argparse.Namespace) -> int:
 
     options = ServeOptions(
         map="memory:",
-        zenoh_listen=(args.endpoint,),
-        http=f"127.0.0.1:{args.http_port}",
+        zenoh_listen=(args.endpoint,) if args.endpoint else (),
+        zenoh_connect=(args.connect,) if args.connect else (),
+        http=f"127.0.0.1:{args.http_port}" if args.http_port else None,
         config=load_config(Path(args.config)),
     )
     stop = threading.Event()
@@ -167,8 +174,8 @@ def serve(args: argparse.Namespace) -> int:
             service.add_robot(rid, executor=Executor() if r == 0 else None, state=state)
         loop = threading.Thread(target=control_loop, daemon=True)
         loop.start()
-        assert service.http is not None
-        print(json.dumps({"ready": True, "http": service.http.url}), flush=True)
+        http = None if service.http is None else service.http.url
+        print(json.dumps({"ready": True, "http": http}), flush=True)
         stop.wait()
         loop.join(timeout=5)
         print(
@@ -179,6 +186,53 @@ def serve(args: argparse.Namespace) -> int:
         )
     smap.close()
     return 0
+
+
+def router(endpoint: str) -> int:
+    import zenoh
+
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", '"router"')
+    cfg.insert_json5("listen/endpoints", json.dumps([endpoint]))
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    session = zenoh.open(cfg)
+    print(json.dumps({"ready": True}), flush=True)
+    stop.wait()
+    session.close()  # type: ignore[no-untyped-call]
+    print(json.dumps({}), flush=True)
+    return 0
+
+
+def _start(argv: list[str]) -> tuple[subprocess.Popen[str], dict[str, Any]]:
+    proc = subprocess.Popen(
+        argv, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    assert proc.stdout is not None
+    ready, _, _ = select.select([proc.stdout], [], [], 120)
+    line = proc.stdout.readline() if ready else ""
+    if not line:
+        proc.kill()
+        raise RuntimeError(f"{argv[2:4]} did not start: {proc.communicate()[1][-3000:]}")
+    return proc, json.loads(line)
+
+
+def _oxigraph(port: int, location: str) -> subprocess.Popen[bytes]:
+    proc = subprocess.Popen(
+        [str(Path(sys.executable).parent / "oxigraph"), "serve", "--location", location,
+         "--bind", f"127.0.0.1:{port}"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    deadline = time.monotonic() + 30
+    while True:
+        try:
+            urllib.request.urlopen(f"http://127.0.0.1:{port}/query?query=ASK%7B%7D", timeout=1)
+            return proc
+        except OSError:
+            if proc.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError("oxigraph serve did not start") from None
+            time.sleep(0.1)
 
 
 # a client ----------------------------------------------------------------------------------
@@ -261,6 +315,8 @@ def run(
     objects: int,
     budget_s: float,
     idle_s: float = 5.0,
+    concurrent: int = 4,
+    split: bool = False,
 ) -> dict[str, Any]:
     """One bounded load run; the figures (see the module docstring)."""
     import zenoh
@@ -272,43 +328,47 @@ def run(
     deadline = time.monotonic() + budget_s
     tmp = tempfile.mkdtemp(prefix="artimap-load-")
     cfg = Path(tmp) / "serve.toml"
-    cfg.write_text(CONFIG, encoding="utf-8")
+    cfg.write_text(CONFIG.format(concurrent=concurrent, token=TOKEN), encoding="utf-8")
     me = str(Path(__file__).resolve())
-    server = subprocess.Popen(
-        [
-            sys.executable,
-            me,
-            "--serve",
-            "--endpoint",
-            endpoint,
-            "--http-port",
-            str(http_port),
-            "--config",
-            str(cfg),
-            "--robots",
-            str(robots),
-            "--objects",
-            str(objects),
-        ],
-        cwd=REPO,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    base = [sys.executable, me, "--serve", "--config", str(cfg), "--objects", str(objects)]
     procs: list[subprocess.Popen[str]] = []
+    helpers: list[subprocess.Popen[Any]] = []  # router, oxigraph, map service (split)
     result: dict[str, Any] = {"complete": False}
+    server: subprocess.Popen[str] | None = None
+    # split: the robot process serves its robots under their own prefix, so that the
+    # planners' queries (artimap/kb/sparql) reach the map service only
+    prefix = "fleet" if split else "artimap"
+    cfg_robot = Path(tmp) / "robot.toml"
+    cfg_robot.write_text(
+        CONFIG.format(concurrent=1, token=TOKEN) + '\n[zenoh]\nprefix = "fleet"\n', encoding="utf-8"
+    )
     try:
-        assert server.stdout is not None
-        ready, _, _ = select.select([server.stdout], [], [], 120)
-        line = server.stdout.readline() if ready else ""
-        if not line:
-            raise RuntimeError(
-                f"the service did not start: {server.stderr.read() if server.stderr else ''}"
-            )
-        http_url = json.loads(line)["http"]
+        if split:
+            port = free_port()
+            helpers.append(_oxigraph(port, str(Path(tmp) / "oxigraph")))
+            store = f"sparql+http://127.0.0.1:{port}/query"
+            helpers.append(_start([sys.executable, me, "--router", "--endpoint", endpoint])[0])
+            mapper, info = _start(
+                [*base, "--map", store, "--connect", endpoint, "--http-port", str(http_port),
+                 "--robots", "0"]
+            )  # fmt: skip
+            helpers.append(mapper)
+            http_url = info["http"]
+            server, _ = _start(
+                [*base[:3], "--config", str(cfg_robot), *base[5:], "--map", store,
+                 "--connect", endpoint, "--robots", str(robots)]
+            )  # fmt: skip
+        else:
+            server, info = _start(
+                [*base, "--endpoint", endpoint, "--http-port", str(http_port), "--robots", str(robots)]
+            )  # fmt: skip
+            http_url = info["http"]
         counts: dict[str, int] = {}
         lock = threading.Lock()
-        with ZenohClient([endpoint], token=TOKEN, timeout_s=30) as zc:
+        with (
+            ZenohClient([endpoint], token=TOKEN, timeout_s=30) as zc,
+            ZenohClient([endpoint], token=TOKEN, timeout_s=30, prefix=prefix) as robots_client,
+        ):
 
             def on_state(sample: zenoh.Sample) -> None:
                 key = str(sample.key_expr)
@@ -319,12 +379,12 @@ def run(
             t_idle = (time.time(), time.time() + idle_s)
             time.sleep(idle_s)
             # baseline: the small query alone, before any load
-            base = []
+            unloaded = []
             for i in range(200):
                 t0 = time.perf_counter()
                 zc.select(SMALL.format(obj=OBJ.format(i % objects)))
-                base.append(time.perf_counter() - t0)
-            sub = zc.session.declare_subscriber("artimap/robot/*/state", on_state)
+                unloaded.append(time.perf_counter() - t0)
+            sub = zc.session.declare_subscriber(f"{prefix}/robot/*/state", on_state)
             t_start = time.monotonic()
             t_load0 = time.time()
             for k in range(clients):
@@ -359,8 +419,10 @@ def run(
                 i = 0
                 while any(p.poll() is None for p in procs) and time.monotonic() < deadline:
                     try:
-                        acc = zc.task("r0", {"action": "open", "object": OBJ.format(i % objects)})
-                        final = zc.wait("r0", acc["task"], timeout_s=60)
+                        acc = robots_client.task(
+                            "r0", {"action": "open", "object": OBJ.format(i % objects)}
+                        )
+                        final = robots_client.wait("r0", acc["task"], timeout_s=60)
                         tasks["ok" if final["status"] == "succeeded" else "failed"] += 1
                     except Exception:
                         tasks["failed"] += 1
@@ -409,7 +471,7 @@ def run(
                 else:
                     row["errors"] += 1
                     row["codes"][f"{kind}:{outcome}"] = row["codes"].get(f"{kind}:{outcome}", 0) + 1
-        base_p50 = statistics.median(base)
+        base_p50 = statistics.median(unloaded)
         table = []
         for transport, row in rows.items():
             lat = row.pop("lat")
@@ -432,7 +494,7 @@ def run(
             return sum(g for t, g in stats["late"] if t0 <= t <= t1 and g > over_s) / (t1 - t0)
 
         rates = {
-            f"r{r}": counts.get(f"artimap/robot/r{r}/state", 0) / elapsed for r in range(robots)
+            f"r{r}": counts.get(f"{prefix}/robot/r{r}/state", 0) / elapsed for r in range(robots)
         }
         result = {
             "complete": all(o is not None for o in outputs),
@@ -440,6 +502,8 @@ def run(
             "queries_per_client": queries,
             "robots": robots,
             "objects": objects,
+            "max_concurrent_queries": concurrent,
+            "layout": "split" if split else "one process",
             "elapsed_s": elapsed,
             "baseline_small_p50_ms": base_p50 * 1000,
             "rows": table,
@@ -460,12 +524,18 @@ def run(
             if p.poll() is None:
                 p.kill()
                 p.wait()
-        if server.poll() is None:
+        if server is not None and server.poll() is None:
             server.kill()
             server.wait()
-        with contextlib.suppress(OSError):
-            cfg.unlink()
-            os.rmdir(tmp)
+        for h in reversed(helpers):
+            if h.poll() is None:
+                h.terminate()
+                try:
+                    h.wait(timeout=20)
+                except subprocess.TimeoutExpired:
+                    h.kill()
+                    h.wait()
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def starved(res: dict[str, Any]) -> bool:
@@ -479,7 +549,9 @@ def starved(res: dict[str, Any]) -> bool:
 def print_table(res: dict[str, Any]) -> None:
     print(
         f"load: {res['clients']} clients x {res['queries_per_client']} queries, "
-        f"{res['robots']} robots at 10 Hz, {res['objects']} objects, {res['elapsed_s']:.1f} s"
+        f"{res['robots']} robots at 10 Hz, {res['objects']} objects, "
+        f"max_concurrent_queries {res['max_concurrent_queries']}, layout: {res['layout']}, "
+        f"{res['elapsed_s']:.1f} s"
     )
     print("| transport | queries | errors | limited | p50 ms | p99 ms | max ms | p50 x unloaded |")
     print("|---|---|---|---|---|---|---|---|")
@@ -490,7 +562,8 @@ def print_table(res: dict[str, Any]) -> None:
         )
     print(f"unloaded small query over zenoh (baseline): p50 {res['baseline_small_p50_ms']:.2f} ms")
     print(
-        f"control loop (100 Hz, in the service process): largest gap under load "
+        f"control loop (100 Hz, in the {'robot' if res['layout'] == 'split' else 'service'} "
+        f"process): largest gap under load "
         f"{res['loop_gap_max_ms']:.1f} ms; with no load at all {res['loop_gap_idle_max_ms']:.1f} ms "
         f"(the machine's own scheduling noise); {res['loop_iterations']} iterations; time "
         f"in gaps > 100 ms: {100 * res['loop_time_in_gaps_over_100ms']:.1f} % under load, "
@@ -515,10 +588,22 @@ def main() -> int:
     p.add_argument("--robots", type=int, default=20)
     p.add_argument("--objects", type=int, default=200)
     p.add_argument("--budget-s", type=float)
+    p.add_argument(
+        "--max-concurrent", type=int, default=4, help="the service's max_concurrent_queries"
+    )
     # child roles
     p.add_argument("--serve", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--client", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--endpoint", help=argparse.SUPPRESS)
+    p.add_argument("--connect", help=argparse.SUPPRESS)
+    p.add_argument("--map", default="memory:", help=argparse.SUPPRESS)
+    p.add_argument("--router", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument(
+        "--split",
+        action="store_true",
+        help="building layout: robots in their own process, the map in oxigraph serve, "
+        "all through a zenoh router (default: one process serves the map and the robots)",
+    )
     p.add_argument("--http-port", type=int, help=argparse.SUPPRESS)
     p.add_argument("--config", help=argparse.SUPPRESS)
     p.add_argument("--transport", help=argparse.SUPPRESS)
@@ -528,6 +613,8 @@ def main() -> int:
         return serve(args)
     if args.client:
         return client(args)
+    if args.router:
+        return router(args.endpoint)
     clients = args.clients or (4 if args.quick else 16)
     queries = args.queries or (100 if args.quick else 1000)
     budget = args.budget_s or (120.0 if args.quick else 600.0)
@@ -538,6 +625,8 @@ def main() -> int:
         objects=args.objects,
         budget_s=budget,
         idle_s=3.0 if args.quick else 10.0,
+        concurrent=args.max_concurrent,
+        split=args.split,
     )
     print_table(res)
     if args.json:
