@@ -27,6 +27,7 @@
   window.artimap = state; // for tests and debugging
 
   tokenInput.value = localStorage.getItem("artimap-token") || "";
+  $("settings").open = !tokenInput.value; // ask for the token until one is entered
   tokenInput.addEventListener("change", () => {
     localStorage.setItem("artimap-token", tokenInput.value.trim());
   });
