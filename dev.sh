@@ -22,6 +22,18 @@ find_python() {
 }
 
 setup() {
+    # the operator page's browser tests drive Debian's chromium through playwright (which
+    # never downloads a browser here); as root on Debian/Ubuntu, install it when missing
+    if ! command -v chromium >/dev/null 2>&1; then
+        if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+            echo "== installing chromium (apt-get) for the browser tests"
+            apt-get update -qq
+            DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+        else
+            echo "warning: chromium is missing; the operator page's browser tests need it" \
+                "(as root: apt-get install chromium)" >&2
+        fi
+    fi
     local stamp="$VENV/.artimap-installed"
     if [ -f "$stamp" ] && [ "$stamp" -nt pyproject.toml ] && [ "$stamp" -nt constraints.txt ]; then
         return 0
