@@ -409,6 +409,8 @@ def detect_door_candidates(
     min_coverage: float = 0.75,
     max_candidates: int = 40,
     stride: int = 2,
+    oblique_leaves: bool = True,
+    min_leaf_angle_deg: float = 10.0,
 ) -> list[DoorCandidate]:
     """Door (and drawer) candidates from one RGB-D frame under the Manhattan hypothesis.
 
@@ -435,6 +437,13 @@ def detect_door_candidates(
     max_candidates : keep this many best candidates.
     stride : planes are segmented on every ``stride``-th depth pixel (rows and columns);
         the plane images and edges use the full-resolution colour image.
+    oblique_leaves : also search vertical planes at more than ``min_leaf_angle_deg`` to
+        the room's axes (the largest plane in view and its perpendicular): an opened
+        door leaf. Such a plane's connected depth regions (1 cm cells, holes closed) that
+        fill at least 75 % of their bounding rectangle become candidates (score = the
+        fill), since an open leaf's sides rarely all show colour edges. Where the leaf
+        is hidden (e.g. its bottom by the robot's own body) the rectangle is the visible
+        part.
 
     Returns
     -------
@@ -470,7 +479,7 @@ def detect_door_candidates(
         az[vertical],
         bin_width=np.deg2rad(2.0),
         min_count=min_px,
-        suppress=np.deg2rad(20.0),
+        suppress=np.deg2rad(12.0),
         circular=True,
     ):
         n = np.array([np.cos(a), np.sin(a), 0.0])
@@ -520,8 +529,94 @@ def detect_door_candidates(
                 min_coverage=min_coverage,
             )
         )
+    if oblique_leaves and planes:
+        # Manhattan hypothesis relaxed: a vertical plane at an angle to the room's axes
+        # (those of the largest plane in view) is an opened leaf; its extent comes from
+        # its depth region, since an open leaf's sides rarely all show colour edges
+        dominant = max(planes, key=lambda t: int(np.count_nonzero(t[2])))[0]
+        for n, off, members in planes:
+            ang = float(np.arccos(np.clip(abs(float(n @ dominant)), 0.0, 1.0)))
+            if min(ang, np.pi / 2 - ang) < np.deg2rad(min_leaf_angle_deg):
+                continue
+            out.extend(
+                _leaf_candidates(
+                    n,
+                    off,
+                    points[members],
+                    k_full,
+                    X_world_camera,
+                    min_size_m=min_size_m,
+                    max_width_m=max_width_m,
+                    max_height_m=max_height_m,
+                )
+            )
     out.sort(key=lambda c: -c.score)
     return _dedupe(out)[:max_candidates]
+
+
+def _leaf_candidates(
+    n: FloatArray,
+    off: float,
+    member_points: FloatArray,
+    K: FloatArray,
+    X_world_camera: Pose,
+    *,
+    min_size_m: float,
+    max_width_m: float,
+    max_height_m: float,
+    cell_m: float = 0.01,
+    min_fill: float = 0.6,
+) -> list[DoorCandidate]:
+    """Rectangles of the plane's connected depth regions that fill their bounding box."""
+    if len(member_points) < 10:
+        return []
+    X = plane_frame(n, n * off)
+    R = X.rotation_matrix()
+    yz = (member_points - X.position) @ R[:, 1:]
+    lo, hi = yz.min(axis=0), yz.max(axis=0)
+    size = np.floor((hi - lo) / cell_m).astype(np.int64) + 1
+    if np.prod(size) > 4_000_000:
+        return []
+    grid = np.zeros((int(size[1]), int(size[0])), dtype=bool)  # rows: z downwards
+    cols = np.floor((yz[:, 0] - lo[0]) / cell_m).astype(np.int64)
+    rows = int(size[1]) - 1 - np.floor((yz[:, 1] - lo[1]) / cell_m).astype(np.int64)
+    grid[rows, cols] = True
+    grid = ndimage.binary_closing(np.pad(grid, 3), iterations=3)[3:-3, 3:-3]  # handle holes
+    labels, _ = ndimage.label(grid)
+    img = _PlaneImage(
+        n,
+        off,
+        X,
+        float(lo[0]) - 0.5 * cell_m,
+        float(lo[1]) + int(size[1]) * cell_m + 0.5 * cell_m,
+        cell_m,
+        np.zeros((1, 1)),
+        np.zeros((1, 1), dtype=bool),
+    )
+    out: list[DoorCandidate] = []
+    for lab, sl in enumerate(ndimage.find_objects(labels), start=1):
+        if sl is None:
+            continue
+        h = (sl[0].stop - sl[0].start) * cell_m
+        w = (sl[1].stop - sl[1].start) * cell_m
+        if min(w, h) < min_size_m or w > max_width_m or h > max_height_m:
+            continue
+        fill = float(np.mean(labels[sl] == lab))
+        if fill < min_fill:
+            continue
+        out.append(
+            _candidate(
+                img,
+                K,
+                X_world_camera,
+                c0=sl[1].start,
+                c1=sl[1].stop,
+                r0=sl[0].start,
+                r1=sl[0].stop,
+                score=fill,
+            )
+        )
+    return out
 
 
 def _plane_image(

@@ -14,6 +14,7 @@ from scipy.spatial.transform import Rotation
 
 import mapping
 from knowledge import SemanticMap
+from robot_iface.robot import BasePose
 from robot_iface.sim import SimConfig, SimRobot
 from robot_iface.skills._scan import ScannedObject, ScanResult, scan_room
 
@@ -148,12 +149,51 @@ def test_door_candidates_closed_door(robot: SimRobot, q: float) -> None:
     assert DOOR_SIZE[1] - 0.2 <= best.height_m <= DOOR_SIZE[1] + 0.02
 
 
-def test_door_candidates_on_a_half_open_door_frame_do_not_crash(robot: SimRobot) -> None:
-    # Regression: pixels with a finite normal but no point made the offset histogram NaN
-    # (ValueError). The leaf itself is not yet found as a candidate (see docs/perception.md).
+def _leaf_normal(robot: SimRobot, q: float) -> np.ndarray:
+    gt = robot.world.ground_truth(DOOR)
+    return Rotation.from_rotvec(gt.axis_direction_world * q).as_matrix() @ np.array([0, -1.0, 0])
+
+
+@pytest.mark.parametrize(
+    ("q", "back_m", "side_m"), [(0.3, 1.6, 0.0), (0.5, 1.3, 0.0), (0.5, 1.6, 0.4)]
+)
+def test_a_half_open_door_leaf_is_a_candidate(
+    robot: SimRobot, q: float, back_m: float, side_m: float
+) -> None:
+    # The leaf is a vertical plane at an angle to the room: found from its depth region.
+    start = robot.base_pose()
+    robot.world.set_opening(DOOR, q)
+    try:
+        robot.reset_base(BasePose(1.2 + side_m, 2.8 - back_m, np.pi / 2))
+        true = _door_front_centre(robot, q)
+        robot.point_head(true)
+        frame = robot.capture()
+    finally:
+        robot.world.set_opening(DOOR, 0.0)
+        robot.reset_base(start)
+    cands = mapping.detect_door_candidates(
+        frame.depth_m, frame.rgb, frame.intrinsics.matrix(), frame.X_world_camera
+    )
+    normal = _leaf_normal(robot, q)
+    leaf = [c for c in cands if float(c.X_world_door.rotation_matrix()[:, 0] @ normal) > 0.99]
+    assert leaf, [np.round(c.X_world_door.position, 2) for c in cands]
+    best = min(leaf, key=lambda c: float(np.linalg.norm(c.X_world_door.position - true)))
+    err = float(np.linalg.norm(best.X_world_door.position - true))
+    print(
+        f"q={q} from {back_m} m: leaf centre error {err:.3f} m, {best.width_m:.3f} x {best.height_m:.3f}"
+    )
+    assert err <= 0.04
+    assert abs(best.width_m - DOOR_SIZE[0]) <= 0.03
+    assert DOOR_SIZE[1] - 0.08 <= best.height_m <= DOOR_SIZE[1] + 0.02
+
+
+def test_from_the_start_pose_the_leaf_is_found_with_its_bottom_hidden(robot: SimRobot) -> None:
+    # Regression too: pixels with a finite normal but no point made the offset histogram
+    # NaN (ValueError). The robot's own body hides the leaf's bottom from the start pose.
     robot.world.set_opening(DOOR, 0.5)
     try:
-        robot.point_head(_door_front_centre(robot, 0.5))
+        true = _door_front_centre(robot, 0.5)
+        robot.point_head(true)
         frame = robot.capture()
     finally:
         robot.world.set_opening(DOOR, 0.0)
@@ -161,6 +201,15 @@ def test_door_candidates_on_a_half_open_door_frame_do_not_crash(robot: SimRobot)
         frame.depth_m, frame.rgb, frame.intrinsics.matrix(), frame.X_world_camera
     )
     assert all(np.isfinite(c.X_world_door.position).all() for c in cands)
+    normal = _leaf_normal(robot, 0.5)
+    leaf = [c for c in cands if float(c.X_world_door.rotation_matrix()[:, 0] @ normal) > 0.99]
+    assert leaf
+    best = leaf[0]
+    # across the leaf exact, its top right; the visible height only
+    assert float(np.linalg.norm(best.X_world_door.position[:2] - true[:2])) <= 0.02
+    assert abs(best.width_m - DOOR_SIZE[0]) <= 0.03
+    top = best.X_world_door.position[2] + best.height_m / 2
+    assert abs(top - (true[2] + DOOR_SIZE[1] / 2)) <= 0.03
 
 
 # --- the five seed kitchens: individual fronts, handle precision and recall -------------------
