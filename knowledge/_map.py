@@ -29,6 +29,7 @@ from articulation.errors import (
     StoreError,
 )
 from knowledge import _queries as Q  # noqa: N812
+from knowledge._concurrency import ModelEvidence, model_preference
 from knowledge._episode_index import EpisodeIndex, FailedRow
 from knowledge._import import (
     ImportReport,
@@ -100,6 +101,10 @@ Triple = tuple[Node, Node, Node]
 ChangeListener = Callable[[frozenset[str]], None]
 
 _log = logging.getLogger(__name__)
+
+#: How often a write to a shared (remote) store is tried when a concurrent write made it
+#: invalid between its read and its commit.
+WRITE_ATTEMPTS = 4
 
 #: Blank nodes become IRIs under this base before they reach any store.
 SKOLEM_BASE = "https://w3id.org/artimap/.well-known/genid/"
@@ -308,8 +313,21 @@ class SemanticMap:
         self._write(records, mode="put", robot=robot)
 
     def _write(self, records: Sequence[Record], *, mode: str, robot: str | None) -> None:
+        # on a shared (remote) store another process may change what this write read
+        # between the read and the commit (e.g. two robots replacing one model at once);
+        # the write is then rejected before anything is applied and runs again on a fresh
+        # read (optimistic concurrency). A write that is invalid in itself fails every time.
+        attempts = WRITE_ATTEMPTS if self._backend.remote else 1
         with self._lock:
-            self._write_unlocked(records, mode=mode, robot=robot)
+            for attempt in range(attempts):
+                try:
+                    self._write_unlocked(records, mode=mode, robot=robot)
+                    return
+                except ShapeViolationError:
+                    if attempt + 1 >= attempts:
+                        raise
+                    _log.info("write rejected on a shared store, retrying on a fresh read")
+                    time.sleep(0.02 * (attempt + 1))
 
     def _write_unlocked(self, records: Sequence[Record], *, mode: str, robot: str | None) -> None:
         if not records:
@@ -348,6 +366,7 @@ class SemanticMap:
                 for s, _ in list(p.unique):
                     if last_model[s] is not p:
                         p.triples = [t for t in p.triples if t[1] != AM.hasModel]
+        contested = self._arbitrate_models(plans, records, by_subject)
         delete: list[Triple] = []
         insert: list[Triple] = []
         for p in plans:
@@ -374,6 +393,119 @@ class SemanticMap:
             [(s, p_, o, None) for s, p_, o in insert],
             robot=robot,
         )
+        self._settle_models(contested)
+
+    # concurrent learners (see knowledge._concurrency for the rule) ----------------------------
+    def _arbitrate_models(
+        self, plans: list[Plan], records: Sequence[Record], by_subject: dict[Node, list[Triple]]
+    ) -> set[Node]:
+        """Apply the current-model rule to the models of a write; return the objects whose
+        current model the write sets (checked again after the commit)."""
+        learned: dict[str, list[EpisodeRecord]] = {}
+        models: dict[str, ModelRecord] = {}
+        for r in records:
+            if isinstance(r, EpisodeRecord) and r.model is not None:
+                learned.setdefault(r.model, []).append(r)
+            elif isinstance(r, ModelRecord):
+                models[r.iri] = r
+        objects: set[Node] = set()
+        for p in plans:
+            if p.cls != AM.ArticulationModel:
+                continue
+            for obj, pred in list(p.unique):
+                if pred != AM.hasModel or not any(t[1] == AM.hasModel for t in p.triples):
+                    continue
+                objects.add(obj)
+                episodes = learned.get(str(p.node))
+                current = [
+                    t[2] for t in by_subject.get(obj, []) if t[1] == AM.hasModel and t[2] != p.node
+                ]
+                if not episodes or not current or str(p.node) not in models:
+                    continue
+                started = min(e.start for e in episodes)
+                written = self._written_at(current[0])
+                if written is None or written <= started:
+                    continue  # the writer could see the current model: a plain replacement
+                rec = models[str(p.node)]
+                q = rec.quality
+                mine = ModelEvidence(
+                    rec.iri,
+                    rec.source,
+                    None if q is None else q.n_poses,
+                    None if q is None else q.inlier_ratio,
+                    None if q is None else q.posterior,
+                    max(e.end for e in episodes),
+                )
+                theirs = self._evidence(current[0])
+                if model_preference(mine, theirs) is theirs:
+                    _log.info(
+                        "model %s learned concurrently with the current %s of %s: the current "
+                        "one has the better evidence and stays current",
+                        rec.iri,
+                        theirs.iri,
+                        obj,
+                    )
+                    p.unique.remove((obj, pred))
+                    p.triples = [t for t in p.triples if not (t[0] == obj and t[1] == pred)]
+                    objects.discard(obj)
+        return objects
+
+    def _written_at(self, node: Node) -> datetime | None:
+        """When the last write that produced ``node`` committed (its provenance)."""
+        acts = [t[2] for t in self._backend.triples_of([node]) if t[1] == PROV.wasGeneratedBy]
+        times = []
+        for t in self._backend.triples_of(acts) if acts else []:
+            if t[1] == PROV.endedAtTime:
+                with contextlib.suppress(TypeError, ValueError):
+                    times.append(parse_datetime(t[2]))
+        return max(times) if times else None
+
+    def _evidence(self, model: Node) -> ModelEvidence:
+        """What the rule compares of a stored model."""
+        props = self._props(model)
+        source = props.one(AM.modelSource)
+        n = props.one(AM.numberOfPoses)
+        ratio = props.one(AM.inlierRatio)
+        post = props.one(AM.posterior)
+        ends = []
+        users = [t[0] for t in self._backend.triples_to([model], AM.usedModel)]
+        for t in self._backend.triples_of(users) if users else []:
+            if t[1] == AM.endTime:
+                with contextlib.suppress(TypeError, ValueError):
+                    ends.append(parse_datetime(t[2]))
+        names = {AM.Learned: "learned", AM.Prior: "prior", AM.Taught: "taught"}
+
+        def num(v: Node | None) -> float | None:
+            try:
+                return None if v is None else float(str(v))
+            except ValueError:
+                return None
+
+        n_f = num(n)
+        return ModelEvidence(
+            str(model),
+            names.get(source) if source is not None else None,  # type: ignore[call-overload]
+            None if n_f is None else int(n_f),
+            num(ratio),
+            num(post),
+            max(ends) if ends else None,
+        )
+
+    def _settle_models(self, objects: set[Node]) -> None:
+        """After a commit: an object left with two current models (two processes replaced
+        the same model at once on a shared store) keeps the one the rule prefers."""
+        for obj in sorted(objects, key=str):
+            links = sorted(
+                {t[2] for t in self._backend.triples_of([obj]) if t[1] == AM.hasModel}, key=str
+            )
+            if len(links) < 2:
+                continue
+            winner = model_preference(*(self._evidence(m) for m in links))
+            losers = [m for m in links if str(m) != winner.iri]
+            _log.info("%s had %d current models; %s stays current", obj, len(links), winner.iri)
+            self._backend.apply([(obj, AM.hasModel, m, None) for m in losers], [])
+            self._after_write({obj})
+            self._notify({obj})
 
     def remove(self, *iris: str, robot: str | None = None) -> None:
         """Remove resources and what they own, in one transaction.

@@ -9,6 +9,7 @@ import time
 import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from rdflib import URIRef
@@ -223,3 +224,50 @@ def test_remote_limited_query_and_change_subscription(remote: SemanticMap) -> No
     assert err.value.reason == "too_many_results"
     graph = remote.query_limited(f"DESCRIBE <{EX}d1>", max_rows=1000)
     assert graph.form == "graph" and graph.size > 3
+
+
+def _learner(url: str, robot: str, n_poses: int, start: str, barrier: Any, n: int) -> None:
+    """One robot process: learns every object of the kitchen, racing the other one."""
+    from datetime import datetime
+
+    from tests.knowledge.test_concurrent_writers import explore_episode, learned
+
+    with SemanticMap.open(url) as smap:
+        barrier.wait(60)
+        for i in range(n):
+            model = learned(f"{EX}c{i}", robot, n_poses)
+            smap.put(model, explore_episode(model, robot, datetime.fromisoformat(start)))
+
+
+@pytest.mark.net
+def test_two_processes_learning_the_same_objects_on_a_shared_store(
+    remote: SemanticMap, server: str
+) -> None:
+    import multiprocessing as mp
+    from datetime import UTC, datetime
+
+    n = 12
+    remote.add(*(drawer(f"c{i}", float(i), 0.0) for i in range(n)))
+    ctx = mp.get_context("spawn")
+    barrier = ctx.Barrier(2)
+    start = datetime.now(UTC).isoformat()
+    procs = [
+        ctx.Process(target=_learner, args=(server, "r1", 200, start, barrier, n)),
+        ctx.Process(target=_learner, args=(server, "r2", 60, start, barrier, n)),
+    ]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(180)
+        assert p.exitcode == 0
+    for i in range(n):
+        obj = f"{EX}c{i}"
+        links = remote.query(
+            "SELECT ?m WHERE { ?o <https://w3id.org/artimap#hasModel> ?m }",
+            {"o": URIRef(obj)},
+        )
+        assert isinstance(links, dict)
+        assert [b["m"]["value"] for b in links["results"]["bindings"]] == [f"{obj}/model/r1"]
+        assert {e.robot for e in remote.episodes(obj)} == {"r1", "r2"}  # no write lost
+        assert len(remote.models_of(obj)) == 2
+    assert remote.validate() == []
