@@ -1,0 +1,50 @@
+"""The ``teach-repeat`` protocol: a smoke run in the simulator, tables from its records."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from robot_iface.cli import main
+from robot_iface.eval import get_protocol, write_outputs
+
+pytestmark = [pytest.mark.sim, pytest.mark.slow]
+
+
+def test_twelve_trials_over_six_objects_and_two_positions() -> None:
+    specs = get_protocol("teach-repeat").trial_specs(0)
+    assert len(specs) == 12 and len({s.trial_id for s in specs}) == 12
+    models = [s.params["model"] for s in specs]
+    assert models.count("drawer") == 4
+    assert models.count("left_hinge") == 4 and models.count("right_hinge") == 4
+    assert {s.params["position"] for s in specs} == {"front", "side"}
+
+
+def test_smoke_run_and_tables_follow_the_records(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "teach"
+    code = main(
+        ["eval", "--protocol", "teach-repeat", "--out", str(out), "--trials", "1", "--workers", "1"]
+    )
+    assert code == 0, capsys.readouterr().err
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("teaching", "recall", "recall_any", "grasp", "manipulation", "repetition"):
+        assert set(summary[key]) == {"trials", "successes", "rate"}
+    lines = [json.loads(x) for x in (out / "trials.jsonl").read_text().splitlines()]
+    assert len(lines) == 1 and lines[0]["status"] == "completed", lines
+    result = lines[0]["result"]
+    assert summary["teaching"]["trials"] == 1
+    assert summary["teaching"]["successes"] == int(result["taught"])
+    reps = result["repetitions"]
+    assert [r["action"] for r in reps] == ["close", "open"]
+    assert summary["repetition"]["trials"] == 2
+    assert summary["repetition"]["successes"] == sum(r["success"] for r in reps)
+    assert result["model_source"] in ("taught", "learned")
+    assert "71 %" in (out / "report.md").read_text()
+    # change one repetition by hand: the tables follow
+    reps[0]["success"] = not reps[0]["success"]
+    (out / "trials.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
+    summary2, _ = write_outputs("teach-repeat", out)
+    assert summary2["repetition"]["successes"] == sum(r["success"] for r in reps)
+    assert summary2["repetition"]["successes"] != summary["repetition"]["successes"]
