@@ -17,6 +17,7 @@ def test_api_overview_example_runs(tmp_path: Path) -> None:
     code = code.replace(
         'smap.sparql_update("INSERT DATA {...}")', "smap.sparql_update('INSERT DATA {}')"
     )
+    code = code.replace('smap.query_limited("SELECT ...",', "smap.query_limited('ASK {}',")
     code = code.replace('smap.import_file("kitchen.owl")', "None")
     code = code.replace('smap.export("map.ttl")', f"smap.export({str(tmp_path / 'map.ttl')!r})")
     exec(compile(code, str(DOC), "exec"), {})
