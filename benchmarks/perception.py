@@ -9,7 +9,8 @@ depth noise 0.0012 z^2 quantised, NaN on shiny handles). Rendering is not timed.
 1. Latency (median over frames) of: the geometric handle detector (including the frame's
    back-projection), the specular detector, both merged (``detect_handles``), door
    candidates, reconstruction of a part from 12 clouds, and opening estimation from one
-   cloud, as wall-clock and process-CPU time (on a shared, loaded machine the CPU time is
+   cloud, splitting the scan's front into its fronts, and recording one frame for the
+   reconstruction hook, as wall-clock and process-CPU time (median and p95) (on a shared, loaded machine the CPU time is
    the better estimate of the unloaded wall time; targets are checked against it). The
    baseline measured in the same run is the bare back-projection of one depth frame
    (``depth_to_points_world``): every per-frame method touches every pixel at least once,
@@ -38,6 +39,7 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 from mapping import (  # noqa: E402
+    PartRecorder,
     depth_to_points_world,
     detect_door_candidates,
     detect_handles,
@@ -46,6 +48,7 @@ from mapping import (  # noqa: E402
     estimate_opening,
     link_shape_filter,
     reconstruct_part,
+    split_fronts,
 )
 from tests.mapping.conftest import scan  # noqa: E402
 from tests.mapping.synthetic import kitchen, look_at, render  # noqa: E402
@@ -63,10 +66,11 @@ TARGETS_MS = {
 }
 
 
-def median_ms(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
-    """Median wall-clock and process-CPU milliseconds of ``fn`` (after one warm-up call).
+def median_ms(fn: Callable[[], object], repeats: int) -> tuple[float, float, float, float]:
+    """Wall-clock and process-CPU milliseconds of ``fn`` after one warm-up call.
 
-    On a loaded machine the CPU time is the better estimate of the unloaded wall time.
+    Returns (wall median, wall p95, CPU median, CPU p95). On a loaded machine the CPU time
+    is the better estimate of the unloaded wall time.
     """
     fn()  # warm-up (caches, lazy imports)
     wall, cpu = [], []
@@ -75,7 +79,12 @@ def median_ms(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
         fn()
         wall.append((time.perf_counter() - t) * 1000.0)
         cpu.append((time.process_time() - c) * 1000.0)
-    return statistics.median(wall), statistics.median(cpu)
+    return (
+        statistics.median(wall),
+        float(np.percentile(wall, 95)),
+        statistics.median(cpu),
+        float(np.percentile(cpu, 95)),
+    )
 
 
 def grid_test(fronts, measurements: int) -> list[tuple[str, int, int, float]]:
@@ -109,11 +118,15 @@ def grid_test(fronts, measurements: int) -> list[tuple[str, int, int, float]]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="few frames, 1 measurement/vertex")
+    parser.add_argument("--no-grid", action="store_true", help="latency table only")
     args = parser.parse_args(argv)
-    repeats = 3 if args.quick else 10
+    repeats = 3 if args.quick else 20
     measurements = 1 if args.quick else 3
+    load_before = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
 
-    layout = scan(kitchen(), 7).layout
+    scanned = scan(kitchen(), 7)
+    layout = scanned.layout
+    scan_frames = [(f.depth, f.rgb, f.K, f.X_world_camera) for f in scanned.frames]
     fronts = layout.fronts
     view = look_at((1.1, -0.2, 1.3), (2.4, -0.2, 0.5))
     plain = render(kitchen(), view, rng=np.random.default_rng(1))
@@ -139,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
     baseline = median_ms(
         lambda: depth_to_points_world(plain.depth, plain.K, plain.X_world_camera), repeats
     )
-    rows: list[tuple[str, tuple[float, float]]] = [
+    rows: list[tuple[str, tuple[float, float, float, float]]] = [
         (
             "geometric handles",
             median_ms(
@@ -162,6 +175,19 @@ def main(argv: list[str] | None = None) -> int:
             median_ms(lambda: detect_door_candidates(*frame_args(doors)), max(1, repeats // 2)),
         ),
         (
+            f"front split ({len(scan_frames)} frames)",
+            median_ms(lambda: split_fronts(layout, scan_frames), max(1, repeats // 4)),
+        ),
+        (
+            "part recorder (1 frame)",
+            median_ms(
+                lambda: PartRecorder().record(
+                    plain.depth, plain.K, plain.X_world_camera, drawer_gripper(0.0)
+                ),
+                repeats,
+            ),
+        ),
+        (
             "reconstruction (12 clouds)",
             median_ms(
                 lambda: reconstruct_part(rec.clouds, rec.grippers, self_filter=self_filter),
@@ -178,21 +204,29 @@ def main(argv: list[str] | None = None) -> int:
     ]
     print(f"perception latency, 640 x 480 frames ({'quick' if args.quick else 'full'} run)")
     print(
-        f"baseline: back-projection of one depth frame = {baseline[0]:.1f} ms wall, "
-        f"{baseline[1]:.1f} ms CPU"
+        f"baseline: back-projection of one depth frame = {baseline[0]:.1f} ms wall "
+        f"(p95 {baseline[1]:.1f}), {baseline[2]:.1f} ms CPU (p95 {baseline[3]:.1f})"
     )
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"machine: {os.cpu_count()} cores, load average {load:.1f} (ms scale with load)")
     print(
-        f"{'method':<30}{'wall ms':>10}{'CPU ms':>10}{'x baseline':>12}{'target ms':>11}"
-        f"{'met (CPU)':>11}"
+        f"machine: {os.cpu_count()} cores, load average {load_before:.1f} at start, "
+        f"{load:.1f} now (wall ms scale with load)"
     )
-    for name, (wall, cpu) in rows:
+    print(
+        f"{'method':<30}{'wall med':>10}{'wall p95':>10}{'CPU med':>10}{'CPU p95':>10}"
+        f"{'x baseline':>12}{'target ms':>11}{'met (CPU)':>11}"
+    )
+    for name, (wall, wall95, cpu, cpu95) in rows:
         target = TARGETS_MS.get(name)
         met = "" if target is None else ("yes" if cpu <= target else "NO")
         tgt = "" if target is None else f"{target:.0f}"
-        ratio = cpu / max(baseline[1], 1e-3)
-        print(f"{name:<30}{wall:>10.1f}{cpu:>10.1f}{ratio:>12.1f}{tgt:>11}{met:>11}")
+        ratio = cpu / max(baseline[2], 1e-3)
+        print(
+            f"{name:<30}{wall:>10.1f}{wall95:>10.1f}{cpu:>10.1f}{cpu95:>10.1f}"
+            f"{ratio:>12.1f}{tgt:>11}{met:>11}"
+        )
+    if args.no_grid:
+        return 0
 
     print()
     print(f"handle grid test: 9 vertices x {measurements} measurements x 2 handles")
