@@ -101,5 +101,6 @@ def smap() -> Iterator[SemanticMap]:
 
 def snapshot(m: SemanticMap) -> list[str]:
     """The whole store as sorted N-Quads lines (byte-for-byte comparison)."""
-    store = m._backend._store  # type: ignore[attr-defined]
+    store = m.oxigraph_store
+    assert store is not None
     return sorted(str(q) for q in store)
