@@ -293,3 +293,48 @@ def test_handle_precision_and_recall_over_the_seed_kitchens(kitchen_scans) -> No
             np.linalg.norm(o.handle.pose.position - truth["handles"][n]) for o in result.objects
         ]  # type: ignore[union-attr]
         assert min(errs) <= 0.02, n
+
+
+# --- the reconstruction hook with simulator frames ------------------------------------------
+
+
+def test_part_recorder_reconstructs_a_drawer_from_replay_observations() -> None:
+    # The replay's own Observation type and the robot's frames go straight into the recorder;
+    # the drawer is moved by the simulator here (evaluation side), the gripper pose is the
+    # true handle pose, as forward kinematics would give it while holding the handle.
+    from robot_iface.robot import JointState
+    from robot_iface.skills._replay import Observation
+
+    obj = "kitchen1/drawer_top_left"
+    with SimRobot(SimConfig(kitchen="kitchen1", seed=0)) as r:
+        r.reset_base(BasePose(0.6, 1.75, np.pi / 2))
+        r.point_head(np.array([0.6, 2.7, 0.7]))
+        recorder = mapping.PartRecorder(every=2)
+        joints = JointState(np.zeros(7), np.zeros(7), np.zeros(7))
+        qs = np.linspace(0.0, 0.3, 15)
+        for i, q in enumerate(qs):
+            r.world.set_opening(obj, float(q))
+            X_world_gripper = r.world.handle_pose(obj)
+            hook = recorder.hook(r.capture)
+            hook(Observation(i, float(q), joints, X_world_gripper, float(i)))
+    assert recorder.n_clouds == 8
+    result = recorder.reconstruct()
+    part = result.part.points_object  # grasp frame: x out of the front, y along the handle
+    print(
+        f"{result.part.point_count} part points, bbox {np.round(result.part.bbox_min, 3)} "
+        f"{np.round(result.part.bbox_max, 3)}"
+    )
+    # the front's surface lies 4 cm behind the handle's grasp centre (standoff)
+    front = part[np.abs(part[:, 0] + 0.04) < 0.015]
+    assert len(front) >= 50
+    # drawer_top_left: front 0.6 x 0.14 m (minus 2 x 2 mm gaps); the handle is centred
+    width = float(np.ptp(front[:, 1]))
+    height = float(np.ptp(front[:, 2]))
+    print(f"front in the part frame: {width:.3f} x {height:.3f} m")
+    assert abs(width - 0.596) <= 0.04
+    assert abs(height - 0.136) <= 0.04
+    assert abs(float(np.mean(front[:, 1]))) <= 0.03
+    # nothing static (counter, wall, the drawer below) survives: all within the drawer's box
+    assert np.all(part[:, 0] <= 0.06) and np.all(part[:, 0] >= -0.62)
+    assert np.all(np.abs(part[:, 1]) <= 0.33)
+    assert np.all(np.abs(part[:, 2]) <= 0.12)
