@@ -68,21 +68,30 @@ _DUEL_COST = {"rigid": 0.5, "prismatic": 0.7, "revolute": 2.0}
 class OnlineEstimator:
     """Incremental model selection over a growing trajectory, at a bounded cost per update.
 
-    Every ``update`` appends one pose and does a fixed amount of work, so no control cycle
-    pays for a whole refit:
+    Every ``update`` appends one pose, does one bounded piece of work and re-scores, so no
+    control cycle pays for a whole refit. The pieces follow a fixed plan of four updates:
 
-    1. each model is refined warm, one step on at most ``refine_subsample`` poses (the
-       newest 20 and an even spread of the rest): the closed-form EM step for rigid and
-       prismatic, one damped Gauss-Newton step for revolute;
-    2. a slice of an MLESAC search that runs continuously, spread over updates: at most
-       ``search_budget`` units of work per update (a unit is scoring one revolute
-       hypothesis; a rigid one costs a quarter). A search draws ``search_scale`` times the
-       minimal samples of ``select_model`` for each kind, scores them on the subset as it
-       was when the search began, refines the best of each kind warm (one round per update,
-       ``challenger_rounds`` rounds for revolute) and swaps it in when it explains the
-       current subset better than the model in use; then the next search begins. A poor warm
-       start therefore cannot hold the posterior on the wrong model for long;
-    3. all three models are re-scored on the whole trajectory (BIC and posterior).
+    1. the revolute model is refined warm: one damped Gauss-Newton step (the Jacobian and
+       the damping trials are two vectorised calls) on at most ``refine_subsample`` poses,
+       the newest 20 and an even spread of the rest;
+    2. the prismatic and rigid models get their closed-form EM step on the same poses, and
+       the MLESAC search advances by half a budget;
+    3. and 4. the search advances by ``search_budget``.
+
+    The search runs continuously, one MLESAC restart after another, spread over updates.
+    Its work is counted in units of scoring one revolute hypothesis (a rigid one costs a
+    quarter); it pauses when the update's budget is spent and resumes at the next search
+    update. A restart draws ``search_scale`` times the minimal samples of ``select_model``
+    for each kind, scores them on the subset as it was when the restart began, refines the
+    best of each kind warm on the newest data (one Gauss-Newton round per search update,
+    ``challenger_rounds`` rounds for revolute) and swaps it in when it explains the current
+    subset better than the model in use. A poor warm start therefore cannot hold the
+    posterior on the wrong model for long.
+
+    Every update ends by scoring all three models on the whole trajectory (BIC and
+    posterior). A pose's configuration and residual depend on that pose alone, so a model
+    that did not change since the previous update only computes them for the new pose; EM
+    for the outlier ratio starts from the previous ratio.
 
     The schedule depends only on the number of updates and the seeded ``rng``, so a run is
     reproducible pose for pose.
@@ -109,7 +118,7 @@ class OnlineEstimator:
         stop_window: int = 20,
         refine_subsample: int = 60,
         max_radius_m: float = MAX_RADIUS_M,
-        search_budget: float = 4.0,
+        search_budget: float = 3.0,
         search_scale: float = 0.25,
         challenger_rounds: int = 6,
     ) -> None:
@@ -146,6 +155,7 @@ class OnlineEstimator:
         self._phase = 0
         self._budget = 0.0
         self._cache: dict[str, tuple[ArticulationModel, FloatArray, FloatArray]] = {}
+        self._fresh: dict[str, tuple[ArticulationModel, Evaluation]] = {}
         self._state = self._empty_state()
 
     # ------------------------------------------------------------------------------------
@@ -179,6 +189,7 @@ class OnlineEstimator:
         self._searches = 0
         self._phase = 0
         self._cache.clear()
+        self._fresh.clear()
         self._state = self._empty_state()
 
     def update(self, pose: Pose | npt.ArrayLike, *, step: float | None = None) -> EstimatorState:
@@ -221,16 +232,20 @@ class OnlineEstimator:
             self._state = self._empty_state()
             return self._state
         data = make_data(self._buf[: self._n, :width], self.noise)
-        sub = self._sub = data.subset(self._subset_index(data.n))
+        idx = self._subset_index(data.n)
+        sub = self._sub = data.subset(idx)
+        self._fresh.clear()
         if self._models is None:
             self._models = self._initial_models(sub)
             self._phase = 0
         else:
-            # A fixed plan of three updates, each about the same cost: track revolute;
-            # track prismatic and rigid and search half a budget; search a full budget.
-            phase, self._phase = self._phase, (self._phase + 1) % 3
+            # A fixed plan of four updates, each about the same cost: track revolute;
+            # track prismatic and rigid and search half a budget; search a budget, twice.
+            phase, self._phase = self._phase, (self._phase + 1) % 4
             if phase == 0:
-                self._models["revolute"] = self._track(self._models["revolute"], sub)
+                self._models["revolute"] = self._track_on_all(
+                    "revolute", self._models["revolute"], data, idx
+                )
             elif phase == 1:
                 for kind in ("prismatic", "rigid"):
                     self._models[kind] = self._track(self._models[kind], sub)
@@ -290,22 +305,47 @@ class OnlineEstimator:
         return models
 
     def _evaluations(self, data: Data) -> dict[str, Evaluation]:
-        """Every model's evaluation on the whole trajectory. A pose's configuration and
-        residual depend on that pose alone, so a model unchanged since the last update
-        only computes them for the new poses."""
+        """Every model's evaluation on the whole trajectory."""
         assert self._models is not None
-        out: dict[str, Evaluation] = {}
-        for kind, model in self._models.items():
-            cached = self._cache.get(kind)
-            if cached is not None and cached[0] is model and len(cached[1]) <= data.n:
-                q_new, e_new = model._q_and_e(data.subset(slice(len(cached[1]), data.n)))
-                q = np.concatenate([cached[1], q_new])
-                e = np.concatenate([cached[2], e_new])
-            else:
-                q, e = model._q_and_e(data)
-            self._cache[kind] = (model, q, e)
-            out[kind] = model._evaluation(q, e, data.dim, warm=True)
-        return out
+        return {kind: self._on_all(kind, model, data) for kind, model in self._models.items()}
+
+    def _on_all(self, kind: str, model: ArticulationModel, data: Data) -> Evaluation:
+        """``model``'s evaluation on the whole trajectory, remembered for this update.
+
+        A pose's configuration and residual depend on that pose alone, so for the model
+        evaluated last time (per kind) only the new poses are computed.
+        """
+        fresh = self._fresh.get(kind)
+        if fresh is not None and fresh[0] is model:
+            return fresh[1]
+        cached = self._cache.get(kind)
+        if cached is not None and cached[0] is model and len(cached[1]) <= data.n:
+            q_new, e_new = model._q_and_e(data.subset(slice(len(cached[1]), data.n)))
+            q = np.concatenate([cached[1], q_new])
+            e = np.concatenate([cached[2], e_new])
+        else:
+            q, e = model._q_and_e(data)
+        self._cache[kind] = (model, q, e)
+        ev = model._evaluation(q, e, data.dim, warm=True)
+        self._fresh[kind] = (model, ev)
+        return ev
+
+    def _track_on_all(
+        self, kind: str, model: ArticulationModel, data: Data, idx: npt.NDArray[np.intp]
+    ) -> ArticulationModel:
+        """One warm step on the subset ``idx`` with the weights of the whole trajectory,
+        kept when it explains the whole trajectory at least as well (the evaluations are
+        the ones the posterior needs anyway, so the check costs nothing extra)."""
+        ev = self._on_all(kind, model, data)
+        sub = data.subset(idx)
+        weights = ev.weights[idx]
+        cand = model._refine(sub, weights, one_step=True, max_radius_m=self.max_radius_m)
+        cand = cand._canonical(sub, ev.inliers[idx], cand._configurations(sub), ev.gamma)
+        kept = (self._cache[kind], self._fresh[kind])
+        if self._on_all(kind, cand, data).log_likelihood + 1e-9 < ev.log_likelihood:
+            self._cache[kind], self._fresh[kind] = kept
+            return model
+        return cand
 
     def _advance_search(self, budget: float) -> None:
         self._budget = budget
