@@ -44,8 +44,11 @@ class MotionConfig:
     part_grasp_radius_m : a grasp within this of a moving part's box (a drawer, a door leaf)
         holds that part: it moves with the hand, and is left where the hand lets go.
     self_margin_m : clearance kept between the arm and the robot's own body.
-    escape_retreat_m : when no collision-free path home exists after the retreat, the hand
-        backs off this much further before planning again.
+    escape_retreat_m : when no collision-free path home exists after the retreat, or the
+        guarded retraction met something, the hand backs off this much further before
+        planning again.
+    guard_force_n : a planned joint move stops when the wrist force changes by more than
+        this (N) from its start (contact the perceived world did not predict).
     planner : the joint-space planner's parameters.
     pid : the joint-space follower's parameters.
     impedance : gains of the equilibrium-point controller.
@@ -59,6 +62,7 @@ class MotionConfig:
     part_grasp_radius_m: float = 0.12
     self_margin_m: float = 0.01
     escape_retreat_m: float = 0.08
+    guard_force_n: float = 15.0
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     pid: PidConfig = field(default_factory=PidConfig)
     impedance: ImpedanceConfig = field(default_factory=ImpedanceConfig)
@@ -122,6 +126,8 @@ class Motion:
         self.world = world or CollisionWorld()
         self.geometry = geometry or default_geometry(robot)
         self.held: HeldPart | None = None
+        #: why the last ``move_joints`` stopped early: None, "no_path" or "contact".
+        self.last_stop: str | None = None
         self.rng = rng
         self.config = config or MotionConfig()
         self.controller = EquilibriumPointController(robot, self.config.impedance)
@@ -195,14 +201,31 @@ class Motion:
         return path
 
     def move_joints(self, q_goal: FloatArray, *, world: CollisionWorld | None = None) -> bool:
-        """Plan a collision-free joint path to ``q_goal`` (``plan``) and follow it.
+        """Plan a collision-free joint path to ``q_goal`` (``plan``) and follow it, guarded:
+        a wrist force change above ``guard_force_n`` (the arm met something the perceived
+        world did not hold, or drags a part) stops it (``last_stop == "contact"``).
 
         False if no path was found or the arm did not get there.
         """
+        self.last_stop = None
         path = self.plan(q_goal, world=world)
         if path is None:
+            self.last_stop = "no_path"
             return False
-        result = self.follower.follow(path, dt_s=self.config.dt_s)
+        f0 = np.asarray(self.robot.wrist_wrench().force, dtype=np.float64).copy()
+        limit = self.config.guard_force_n
+
+        def guard(_state: object) -> str | None:
+            f = np.asarray(self.robot.wrist_wrench().force) - f0
+            return "contact" if float(np.linalg.norm(f)) > limit else None
+
+        result = self.follower.follow(path, dt_s=self.config.dt_s, abort=guard)
+        if result.stop_reason == "contact":
+            self.last_stop = "contact"
+            self.controller.reset(np.asarray(self.robot.arm_state().positions))
+            self.controller.hold()
+            _log.info("guarded joint move stopped by contact")
+            return False
         self.controller.reset(np.asarray(self.robot.arm_state().positions))
         self.controller.command_joints(path[-1])
         err = float(np.max(np.abs(np.asarray(self.robot.arm_state().positions) - path[-1])))
@@ -287,11 +310,34 @@ class Motion:
         err = float(np.linalg.norm(self.X_world_gripper().position - X_world_target.position))
         return err < 0.02, False
 
-    def retreat(self, distance_m: float | None = None) -> None:
-        """Back the gripper off along its approach axis (its -z)."""
+    def retreat(self, distance_m: float | None = None) -> bool:
+        """Back the gripper off along its approach axis (its -z). True if it got at least
+        half way.
+
+        A straight equilibrium move first; if that stops short (no IK along the line), a
+        short joint-space move to an IK solution of the end pose, then of half of it.
+        """
         d = self.config.retreat_m if distance_m is None else distance_m
-        X = self.X_world_gripper()
-        self.move_straight(X @ Pose(np.array([0.0, 0.0, -d])))
+        X0 = self.X_world_gripper()
+
+        def backed() -> float:
+            return float(-(X0.inverse() @ self.X_world_gripper()).position[2])
+
+        self.move_straight(X0 @ Pose(np.array([0.0, 0.0, -d])))
+        if backed() >= 0.5 * d:
+            return True
+        q_now = np.asarray(self.robot.arm_state().positions, dtype=np.float64)
+        for frac in (1.0, 0.5):
+            X = X0 @ Pose(np.array([0.0, 0.0, -frac * d]))
+            q = self.robot.inverse_kinematics(self.to_base(X), q_seed=q_now)
+            if q is None or float(np.max(np.abs(np.asarray(q) - q_now))) > 1.0:
+                continue
+            self.follower.follow(np.linspace(q_now, np.asarray(q), 5), dt_s=self.config.dt_s)
+            self.controller.reset(np.asarray(self.robot.arm_state().positions))
+            if backed() >= 0.5 * frac * d:
+                return True
+        _log.info("the hand backed off only %.3f m of %.3f m", backed(), d)
+        return backed() >= 0.5 * d
 
     def hold(self, seconds: float) -> None:
         """Hold the current equilibrium for ``seconds``."""
@@ -313,6 +359,7 @@ class Motion:
         self.released()
         self.retreat()
         if q_home is not None and not self.move_joints(q_home):
+            self.robot.open_gripper()
             self.retreat(self.config.escape_retreat_m)
             if not self.move_joints(q_home):
                 _log.info("no collision-free retraction: straight in joint space")

@@ -32,7 +32,7 @@ OBJ = "drawer_top_left"
 class Known:
     """kitchen1 with ``OBJ`` known to the map (a model and the grasped handle pose)."""
 
-    def __init__(self, *, yaw_error_deg: float = 0.0) -> None:
+    def __init__(self, *, yaw_error_deg: float = 0.0, range_scale: float = 0.9) -> None:
         self.robot = SimRobot(SimConfig(kitchen="kitchen1", renderer="tiny"))
         self.smap = SemanticMap.open("memory:")
         write_prior_map(self.smap, self.robot)
@@ -49,7 +49,11 @@ class Known:
         )
         stroke = gt.limits[1] - gt.limits[0]
         self.model = model_to_record(
-            model, f"{self.iri}/model/known", self.iri, range=(0.0, 0.9 * stroke), source="learned"
+            model,
+            f"{self.iri}/model/known",
+            self.iri,
+            range=(0.0, range_scale * stroke),
+            source="learned",
         )
         self.smap.put(
             self.model,
@@ -138,5 +142,20 @@ def test_a_model_that_disagrees_falls_back_to_learning_and_keeps_history(
         d = np.asarray(current.parameters.direction)  # type: ignore[union-attr]
         assert float(d @ k.truth().axis_direction_world) > np.cos(np.radians(5.0))
         assert k.smap.validate() == []
+    finally:
+        k.close()
+
+
+def test_reopen_into_the_end_stop_ends_there_not_in_a_timeout(cfg: TaskConfig) -> None:
+    # the stored range runs 6 % past the true end stop: the goal lies beyond it
+    k = Known(range_scale=1.06)
+    try:
+        stroke = k.truth().limits[1] - k.truth().limits[0]
+        opened = tasks.open(k.smap, k.robot, k.iri, config=cfg)
+        note = opened.episode.note or ""
+        assert opened.succeeded, (opened.episode.failure_mode, note)
+        assert "end stop" in note or "reached" in note, note
+        assert k.truth().opening >= stroke - 0.02
+        assert not opened.relearned
     finally:
         k.close()
