@@ -8,7 +8,8 @@ callable turns true (a ``cancel`` request), the next motion command (``step``,
 state: gripper open, hand backed off, arm retracted to where the task started, base still.
 
 While a recorder is attached, every ``step`` logs the pulling force (the norm of the wrist
-force, newtons) and, less often, a low-resolution camera frame, each at a bounded rate in
+force, newtons) and, less often, a low-resolution camera frame (RGB, depth and the point
+cloud in the world frame, subsampled), each at a bounded rate in
 robot time and in wall time (so a simulator running faster than real time does not flood
 the recording).
 """
@@ -31,6 +32,8 @@ __all__ = ["TaskCancelled", "TaskRobot"]
 #: Longest base drive (metres, radians) between two cancellation checks.
 BASE_SEGMENT_M = 0.25
 BASE_SEGMENT_RAD = 0.35
+#: Most points of the camera's cloud logged with a frame (evenly subsampled).
+MAX_CLOUD_POINTS = 5000
 
 
 class TaskCancelled(BaseException):
@@ -251,5 +254,9 @@ class TaskRobot:
                 self.forces_logged += 1
             if camera_due:
                 self._last_camera = (now, wall)
-                rec.log_camera(self._robot.capture(low_res=True))
+                frame = self._robot.capture(low_res=True)
+                rec.log_camera(frame)
+                cloud = frame.point_cloud()
+                step = max(1, len(cloud) // MAX_CLOUD_POINTS)
+                rec.log_cloud(cloud[::step])
                 self.frames_logged += 1

@@ -99,7 +99,13 @@ def test_force_and_camera_are_recorded_at_bounded_rates(tmp_path: Path) -> None:
     assert robot.forces_logged >= 1 and robot.frames_logged >= 1
     assert robot.forces_logged <= 200 and robot.frames_logged <= min(200, int(wall * 1000) + 1)
     ents = {str(c.entity_path) for c in RrdReader(rrd).store().stream().to_chunks()}
-    assert {"/plots/force", "/robot/camera", "/robot/camera/rgb", "/robot/camera/depth"} <= ents
+    assert {
+        "/plots/force",
+        "/robot/camera",
+        "/robot/camera/rgb",
+        "/robot/camera/depth",
+        "/robot/cloud",
+    } <= ents
 
     slow = TaskRobot(Counting(), recorder=CountingRecorder(), force_hz=10.0, camera_hz=0.5)
     for _ in range(300):  # 3 s robot time
@@ -121,6 +127,9 @@ class CountingRecorder:
         self.forces.append(force_n)
 
     def log_camera(self, frame: object) -> None:
+        pass
+
+    def log_cloud(self, points: object) -> None:
         pass
 
 
