@@ -9,6 +9,7 @@ arm retracted to where it started, base still).
 from __future__ import annotations
 
 import logging
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
@@ -45,6 +46,7 @@ from robot_iface.skills._reachability import (
     PathHypothesis,
     ReachabilityMap,
     _free_footprints,
+    _obstacles_2d,
     place_base_covering,
 )
 from robot_iface.skills._replay import ObservationHook, ReplayConfig, follow_model
@@ -120,6 +122,7 @@ class EpisodeConfig:
     replay_step_m : sampling step of the learned trajectory for joint-space replay.
     torso_heights_m : torso heights considered besides the current one when placing the
         base (the torso returns to its height when the sequence ends).
+    learn_only : end an exploration after opening and learning (no close and re-open).
     noise : the tracking noise assumed by the articulation estimator. Its orientation part
         is off by default: the grasp can turn on the handle while pulling, so the gripper's
         orientation is weak evidence of the part's; positions decide the model.
@@ -135,7 +138,7 @@ class EpisodeConfig:
     door_prior_angle_rad: float = 1.3
     hypothesis_step_m: float = 0.08
     hypothesis_step_rad: float = 0.2
-    hand_turn_ratio: float = 0.6
+    hand_turn_ratio: float = 0.8
     replace_goal_rad: float = 1.45
     replace_goal_m: float = 0.5
     min_progress_rad: float = 0.15
@@ -150,6 +153,7 @@ class EpisodeConfig:
     regrasp_steps_rad: tuple[float, ...] = (0.15, 0.3, 0.5)
     regrasp_steps_m: tuple[float, ...] = (0.04, 0.08, 0.15, 0.25)
     torso_heights_m: tuple[float, ...] = (0.0, 0.2, 0.45)
+    learn_only: bool = False
     noise: NoiseModel = field(default_factory=lambda: NoiseModel(0.005, 0.035, orientation=False))
 
 
@@ -233,9 +237,17 @@ def _swept_by_model(
     qs = np.linspace(q_a, q_b, 12)
     path = np.asarray(model.forward_many(qs))[:, :3]
     if model.kind != "revolute":
+        # the drawer's body from the closed front (the map's) out to the furthest point
         front = _front_swept_points(prior, 0.0)
-        shift = path - path[0]
-        return np.concatenate([front + d for d in shift])
+        d = np.asarray(model.tangent(q_a))[:3]
+        d = d / max(float(np.linalg.norm(d)), 1e-9)
+        n_out = prior.X_world_handle.rotation_matrix()[:, 0]
+        d = d if float(np.dot(d, n_out)) >= 0 else -d
+        s = (path - prior.X_world_handle.position) @ d
+        s_max = max(float(s.max()), 0.0)
+        return np.concatenate(
+            [front + t * d for t in np.linspace(0.0, s_max, max(2, int(s_max / 0.05) + 1))]
+        )
     axis = np.asarray(model.parameters()["axis_point"])
     direction = np.asarray(model.parameters()["axis_direction"])
     direction = direction / max(float(np.linalg.norm(direction)), 1e-9)
@@ -540,6 +552,10 @@ def _explore_object(
         bases.append(new_base)
         offset = res.opening if res.opening_kind == "displacement" else 0.0
     trajectory = np.asarray(estimator.trajectory())
+    if replacements:
+        res = replace(
+            res, detail=f"{res.detail}; base re-placed {len(bases) - 1} of {replacements}"
+        )
     if res.failure is not None and res.failure is not FailureMode.WORKSPACE_LIMIT:
         phases.end("explore", res.failure, res.opening, res.detail)
         if res.failure in _LEARNED_BEFORE and len(trajectory) >= 10:
@@ -556,12 +572,20 @@ def _explore_object(
     model = sel.best
     q_closed = float(model.inverse(trajectory[0]))
     q_open = float(model.inverse(trajectory[-1]))
+    last_moving = res.extra.get("last_moving_pose")
+    if res.failure is None and last_moving is not None and "end of range" in res.detail:
+        # the part stopped at its end stop where the handle last moved; the hand crept on
+        q_stop = float(model.inverse(np.asarray(last_moving)))
+        if 0.0 <= (q_open - q_stop) * np.sign(q_open - q_closed) <= 0.05:
+            q_open = q_stop
     if res.failure is not None:  # workspace limit after every re-placement: learned anyway
         phases.end("explore", res.failure, q_open, res.detail)
         return finish(res.failure, sel, trajectory, X_grasp, q_closed, q_open)
     phases.end("explore", None, q_open, res.detail)
     if model.kind == "rigid":
         return finish(FailureMode.TOO_HEAVY_AT_START, sel, trajectory, X_grasp, q_closed, q_open)
+    if cfg.learn_only:
+        return finish(None, sel, trajectory, X_grasp, q_closed, q_open)
 
     # 5-6. close along the learned model, re-open in joint space (observation hook), close
     # again; while the grasp holds and the arm reaches, without letting go, else through a
@@ -719,6 +743,7 @@ def _replace_base(  # noqa: PLR0917
         return None
     base, q_pre = chosen.base, chosen.joints[0]
     # the open part is an obstacle now (the map's box is the closed object)
+    part: FloatArray | None = None
     if model is not None:
         part = _swept_by_model(model, q1, q1, prior)
         motion.world = CollisionWorld(
@@ -726,7 +751,7 @@ def _replace_base(  # noqa: PLR0917
         )
     motion.safe_stop(q_home)
     motion.world = world
-    if not _drive(robot, base, X_now.position, cfg, world):
+    if not _drive(robot, base, X_now.position, cfg, world, part):
         _log.info("the base could not drive to %s", base.as_array())
         return None
     _set_torso(robot, chosen)
@@ -752,15 +777,82 @@ def _replace_base(  # noqa: PLR0917
     return None
 
 
-def _drive(
+def _drive_path(
+    start: FloatArray,
+    goal: FloatArray,
+    world: CollisionWorld,
+    extra: FloatArray | None,
+    cfg: EpisodeConfig,
+) -> list[FloatArray] | None:
+    """Waypoints (x, y) from ``start`` to ``goal`` around obstacles: a breadth-first search
+    on a 0.1 m grid of spots whose footprint circle is free, shortcut where the straight
+    way is free. None if the goal cannot be reached."""
+    from scipy.spatial import cKDTree
+
+    step = 0.1
+    radius = min(cfg.placement.footprint_half_size_m) + cfg.placement.clearance_m
+    obstacles = _obstacles_2d(world, extra, cfg.placement)
+    tree = cKDTree(obstacles) if len(obstacles) else None
+
+    def free(pts: FloatArray) -> np.ndarray:
+        if tree is None:
+            return np.ones(len(pts), dtype=bool)
+        d, _ = tree.query(pts)
+        return np.asarray(d) >= radius
+
+    lo = np.minimum(start, goal) - 1.5
+    hi = np.maximum(start, goal) + 1.5
+    nx, ny = (int(v) + 1 for v in np.ceil((hi - lo) / step))
+    gx, gy = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    cells = lo + step * np.column_stack([gx.ravel(), gy.ravel()])
+    ok = free(cells).reshape(nx, ny)
+    s_ij = tuple(np.round((start - lo) / step).astype(int))
+    g_ij = tuple(np.round((goal - lo) / step).astype(int))
+    ok[s_ij] = ok[g_ij] = True  # the robot stands there (the start may be tight)
+    parent: dict[tuple[int, int], tuple[int, int]] = {s_ij: s_ij}
+    queue = deque([s_ij])
+    while queue and g_ij not in parent:
+        i, j = queue.popleft()
+        for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)):
+            n_ij = (i + di, j + dj)
+            if 0 <= n_ij[0] < nx and 0 <= n_ij[1] < ny and ok[n_ij] and n_ij not in parent:
+                parent[n_ij] = (i, j)
+                queue.append(n_ij)
+    if g_ij not in parent:
+        return None
+    cells_path = [g_ij]
+    while cells_path[-1] != s_ij:
+        cells_path.append(parent[cells_path[-1]])
+    pts = [lo + step * np.array(c, dtype=np.float64) for c in reversed(cells_path)]
+    pts[0], pts[-1] = np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64)
+
+    def clear(a: FloatArray, b: FloatArray) -> bool:
+        n = max(2, int(np.linalg.norm(b - a) / 0.05) + 1)
+        seg = np.linspace(a, b, n)[1:-1]
+        return bool(free(seg).all()) if len(seg) else True
+
+    out = [pts[0]]
+    k = 0
+    while k < len(pts) - 1:
+        m = len(pts) - 1
+        while m > k + 1 and not clear(pts[k], pts[m]):
+            m -= 1
+        out.append(pts[m])
+        k = m
+    return out
+
+
+def _drive(  # noqa: PLR0917
     robot: Robot,
     target: BasePose,
     away_from_world: FloatArray,
     cfg: EpisodeConfig,
     world: CollisionWorld,
+    extra_obstacles: FloatArray | None = None,
 ) -> bool:
     """Back away from ``away_from_world`` first (clear of open parts) if that spot is free,
-    then drive to ``target``."""
+    then drive to ``target``: straight, or round the obstacles (the world and
+    ``extra_obstacles``, e.g. an open part) along a planned path."""
     now = robot.base_pose()
     d = now.as_array()[:2] - np.asarray(away_from_world)[:2]
     dist = float(np.linalg.norm(d))
@@ -769,14 +861,28 @@ def _drive(
             p = now.as_array()[:2] + d / dist * cfg.base_backoff_m * frac
             if bool(
                 np.asarray(
-                    _free_footprints(p[None, :], world, None, cfg.placement, np.array([now.yaw]))
+                    _free_footprints(
+                        p[None, :], world, extra_obstacles, cfg.placement, np.array([now.yaw])
+                    )
                 )[0]
             ):
                 robot.move_base(BasePose(float(p[0]), float(p[1]), now.yaw))
                 break
+    path = _drive_path(
+        robot.base_pose().as_array()[:2], target.as_array()[:2], world, extra_obstacles, cfg
+    )
+    if path is not None and len(path) > 2:
+        # round the obstacles: turn to the target heading on the way
+        start_yaw = robot.base_pose().yaw
+        dyaw = float(np.angle(np.exp(1j * (target.yaw - start_yaw))))
+        for k, p in enumerate(path[1:-1], start=1):
+            yaw = start_yaw + dyaw * k / (len(path) - 1)
+            if not robot.move_base(BasePose(float(p[0]), float(p[1]), yaw)):
+                _log.info("blocked on the way round at %s", np.round(p, 2))
+                break
     if robot.move_base(target):
         return True
-    # blocked on the straight way: go round through a point further out from the handle
+    # blocked: go round through a point further out from the handle
     out = target.as_array()[:2] - np.asarray(away_from_world)[:2]
     norm = float(np.linalg.norm(out))
     if norm < 1e-6:
@@ -883,7 +989,8 @@ def _operate_known_object(
             motion.safe_stop(q_home)
             return ReplayOutcome(ph, disagrees, base, base is not None)
         base, q_pre = chosen.base, chosen.joints[0]
-        if not _drive(robot, base, X_world_handle.position, cfg, world):
+        part_now = _swept_by_model(model, q_cur, q_cur, prior)
+        if not _drive(robot, base, X_world_handle.position, cfg, world, part_now):
             ph = phases.end(name, FailureMode.BLOCKED, q_cur, "the base could not drive there")
             motion.safe_stop(q_home)
             return ReplayOutcome(ph, disagrees, None, True)

@@ -61,6 +61,12 @@ class OpenConfig:
     end_force_ratio : at a stall after motion, the range has ended (success) if the mean
         pulling force while moving was below this fraction of ``force_max_n``; otherwise the
         object got too heavy during motion.
+    end_motion_m, end_margin_n : after this much opening (metres, radians on a revolute
+        model) with such an easy motion, the
+        stall is decided once the force target is this far above the mean moving force
+        (not at ``force_max_n``: an end stop pulled at full force makes the grasp slip) ...
+    end_window_s, end_progress_m : ... or once the handle moved less than this in this
+        window while pulled at least half that margin above the moving force.
     slip_aperture_m : a gripper closing below this has lost the handle.
     slip_divergence_m : the gripper further than this from the confident model's path has
         slipped on the handle.
@@ -94,6 +100,10 @@ class OpenConfig:
     speed_window_s: float = 0.3
     min_motion_m: float = 0.01
     end_force_ratio: float = 0.7
+    end_motion_m: float = 0.2
+    end_margin_n: float = 12.0
+    end_window_s: float = 1.0
+    end_progress_m: float = 0.012
     slip_aperture_m: float = 0.003
     slip_divergence_m: float = 0.03
     max_opening_m: float = 0.7
@@ -122,6 +132,9 @@ class OpenResult:
     forces_n : (N,) pulling force at each pose.
     stamps_s : (N,) robot time at each pose.
     detail : a short explanation.
+    extra : ``estimator_state`` (the last one) and ``last_moving_pose`` ((7,) the last pose
+        at which the handle was moving, or None): at an end stop the hand creeps on in the
+        grasp a little after the part stopped.
     """
 
     failure: FailureMode | None
@@ -191,6 +204,8 @@ def open_while_learning(
     stamps: list[float] = []
     window: deque[tuple[float, FloatArray]] = deque()
     moving_forces: list[float] = []
+    long_window: deque[tuple[float, FloatArray]] = deque()
+    last_moving: FloatArray | None = None
     f_target = cfg.force_start_n
     lead = 0.0
     stalled_since: float | None = None
@@ -211,7 +226,7 @@ def open_while_learning(
             np.array(forces),
             np.array(stamps),
             detail,
-            {"estimator_state": state},
+            {"estimator_state": state, "last_moving_pose": last_moving},
         )
 
     while True:
@@ -277,6 +292,8 @@ def open_while_learning(
         if moving:
             stalled_since = None
             moving_forces.append(f_pull)
+            if speed > 5 * cfg.stall_speed_m_s:
+                last_moving = row
         elif span >= 0.5 * cfg.speed_window_s:
             if stalled_since is None:
                 stalled_since = now
@@ -309,11 +326,39 @@ def open_while_learning(
                     else FailureMode.SLIPPED_DURING_MOTION
                 )
                 return result(mode, f"the gripper left the learned path by {off_path:.3f} m")
+        # after a long easy motion, pulling clearly harder while the handle only creeps
+        # (less than end_progress_m in end_window_s) is the end stop
+        long_window.append((now, X.position.copy()))
+        while long_window and now - long_window[0][0] > cfg.end_window_s:
+            long_window.popleft()
+        if total >= cfg.end_motion_m and moving_forces and not moving:
+            mean_now = float(np.mean(moving_forces))
+            creep = float(np.linalg.norm(X.position - long_window[0][1]))
+            if (
+                mean_now < cfg.end_force_ratio * cfg.force_max_n
+                and now - long_window[0][0] >= 0.9 * cfg.end_window_s
+                and creep < cfg.end_progress_m
+                and f_pull >= mean_now + 0.5 * cfg.end_margin_n
+            ):
+                if _at_workspace_limit(motion, state, estimator, cfg):
+                    return result(
+                        FailureMode.WORKSPACE_LIMIT,
+                        f"stopped at {total:.3f} ({kind}) where the arm cannot go further",
+                    )
+                return result(None, f"end of range after {total:.3f} ({kind}), creeping")
+        # after a long easy motion, a stall is most likely the end stop: it is declared at
+        # a force a margin above the moving force rather than at the limit (pulling an end
+        # stop at full force makes the grasp slip)
+        f_decide = cfg.force_max_n
+        if total >= cfg.end_motion_m and moving_forces:
+            mean_now = float(np.mean(moving_forces))
+            if mean_now < cfg.end_force_ratio * cfg.force_max_n:
+                f_decide = min(cfg.force_max_n, max(cfg.force_start_n, mean_now + cfg.end_margin_n))
         if (
             stalled_since is not None
-            and f_target >= cfg.force_max_n
+            and f_target >= f_decide
             and now - stalled_since
-            >= cfg.stall_time_s + (cfg.force_max_n - cfg.force_start_n) / cfg.force_ramp_n_s
+            >= cfg.stall_time_s + (f_decide - cfg.force_start_n) / cfg.force_ramp_n_s
         ):
             if total < cfg.min_motion_m:
                 return result(

@@ -620,6 +620,8 @@ class CoverageCandidate:
         arm lifted by ``lift_m``.
     map_score : the reachability map's estimate of ``score`` (before IK).
     lift_m : the torso lift this candidate assumes, relative to the current torso height.
+    approach_score : the map's mean score of the approach poses (higher: more room to
+        move around the grasp; breaks ties between equal scores).
     """
 
     base: BasePose
@@ -628,6 +630,7 @@ class CoverageCandidate:
     joints: FloatArray
     map_score: float
     lift_m: float = 0.0
+    approach_score: float = 0.0
 
 
 def _prefix_fraction(ok: np.ndarray) -> np.ndarray:
@@ -791,8 +794,8 @@ def place_base_covering(
 
     Returns
     -------
-    The verified candidates, sorted by score, then the map's estimate. Empty if no
-    candidate's IK reaches the approach.
+    The verified candidates, sorted by score, then the map's score of the approach, then
+    the smaller torso move. Empty if no candidate's IK reaches the approach.
     """
     cfg = config or BasePlacementConfig()
     if not approach_world:
@@ -864,7 +867,7 @@ def place_base_covering(
     limits = (lower, upper, max_joint_jump_rad, joint_margin_rad)
     out: list[CoverageCandidate] = []
     tried: list[FloatArray] = []
-    for est_k, _mean, x, y, yaw, lift, per_k in ranked:
+    for est_k, mean_k, x, y, yaw, lift, per_k in ranked:
         if len(tried) >= max_checks:
             break
         if out and max(c.score for c in out) >= est_k - bound_slack:
@@ -901,6 +904,6 @@ def place_base_covering(
             q_h = _track_prefix(robot, X_bw, tg[skip:], q_app[-1], limits)
             cov.append((len(q_h) + skip) / len(tg))
         score = float(np.dot(weights, cov))
-        out.append(CoverageCandidate(base, score, tuple(cov), np.array(q_app), est_k, lift))
-    out.sort(key=lambda c: (-c.score, -c.map_score, abs(c.lift_m)))
+        out.append(CoverageCandidate(base, score, tuple(cov), np.array(q_app), est_k, lift, mean_k))
+    out.sort(key=lambda c: (-round(c.score, 3), -c.approach_score, abs(c.lift_m)))
     return out
