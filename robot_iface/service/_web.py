@@ -735,7 +735,10 @@ class OperatorWeb:
                 )
                 self._finish(view, result, "teach (open along the taught model)")
                 if result.model is not None and result.model.source == "learned":
-                    view.message += " (the taught model was wrong; the robot learned the right one)"
+                    view.message += (
+                        f" (the taught model did not fit; the robot explored it and stored a "
+                        f"learned {result.model.kind} model instead)"
+                    )
 
             return self._start(data, view, work)
 

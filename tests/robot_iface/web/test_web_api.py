@@ -232,3 +232,25 @@ def test_double_submission_stop_and_unknown_door(served: Served) -> None:
         },
     )
     assert status == 409 and got["error"] == "already_known", got
+
+
+def test_a_wrong_model_stops_safely_without_forcing_the_door(served: Served) -> None:
+    """A right-hinged door taught as left-hinged: the robot never pulls it open."""
+    served.stand_in_front("door_right_hinged", 1.1)
+    frame = served.get("/api/frame")
+    px = truth_pixels(served, frame, "door_right_hinged")
+    status, got = served.post(
+        "/api/teach",
+        {
+            "frame": frame["frame"],
+            "corners": px["corners"],
+            "handle": px["handle"],
+            "model": "left_hinge",
+        },
+    )
+    assert status == 202, got
+    view = served.web.wait(300)
+    assert view is not None and view.state == "failed", view.as_json()
+    assert view.failure_mode is not None and view.message.startswith("teach")
+    assert abs(served.opening("door_right_hinged")) < 0.05
+    assert served.sim(lambda r: r.gripper_width()) > 0.02  # safe state: the hand is open
