@@ -112,8 +112,8 @@
     const cand = css.getPropertyValue("--cand").trim();
     const known = css.getPropertyValue("--known").trim();
     const sel = css.getPropertyValue("--sel").trim();
-    f.known.forEach((k) => poly(k.corners_px, known, 3, true));
     f.candidates.forEach((c) => poly(c.corners_px, cand, 2, false));
+    f.known.forEach((k) => poly(k.corners_px, known, 4, true)); // on top: often the same front
     if (state.selected) poly(state.selected.corners_px, sel, 5, false);
     if (state.task && state.task.shape_px && state.taskFrame === f.frame) {
       poly(state.task.shape_px, sel, 5, false);
