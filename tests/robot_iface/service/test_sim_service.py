@@ -68,6 +68,8 @@ def sim_service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
 
     ents = {str(c.entity_path) for c in RrdReader(rrd).store().stream().to_chunks()}
     assert {"/robot/base", "/robot/gripper", "/log"} <= ents, sorted(ents)
+    # served tasks log the pulling force and camera frames (TaskRobot)
+    assert {"/plots/force", "/robot/camera/rgb", "/robot/camera/depth"} <= ents, sorted(ents)
     assert "/map/kitchen1/drawer_top_left/front" in ents
 
 
@@ -151,3 +153,50 @@ print(json.dumps(out))
     assert final["episode"], final
     assert [b["o"]["value"] for b in out["episode"]] == [drawer]
     assert any(e["event"] == "episode_recorded" for e in out["events"]), out["events"]
+
+
+def test_cancel_a_running_task_over_zenoh_stops_it_safely(sim_service: Served) -> None:
+    door = "https://w3id.org/artimap/data/kitchen1/cabinet_door_middle"
+    proc = run_client(
+        f"""
+import json, sys, time
+from robot_iface.service import ZenohClient
+out = {{}}
+with ZenohClient([sys.argv[1]], token=sys.argv[2], timeout_s=20) as c:
+    acc = c.task("pr2", {{"action": "explore", "object": {door!r}}})
+    deadline = time.time() + 120
+    while c.status("pr2", acc["task"])["status"] != "running" and time.time() < deadline:
+        time.sleep(0.1)
+    time.sleep(8.0)  # the robot is busy: placing its base, looking, reaching
+    out["cancel"] = c.task("pr2", {{"action": "cancel", "task": acc["task"]}})
+    t0 = time.time()
+    out["final"] = c.wait("pr2", acc["task"], timeout_s=120)
+    out["stop_s"] = time.time() - t0
+    states = []
+    sub = c.session.declare_subscriber("artimap/robot/pr2/state", lambda s: states.append(json.loads(s.payload.to_bytes())))
+    t1 = time.time()
+    while len(states) < 2 and time.time() - t1 < 20:
+        time.sleep(0.1)
+    sub.undeclare()
+    out["state"] = states[-1]
+    ep = out["final"].get("episode")
+    if ep:
+        q = "SELECT ?outcome ?note WHERE {{ <" + ep + "> <https://w3id.org/artimap#outcome> ?outcome ; <https://w3id.org/artimap#note> ?note }}"
+        out["episode"] = c.select(q)["results"]["bindings"]
+print(json.dumps(out))
+""",
+        sim_service.endpoint,
+        TOKEN,
+        timeout=400,
+    )
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    final = out["final"]
+    assert final["status"] == "cancelled", final
+    assert "cancelled on request" in final["message"], final
+    # the safe stop (open, back off, retract) takes seconds of robot time, not the task's rest
+    assert out["stop_s"] < 60, out["stop_s"]
+    assert out["state"]["gripper"]["width"] > 0.07
+    [row] = out["episode"]
+    assert row["outcome"]["value"] == "https://w3id.org/artimap#Cancelled"
+    assert "safe stop: gripper opened" in row["note"]["value"]
