@@ -677,6 +677,73 @@ def _rest_of_path(  # noqa: PLR0917
     return qs, poses
 
 
+def _locate_along_model(  # noqa: PLR0917
+    robot: Robot,
+    model: ArticulationModel,
+    q_lo: float,
+    q_hi: float,
+    prior: ObjectPrior,
+    look_at: FloatArray,
+) -> float | None:
+    """Where the part stands now along ``model``, seen by the head camera; None if unsure.
+
+    The head looks at ``look_at``; every configuration in [q_lo, q_hi] (1 cm steps at the
+    handle) places the moving front (a door's leaf, a drawer's front) where the model puts
+    it, and the one with the most of its sample points near the cloud wins (it must beat
+    the others clearly: at least 30 % of its points within 2.5 cm).
+    """
+    from scipy.spatial import cKDTree
+
+    robot.point_head(np.asarray(look_at, dtype=np.float64))
+    cloud = robot.capture(low_res=True).point_cloud()
+    if len(cloud) < 50:
+        return None
+    tree = cKDTree(cloud)
+    a, b = min(q_lo, q_hi), max(q_lo, q_hi)
+    speed = max(float(np.linalg.norm(np.asarray(model.tangent(0.5 * (a + b)))[:3])), 1e-6)
+    qs = np.linspace(a, b, max(2, int((b - a) * speed / 0.01) + 1))
+    best_q, best = None, 0.0
+    for q in qs:
+        pts = _front_at(model, float(q), prior)
+        d, _ = tree.query(pts, distance_upper_bound=0.025)
+        share = float(np.mean(np.isfinite(d)))
+        if share > best:
+            best_q, best = float(q), share
+    return best_q if best >= 0.3 else None
+
+
+def _front_at(model: ArticulationModel, q: float, prior: ObjectPrior) -> FloatArray:
+    """Sample points of the moving front at configuration ``q`` (the part between the hinge
+    and the handle, away from the edges, for a door; the front for a drawer)."""
+    p = np.asarray(model.forward(q).position)
+    if model.kind != "revolute":
+        d = np.asarray(model.tangent(q))[:3]
+        d = d / max(float(np.linalg.norm(d)), 1e-9)
+        n_out = prior.X_world_handle.rotation_matrix()[:, 0]
+        shift = float((p - prior.X_world_handle.position) @ (d if d @ n_out >= 0 else -d))
+        w, h, _ = prior.size
+        local = np.array(
+            [
+                [0.0, y, z]
+                for y in np.linspace(-0.4 * w, 0.4 * w, 7)
+                for z in np.linspace(-0.35 * h, 0.35 * h, 4)
+            ]
+        )
+        return prior.X_world_front.transform_points(local) + shift * (d if d @ n_out >= 0 else -d)
+    axis = np.asarray(model.parameters()["axis_point"])
+    u = np.asarray(model.parameters()["axis_direction"])
+    u = u / max(float(np.linalg.norm(u)), 1e-9)
+    foot = axis + u * float(np.dot(p - axis, u))
+    half = 0.35 * (prior.size[1] if abs(u[2]) > 0.7 else prior.size[0])
+    return np.array(
+        [
+            foot + t * (p - foot) + dz * u
+            for t in np.linspace(0.2, 0.9, 8)
+            for dz in np.linspace(-half, half, 5)
+        ]
+    )
+
+
 def _replace_base(  # noqa: PLR0917
     robot: Robot,
     motion: Motion,
@@ -761,6 +828,10 @@ def _replace_base(  # noqa: PLR0917
     # step further open: a heavy door may fall open)
     tries: list[Pose] = [X_now]
     if model is not None:
+        q_seen = _locate_along_model(robot, model, q0, q_end, prior, X_now.position)
+        if q_seen is not None:
+            _log.info("the part is seen at %.3f (released at %.3f)", q_seen, q1)
+            tries.insert(0, model.forward(q_seen) @ X_off)
         steps = cfg.regrasp_steps_rad if model.kind == "revolute" else cfg.regrasp_steps_m
         for i, dq in enumerate(steps):
             q_try = q1 - sign * dq
