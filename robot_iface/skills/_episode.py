@@ -830,9 +830,12 @@ def _replace_base(  # noqa: PLR0917
     if model is not None:
         q_seen = _locate_along_model(robot, model, q0, q_end, prior, X_now.position)
         if q_seen is not None:
+            # seen: there, or where it was released (each failed try costs a grasp)
             _log.info("the part is seen at %.3f (released at %.3f)", q_seen, q1)
             tries.insert(0, model.forward(q_seen) @ X_off)
-        steps = cfg.regrasp_steps_rad if model.kind == "revolute" else cfg.regrasp_steps_m
+            steps: tuple[float, ...] = ()
+        else:
+            steps = cfg.regrasp_steps_rad if model.kind == "revolute" else cfg.regrasp_steps_m
         for i, dq in enumerate(steps):
             q_try = q1 - sign * dq
             if (q_try - q0) * sign >= 0:
