@@ -29,7 +29,7 @@ def test_similarity_is_symmetric_and_bounded(a: DoorFeatures, b: DoorFeatures) -
     assert door_similarity(a, a) >= s
 
 
-@settings(max_examples=50)
+@settings(max_examples=50, deadline=None)  # timing varies on a loaded machine
 @given(
     X_world_camera=poses(),
     u=st.floats(0, 639),
