@@ -17,6 +17,10 @@ Processes:
   handle pose), 9 % a list query (every drawer's label), 1 % a heavy cross product that
   the result limit must cut off (answered with ``too_many_results``: counted as
   "limited", not as an error);
+- a bystander: the same 100 Hz loop alone in a process of its own, the machine's own
+  scheduling noise under the same load (on a shared 2-core machine it is large: a loop in
+  the service process that stops no longer than the bystander is not starved by the
+  service);
 - this process: subscribes to every robot's state (rate per robot), submits tasks to
   ``r0`` one after the other while the clients run, and measures the small query alone
   before the load starts (the baseline of the ratio column).
@@ -29,7 +33,8 @@ map service only.
 
 Reported: per transport the number of queries, errors (anything but a result or the
 expected limit), limited, p50/p99/max latency in ms and p50 against the unloaded baseline;
-the control loop's largest gap; the lowest state rate of any robot; tasks run.
+the control loop's largest gap and its share of time in gaps over 100 ms, with no load and
+under load, next to the bystander's; the lowest state rate of any robot; tasks run.
 Everything stops after ``--budget-s`` seconds at most (clients are killed, the run
 reports what it got and fails).
 """
@@ -238,7 +243,17 @@ def _oxigraph(port: int, location: str) -> subprocess.Popen[bytes]:
 # a client ----------------------------------------------------------------------------------
 def client(args: argparse.Namespace) -> int:
     rng = random.Random(args.seed)
-    out: list[tuple[str, float, str]] = []  # (kind, seconds, outcome)
+    n_out = [0]
+
+    class _Out:
+        """Each result is printed at once, as a JSON line [kind, seconds, outcome], so a run
+        stopped at its time budget still reports what was done."""
+
+        def append(self, row: tuple[str, float, str]) -> None:
+            n_out[0] += 1
+            print(json.dumps(row), flush=n_out[0] % 20 == 0)
+
+    out = _Out()
 
     def pick() -> tuple[str, str]:
         u = rng.random()
@@ -295,7 +310,27 @@ def client(args: argparse.Namespace) -> int:
                 conn = http.client.HTTPConnection(host, int(port), timeout=30)
             out.append((kind, time.perf_counter() - t0, outcome))
         conn.close()
-    print(json.dumps(out), flush=True)
+    print('"done"', flush=True)
+    return 0
+
+
+def bystander() -> int:
+    """A 100 Hz loop alone in its own process: the scheduling noise of the machine under
+    the same load (no service, no GIL shared with one)."""
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    late: list[tuple[float, float]] = []
+    n = 0
+    print(json.dumps({"ready": True}), flush=True)
+    last = time.monotonic()
+    while not stop.is_set():
+        time.sleep(0.01)
+        now = time.monotonic()
+        if now - last > 0.02:
+            late.append((time.time(), now - last))
+        n += 1
+        last = now
+    print(json.dumps({"late": late, "loop_iterations": n}), flush=True)
     return 0
 
 
@@ -346,7 +381,7 @@ def run(
         if split:
             port = free_port()
             helpers.append(_oxigraph(port, str(Path(tmp) / "oxigraph")))
-            store = f"sparql+http://127.0.0.1:{port}/query"
+            store = f"sparql+http://127.0.0.1:{port}/query?timeout=5"
             helpers.append(_start([sys.executable, me, "--router", "--endpoint", endpoint])[0])
             mapper, info = _start(
                 [*base, "--map", store, "--connect", endpoint, "--http-port", str(http_port),
@@ -363,6 +398,8 @@ def run(
                 [*base, "--endpoint", endpoint, "--http-port", str(http_port), "--robots", str(robots)]
             )  # fmt: skip
             http_url = info["http"]
+        watcher, _ = _start([sys.executable, me, "--bystander"])
+        helpers.append(watcher)
         counts: dict[str, int] = {}
         lock = threading.Lock()
         with (
@@ -431,18 +468,19 @@ def run(
             tl = threading.Thread(target=task_loop, daemon=True)
             tl.start()
             outputs = []
+            finished = []
             for p in procs:
                 left = max(0.1, deadline - time.monotonic())
                 try:
                     stdout, stderr = p.communicate(timeout=left)
                 except subprocess.TimeoutExpired:
                     p.kill()
-                    p.communicate()
-                    outputs.append(None)
-                    continue
-                if p.returncode != 0 or not stdout:
-                    print(f"a client failed: {stderr[-2000:]}", file=sys.stderr)
-                outputs.append(json.loads(stdout) if p.returncode == 0 and stdout else None)
+                    stdout, stderr = p.communicate()
+                lines = [json.loads(ln) for ln in stdout.splitlines() if ln.strip()]
+                finished.append(lines[-1:] == ["done"])
+                if p.returncode != 0 and not finished[-1]:
+                    print(f"a client stopped early: {stderr[-2000:]}", file=sys.stderr)
+                outputs.append([tuple(x) for x in lines if isinstance(x, list)])
             elapsed = time.monotonic() - t_start
             t_load1 = time.time()
             tl.join(timeout=max(1.0, deadline - time.monotonic()))
@@ -450,18 +488,16 @@ def run(
         server.send_signal(signal.SIGTERM)
         stdout, _ = server.communicate(timeout=60)
         stats = json.loads([ln for ln in stdout.splitlines() if ln.startswith("{")][-1])
+        watcher.send_signal(signal.SIGTERM)
+        stdout, _ = watcher.communicate(timeout=30)
+        noise = json.loads([ln for ln in stdout.splitlines() if ln.startswith("{")][-1])
         rows: dict[str, dict[str, Any]] = {}
         for k, out in enumerate(outputs):
             transport = "zenoh" if k % 2 == 0 else "http"
             row = rows.setdefault(
                 transport, {"queries": 0, "errors": 0, "limited": 0, "lat": [], "codes": {}}
             )
-            if out is None:
-                row["errors"] += queries
-                row["codes"]["client_died_or_timed_out"] = (
-                    row["codes"].get("client_died_or_timed_out", 0) + 1
-                )
-                continue
+            row["not_run"] = row.get("not_run", 0) + queries - len(out)
             for kind, seconds, outcome in out:
                 row["queries"] += 1
                 if outcome == "ok" and kind != "heavy":
@@ -486,18 +522,20 @@ def run(
                 }
             )
 
-        def gap_max(t0: float, t1: float) -> float:
-            return max((g for t, g in stats["late"] if t0 <= t <= t1), default=0.02) * 1000
+        def gap_max(t0: float, t1: float, late: list[Any] = stats["late"]) -> float:
+            return max((g for t, g in late if t0 <= t <= t1), default=0.02) * 1000
 
-        def late_share(t0: float, t1: float, over_s: float) -> float:
+        def late_share(
+            t0: float, t1: float, over_s: float, late: list[Any] = stats["late"]
+        ) -> float:
             """Share of the loop's time spent in gaps longer than ``over_s``."""
-            return sum(g for t, g in stats["late"] if t0 <= t <= t1 and g > over_s) / (t1 - t0)
+            return sum(g for t, g in late if t0 <= t <= t1 and g > over_s) / (t1 - t0)
 
         rates = {
             f"r{r}": counts.get(f"{prefix}/robot/r{r}/state", 0) / elapsed for r in range(robots)
         }
         result = {
-            "complete": all(o is not None for o in outputs),
+            "complete": all(finished),
             "clients": clients,
             "queries_per_client": queries,
             "robots": robots,
@@ -508,10 +546,13 @@ def run(
             "baseline_small_p50_ms": base_p50 * 1000,
             "rows": table,
             "errors": sum(r["errors"] for r in table),
+            "not_run": sum(r.get("not_run", 0) for r in table),
             "loop_gap_max_ms": gap_max(t_load0, t_load1),
             "loop_gap_idle_max_ms": gap_max(*t_idle),
             "loop_time_in_gaps_over_100ms": late_share(t_load0, t_load1, 0.1),
             "loop_time_in_gaps_over_100ms_idle": late_share(*t_idle, 0.1),
+            "bystander_gap_max_ms": gap_max(t_load0, t_load1, noise["late"]),
+            "bystander_time_in_gaps_over_100ms": late_share(t_load0, t_load1, 0.1, noise["late"]),
             "loop_iterations": stats["loop_iterations"],
             "state_rate_min_hz": min(rates.values()),
             "state_rate_max_hz": max(rates.values()),
@@ -539,10 +580,12 @@ def run(
 
 
 def starved(res: dict[str, Any]) -> bool:
-    """The control loop counts as starved if it stopped for longer than 2 s and 5 times its
-    longest stop with no load (the machine's own noise), or a robot's state rate fell
+    """The control loop counts as starved if it stopped for longer than 2 s, 5 times its
+    longest stop with no load and 3 times the longest stop of a loop alone in its own
+    process under the same load (the machine's own noise), or a robot's state rate fell
     below 2 Hz."""
-    gap = res["loop_gap_max_ms"] > max(2000.0, 5 * res["loop_gap_idle_max_ms"])
+    bound = max(2000.0, 5 * res["loop_gap_idle_max_ms"], 3 * res["bystander_gap_max_ms"])
+    gap = res["loop_gap_max_ms"] > bound
     return bool(gap or res["state_rate_min_hz"] < 2.0)
 
 
@@ -569,6 +612,13 @@ def print_table(res: dict[str, Any]) -> None:
         f"in gaps > 100 ms: {100 * res['loop_time_in_gaps_over_100ms']:.1f} % under load, "
         f"{100 * res['loop_time_in_gaps_over_100ms_idle']:.1f} % idle"
     )
+    print(
+        f"a 100 Hz loop alone in its own process during the load (the machine's noise): "
+        f"largest gap {res['bystander_gap_max_ms']:.1f} ms, time in gaps > 100 ms "
+        f"{100 * res['bystander_time_in_gaps_over_100ms']:.1f} %"
+    )
+    if res["not_run"]:
+        print(f"NOT COMPLETE: {res['not_run']} queries not sent within the time budget")
     print(
         f"robot state: lowest rate {res['state_rate_min_hz']:.1f} Hz, highest "
         f"{res['state_rate_max_hz']:.1f} Hz (nominal 10)"
@@ -598,6 +648,7 @@ def main() -> int:
     p.add_argument("--connect", help=argparse.SUPPRESS)
     p.add_argument("--map", default="memory:", help=argparse.SUPPRESS)
     p.add_argument("--router", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--bystander", action="store_true", help=argparse.SUPPRESS)
     p.add_argument(
         "--split",
         action="store_true",
@@ -615,6 +666,8 @@ def main() -> int:
         return client(args)
     if args.router:
         return router(args.endpoint)
+    if args.bystander:
+        return bystander()
     clients = args.clients or (4 if args.quick else 16)
     queries = args.queries or (100 if args.quick else 1000)
     budget = args.budget_s or (120.0 if args.quick else 600.0)

@@ -9,7 +9,8 @@
   query URL is used for updates too. A ``journal=DIR`` parameter makes the store
   *journaled* (``JournaledBackend``): writes are queued durably in ``DIR`` while the server
   is unreachable and replayed once, in order, when it is back; reads keep working from the
-  last snapshot of the map plus the queued writes.
+  last snapshot of the map plus the queued writes. A ``timeout=S`` parameter bounds each
+  request to the server (default 30 s, the whole exchange, not each read).
 
 Every query runs on the store's own engine (Oxigraph's or the server's), never on rdflib's.
 Results come back as SPARQL 1.1 Query Results JSON terms (``{"type": ..., "value": ...}``).
@@ -455,22 +456,55 @@ class RemoteBackend:
 
     remote = True
 
-    def __init__(self, query_url: str, update_url: str, *, timeout_s: float = 30.0) -> None:
+    def __init__(
+        self,
+        query_url: str,
+        update_url: str,
+        *,
+        timeout_s: float = 30.0,
+        max_response_bytes: int = 256 * 1024 * 1024,
+    ) -> None:
         self.url = f"sparql+{query_url}"
         self.query_url = query_url
         self.update_url = update_url
         self.timeout_s = timeout_s
+        self.max_response_bytes = max_response_bytes
 
-    def _post(self, url: str, body: str, content_type: str, accept: str) -> tuple[str, bytes]:
+    def _post(
+        self, url: str, body: str, content_type: str, accept: str, *, query: bool = False
+    ) -> tuple[str, bytes]:
+        """POST ``body``; (content type, response body).
+
+        The whole exchange is bounded by ``timeout_s`` (not only each socket read) and the
+        answer by ``max_response_bytes``: a query too heavy for the server cannot hold the
+        caller (e.g. a service's worker slot) for longer; the connection is closed, which
+        ends the server's streaming of the answer.
+        """
         req = urllib.request.Request(
             url,
             data=body.encode("utf-8"),
             headers={"Content-Type": content_type, "Accept": accept},
             method="POST",
         )
+        deadline = time.monotonic() + self.timeout_s
         try:
             with urllib.request.urlopen(req, timeout=self.timeout_s) as resp:
-                return resp.headers.get("Content-Type", ""), resp.read()
+                chunks: list[bytes] = []
+                size = 0
+                while True:
+                    chunk = resp.read(1 << 16)
+                    if not chunk:
+                        break
+                    chunks.append(chunk)
+                    size += len(chunk)
+                    if size > self.max_response_bytes:
+                        raise StoreError(
+                            f"the answer of the SPARQL endpoint {url} is larger than "
+                            f"{self.max_response_bytes} bytes; narrow the query (add LIMIT)"
+                        )
+                    if time.monotonic() > deadline:
+                        raise TimeoutError
+                return resp.headers.get("Content-Type", ""), b"".join(chunks)
         except urllib.error.HTTPError as exc:
             detail = exc.read().decode("utf-8", "replace").strip().splitlines()
             msg = detail[0] if detail else exc.reason
@@ -481,14 +515,28 @@ class RemoteBackend:
                     f"SPARQL endpoint {url} is unavailable (HTTP {exc.code}): {msg}"
                 ) from exc
             raise StoreError(f"SPARQL endpoint {url} answered HTTP {exc.code}: {msg}") from exc
+        except TimeoutError as exc:
+            if query:  # the server is there but the query is too heavy: not an outage
+                raise StoreError(
+                    f"the SPARQL endpoint {url} did not answer the query within "
+                    f"{self.timeout_s:g} s; narrow the query (add LIMIT)"
+                ) from exc
+            raise StoreUnavailableError(
+                f"the SPARQL endpoint {url} did not answer within {self.timeout_s:g} s"
+            ) from exc
         except (urllib.error.URLError, OSError, http.client.HTTPException) as exc:
             reason = getattr(exc, "reason", exc)
+            if query and isinstance(reason, TimeoutError):
+                raise StoreError(
+                    f"the SPARQL endpoint {url} did not answer the query within "
+                    f"{self.timeout_s:g} s: {reason}"
+                ) from exc
             raise StoreUnavailableError(
                 f"cannot reach the SPARQL endpoint {url}: {reason}"
             ) from exc
 
     def _query(self, sparql: str, accept: str) -> tuple[str, bytes]:
-        return self._post(self.query_url, sparql, "application/sparql-query", accept)
+        return self._post(self.query_url, sparql, "application/sparql-query", accept, query=True)
 
     def _bound(self, sparql: str, bindings: Mapping[str, Node] | None) -> str:
         if not bindings:
@@ -890,10 +938,20 @@ def open_backend(spec: str, *, create: bool = True, read_only: bool = False) -> 
         return OxigraphBackend(None)
     if spec.startswith("sparql+"):
         q, u = _remote_urls(spec)
-        journal = urllib.parse.parse_qs(urllib.parse.urlsplit(spec).query).get("journal")
-        if journal:
-            return JournaledBackend(RemoteBackend(q, u), journal[0])
-        return RemoteBackend(q, u)
+        params = urllib.parse.parse_qs(urllib.parse.urlsplit(spec).query)
+        timeout = params.get("timeout", ["30"])[0]
+        try:
+            timeout_s = float(timeout)
+        except ValueError:
+            timeout_s = float("nan")
+        if not timeout_s > 0 or timeout_s == float("inf"):
+            raise InvalidInputError(
+                f"the timeout of a remote store is a number of seconds > 0 (got {timeout!r})"
+            )
+        remote = RemoteBackend(q, u, timeout_s=timeout_s)
+        if params.get("journal"):
+            return JournaledBackend(remote, params["journal"][0])
+        return remote
     if "://" in spec or (":" in spec and not Path(spec).drive and not spec.startswith(".")):
         raise InvalidInputError(
             f"unknown store {spec!r}: use a directory path, 'memory:' or "

@@ -33,8 +33,10 @@ def test_quick_load_run_has_no_errors_and_no_starvation(tmp_path: Path) -> None:
     assert res["errors"] == 0, res["rows"]
     assert sum(r["queries"] for r in res["rows"]) == 4 * 100
     assert res["tasks_ok"] >= 1 and res["tasks_failed"] == 0
-    # no starvation (generous: the machine is shared): the 100 Hz loop never stopped for
-    # over 2 s and 5 times its stops with no load, every robot kept publishing (> 2 Hz)
-    assert res["loop_gap_max_ms"] < max(2000, 5 * res["loop_gap_idle_max_ms"]), res
+    # no starvation (generous: the machine is shared): the 100 Hz loop in the service
+    # process never stopped for over 2 s, 5 times its stops with no load and 3 times the
+    # stops of a loop alone in its own process; every robot kept publishing (> 2 Hz)
+    bound = max(2000, 5 * res["loop_gap_idle_max_ms"], 3 * res["bystander_gap_max_ms"])
+    assert res["loop_gap_max_ms"] < bound, res
     assert res["state_rate_min_hz"] > 2, res
     assert proc.returncode == 0, proc.stdout + proc.stderr

@@ -252,3 +252,26 @@ def test_serve_on_a_journaled_remote_store_acknowledges_updates_while_the_server
     finally:
         serve.stop()
         server.stop()
+
+
+def test_a_query_too_heavy_for_the_server_is_cut_off_at_the_timeout(tmp_path: Path) -> None:
+    import time
+
+    from knowledge._store import StoreUnavailableError, open_backend
+
+    server = OxigraphServer(tmp_path / "ox")
+    try:
+        with SemanticMap.open(server.store) as smap:
+            fill_map(smap, 3)
+        backend = open_backend(f"{server.store}?timeout=1")
+        heavy = "SELECT * WHERE { ?a ?b ?c . ?d ?e ?f . ?g ?h ?i }"  # ~10^6 x 100 rows
+        t0 = time.monotonic()
+        with pytest.raises(StoreError, match="did not answer the query within 1 s") as err:
+            backend.select(heavy)
+        assert not isinstance(err.value, StoreUnavailableError)  # not an outage
+        assert time.monotonic() - t0 < 10
+        assert backend.ask("ASK { ?s ?p ?o }")  # the server still answers
+        with pytest.raises(Exception, match="timeout of a remote store"):
+            open_backend(f"{server.store}?timeout=-1")
+    finally:
+        server.stop()
