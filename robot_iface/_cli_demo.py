@@ -1,10 +1,16 @@
 """``artimap demo``: the whole loop in a simulated seed kitchen.
 
 Explores every reachable object the map does not know yet (grasp, open while learning,
-close, re-open in joint space, close), then closes and re-opens each learned one from the
-map alone. Prints a table per object with the error against the simulator's ground truth
-(evaluation only: the skills never see it). The map persists, so a second run on the same
-store re-opens from memory without learning.
+close, re-open in joint space, close), then re-opens and closes each learned one from the
+map alone (a fresh base placement and grasp, the stored model followed in joint space; the
+moving part is reconstructed from the head camera on the way). Prints a table per object
+with the error against the simulator's ground truth (evaluation only: the skills never see
+it). The map persists, so a second run on the same store re-opens from memory without
+learning.
+
+Columns: ``explore`` the learning episode; ``in-episode`` its own re-open / close in joint
+space while still holding; ``reopen`` and ``close`` the later tasks from the map alone;
+``failure`` the first failure mode of any phase.
 """
 
 from __future__ import annotations
@@ -14,6 +20,7 @@ import json
 import sys
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -56,6 +63,13 @@ def register(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the simulator and the skills")
     p.add_argument(
         "--objects", nargs="*", default=None, metavar="NAME", help="only these objects (names)"
+    )
+    p.add_argument(
+        "--parts",
+        default=None,
+        metavar="DIR",
+        help="where reconstructed parts (PLY) go (default: STORE.parts for a directory "
+        "store; 'none' turns reconstruction off)",
     )
     add_rerun_options(p)
     p.set_defaults(handler=run_demo)
@@ -119,6 +133,12 @@ class _Row:
     close: str = "skipped"
     failure_mode: str | None = None
     seconds: float = 0.0
+    relearned: bool = False
+    explore_reopen: str = "skipped"
+    explore_close: str = "skipped"
+    part_points: int | None = None
+    phase_seconds: dict[str, float] | None = None
+    attempts: int = 0
 
     def as_json(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -148,17 +168,59 @@ def _evaluate(row: _Row, robot: Any, sim_id: str, smap: SemanticMap, iri: str) -
         row.size_error_pct = 100.0 * (rec.range[1] - rec.range[0] - true_stroke) / true_stroke
 
 
+def _parts_dir(args: argparse.Namespace) -> Path | None:
+    if args.parts is not None:
+        return None if args.parts == "none" else Path(args.parts)
+    store = str(args.map)
+    if store == "memory:" or "://" in store or store.startswith("sparql"):
+        return None
+    return Path(store + ".parts")
+
+
+def _first_failure(results: list[TaskResult | None]) -> str | None:
+    """The first failure mode among the tasks' outcomes: each phase of an exploration, the
+    final attempt of an open or close (an attempt retried to success is no failure)."""
+    for r in results:
+        if r is None:
+            continue
+        finals = r.episodes if not r.from_memory else (r.episode,)
+        for e in finals:
+            if e.outcome == "failed":
+                return e.failure_mode
+    return None
+
+
+def _from_map(
+    row: _Row, smap: SemanticMap, robot: Any, iri: str, *, cfg: TaskConfig, observe: Any
+) -> tuple[TaskResult, TaskResult | None]:
+    """Re-open from the map, then close (tried even after a failed re-open: it may have
+    left the part partly open)."""
+    op = open(smap, robot, iri, config=cfg, on_observation=observe)
+    row.reopen = _status(op)
+    row.relearned = op.relearned
+    if op.relearned:
+        row.explore = "succeeded" if op.model is not None else "failed"
+    if op.part is not None:
+        row.part_points = op.part.point_count
+    cl: TaskResult | None = None
+    if smap.current_model(iri) is not None:
+        cl = close(smap, robot, iri, config=cfg)
+        row.close = _status(cl)
+    row.attempts = len(op.episodes) + (len(cl.episodes) if cl is not None else 0)
+    return op, cl
+
+
 def run_demo(args: argparse.Namespace) -> int:
     """The demo's handler."""
     from robot_iface.sim import SimConfig, SimRobot
 
-    cfg = TaskConfig(seed=args.seed)
+    cfg = TaskConfig(seed=args.seed, parts_dir=_parts_dir(args))
     smap = SemanticMap.open(args.map)
     recorder = recorder_from_args(args, application="artimap-demo")
     try:
         if not smap.initialized():
             smap.init()
-        rows = []
+        rows: list[_Row] = []
         with SimRobot(SimConfig(kitchen=args.kitchen, seed=args.seed)) as robot:
             iris = write_prior_map(smap, robot)
             recorder.set_time(robot.now())
@@ -174,50 +236,61 @@ def run_demo(args: argparse.Namespace) -> int:
                 if name not in names:
                     print(f"artimap demo: no object {name!r} in {args.kitchen}", file=sys.stderr)
                     return 2
+            # pass 1: explore what the map does not know; objects it knows go from memory
+            todo: list[tuple[_Row, str, str]] = []
             for k, name in enumerate(chosen, 1):
                 iri = names[name]
                 sim_id = f"{robot.world.kitchen.name}/{name}"
                 print(f"[{k}/{len(chosen)}] {name} ...", file=sys.stderr, flush=True)
                 t0 = time.monotonic()
                 row = _Row(iri, smap.get_object(iri).kind)
-                known = smap.current_model(iri) is not None
-                if known:
+                row.phase_seconds = {}
+                results: list[TaskResult | None] = []
+                if smap.current_model(iri) is not None:
                     row.from_memory = True
-                    op = open(smap, robot, iri, config=cfg, on_observation=observe)
-                    row.reopen = _status(op)
+                    op, cl = _from_map(row, smap, robot, iri, cfg=cfg, observe=observe)
+                    row.from_memory = op.from_memory
                     row.reachable = op.reachable
-                    cl = close(smap, robot, iri, config=cfg) if op.succeeded else None
-                    row.close = _status(cl)
-                    failed = [r for r in (op, cl) if r is not None and not r.succeeded]
-                    row.failure_mode = failed[0].episode.failure_mode if failed else None
+                    results = [op, cl]
+                    row.phase_seconds["reopen_close"] = round(time.monotonic() - t0, 1)
                 else:
                     t_start = robot.now()
                     ex = explore(smap, robot, iri, config=cfg, on_observation=observe)
                     if recorder.enabled and len(ex.trajectory):
                         replay_learning(recorder, iri, ex.trajectory, t0_s=t_start)
                     row.reachable = ex.reachable
-                    row.explore = _status(ex)
+                    row.explore = _status(ex) if ex.reachable else "skipped"
                     opens = [e for e in ex.episodes if e.action == "open"]
                     closes = [e for e in ex.episodes if e.action == "close"]
-                    row.reopen = opens[-1].outcome if opens else "skipped"
-                    row.close = closes[-1].outcome if closes else "skipped"
-                    bad = [e for e in ex.episodes if e.outcome == "failed"]
-                    row.failure_mode = bad[0].failure_mode if bad else None
+                    row.explore_reopen = opens[-1].outcome if opens else "skipped"
+                    row.explore_close = closes[-1].outcome if closes else "skipped"
                     row.opening = ex.episode.configuration_reached
-                    if not ex.reachable:
-                        row.explore = "skipped"
+                    results = [ex]
+                    row.phase_seconds["explore"] = round(time.monotonic() - t0, 1)
+                    if smap.current_model(iri) is not None:
+                        todo.append((row, iri, sim_id))
+                row.failure_mode = _first_failure(results)
+                row.seconds = round(time.monotonic() - t0, 1)
                 _evaluate(row, robot, sim_id, smap, iri)
                 recorder.set_time(robot.now())
                 recorder.log_object(
                     smap.get_object(iri), smap.handles_of(iri), smap.current_model(iri)
                 )
-                row.seconds = round(time.monotonic() - t0, 1)
                 rows.append(row)
-                print(
-                    f"    {row.explore}/{row.reopen}/{row.close} {row.failure_mode or ''}",
-                    file=sys.stderr,
-                    flush=True,
-                )
+                _progress(row)
+            # pass 2: re-open and close each newly learned object from the map alone
+            for k, (row, iri, sim_id) in enumerate(todo, 1):
+                name = iri.rsplit("/", 1)[-1]
+                print(f"[map {k}/{len(todo)}] {name} ...", file=sys.stderr, flush=True)
+                t0 = time.monotonic()
+                op, cl = _from_map(row, smap, robot, iri, cfg=cfg, observe=observe)
+                row.failure_mode = row.failure_mode or _first_failure([op, cl])
+                dt = time.monotonic() - t0
+                assert row.phase_seconds is not None
+                row.phase_seconds["reopen_close"] = round(dt, 1)
+                row.seconds = round(row.seconds + dt, 1)
+                _evaluate(row, robot, sim_id, smap, iri)
+                _progress(row)
         if args.json:
             print(json.dumps({"kitchen": args.kitchen, "objects": [r.as_json() for r in rows]}))
         else:
@@ -228,10 +301,20 @@ def run_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _progress(row: _Row) -> None:
+    print(
+        f"    explore {row.explore} ({row.explore_reopen}/{row.explore_close}) "
+        f"map {row.reopen}/{row.close} {row.failure_mode or ''}",
+        file=sys.stderr,
+        flush=True,
+    )
+
+
 def _print_table(kitchen: str, rows: list[_Row]) -> None:
     head = (
-        f"{'object':26} {'kind':12} {'memory':6} {'model':9} {'truth':9} {'range':>7} "
-        f"{'err %':>6} {'explore':9} {'reopen':9} {'close':9} {'failure':22} {'s':>6}"
+        f"{'object':24} {'kind':12} {'memory':6} {'model':9} {'truth':9} {'range':>7} "
+        f"{'err %':>6} {'explore':9} {'in-episode':19} {'reopen':9} {'close':9} "
+        f"{'failure':22} {'s':>6}"
     )
     print(f"kitchen {kitchen}")
     print(head)
@@ -239,8 +322,11 @@ def _print_table(kitchen: str, rows: list[_Row]) -> None:
     for r in rows:
         rng = f"{r.range_max:.3f}" if r.range_max is not None else "-"
         err = f"{r.size_error_pct:+.1f}" if r.size_error_pct is not None else "-"
+        memory = "relrn" if r.relearned else ("yes" if r.from_memory else "no")
+        inep = f"{r.explore_reopen}/{r.explore_close}" if r.explore != "skipped" else "-"
         print(
-            f"{r.object.rsplit('/', 1)[-1]:26} {r.kind:12} {'yes' if r.from_memory else 'no':6} "
+            f"{r.object.rsplit('/', 1)[-1]:24} {r.kind:12} {memory:6} "
             f"{r.learned_model or '-':9} {r.true_model or '-':9} {rng:>7} {err:>6} "
-            f"{r.explore:9} {r.reopen:9} {r.close:9} {r.failure_mode or '-':22} {r.seconds:6.1f}"
+            f"{r.explore:9} {inep:19} {r.reopen:9} {r.close:9} {r.failure_mode or '-':22} "
+            f"{r.seconds:6.1f}"
         )

@@ -78,6 +78,9 @@ class TaskConfig:
         reconstruct the moving part (``mapping.reconstruct_part``) and write it here (PLY)
         and to the map (``am:ReconstructedPart``) with the episode; None: no reconstruction.
     part_every_steps : a cloud is recorded at every this many replay steps.
+    attempts : an open or close from the map that ends at a workspace limit or without an
+        IK solution is tried again from where the part was left (a fresh scan, base
+        placement and grasp), up to this many attempts in all, while it makes progress.
     """
 
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
@@ -87,6 +90,7 @@ class TaskConfig:
     seed: int = 0
     parts_dir: Path | None = None
     part_every_steps: int = 2
+    attempts: int = 2
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -463,7 +467,7 @@ def open(
     speed = max(float(np.linalg.norm(np.asarray(record_to_model(rec).tangent(hi))[:3])), 1e-6)
     q_to = min(q_to, hi - min(cfg.episode.range_end_margin_m / speed, 0.5 * (hi - lo)))
     q_from = _current(smap, obj, rec)
-    result = _operate(smap, robot, obj, rec, q_from, q_to, "open", cfg, on_observation)
+    result = _operate_retrying(smap, robot, obj, rec, q_from, q_to, "open", cfg, on_observation)
     if result.succeeded or not result.disagrees:
         return result
     # execution disagrees with the model: back to closed along it if the part moved, then
@@ -501,7 +505,7 @@ def close(
     if rec is None or rec.range is None or rec.parameters is None:
         raise NotFoundError(f"object {obj} has no stored model to close along")
     q_from = _current(smap, obj, rec)
-    return _operate(smap, robot, obj, rec, q_from, rec.range[0], "close", cfg, None)
+    return _operate_retrying(smap, robot, obj, rec, q_from, rec.range[0], "close", cfg, None)
 
 
 def _current(smap: SemanticMap, obj: str, rec: ModelRecord) -> float:
@@ -510,6 +514,55 @@ def _current(smap: SemanticMap, obj: str, rec: ModelRecord) -> float:
     q = _last_configuration(smap, obj)
     lo, hi = rec.range
     return float(np.clip(q if q is not None else lo, lo, hi))
+
+
+_RETRY_MODES = ("workspace_limit", "ik_failure")
+
+
+def _operate_retrying(  # noqa: PLR0917
+    smap: SemanticMap,
+    robot: Robot,
+    obj: str,
+    rec: ModelRecord,
+    q_from: float,
+    q_to: float,
+    action: str,
+    cfg: TaskConfig,
+    on_observation: ObservationHook | None,
+) -> TaskResult:
+    """``_operate``, tried again from where the part was left after a workspace limit or an
+    IK failure that still made progress (``TaskConfig.attempts``); every attempt's episode
+    is written and returned."""
+    assert rec.range is not None
+    model = record_to_model(rec)
+    speed = max(float(np.linalg.norm(np.asarray(model.tangent(q_from))[:3])), 1e-6)
+    episodes: list[EpisodeRecord] = []
+    phases: list[PhaseResult] = []
+    q = q_from
+    for _attempt in range(max(1, cfg.attempts)):
+        result = _operate(smap, robot, obj, rec, q, q_to, action, cfg, on_observation)
+        episodes.extend(result.episodes)
+        phases.extend(result.phases)
+        q_now = result.episode.configuration_reached
+        progressed = q_now is not None and abs(q_now - q) * speed > 0.01
+        if (
+            result.succeeded
+            or result.disagrees
+            or result.episode.failure_mode not in _RETRY_MODES
+            or not progressed
+        ):
+            break
+        q = _current(smap, obj, rec)
+    return TaskResult(
+        result.episode,
+        tuple(episodes),
+        rec,
+        tuple(phases),
+        True,
+        result.reachable,
+        disagrees=result.disagrees,
+        part=result.part,
+    )
 
 
 def _operate(  # noqa: PLR0917

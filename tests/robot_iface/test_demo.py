@@ -39,6 +39,12 @@ def test_demo_learns_then_reopens_from_the_map_and_records(
     assert row["learned_model"] == row["true_model"] == "prismatic"
     assert row["model_correct"] is True
     assert abs(row["size_error_pct"]) <= 3.0, row
+    # after exploring, the learned object is re-opened and closed from the map alone
+    assert row["explore_reopen"] == "succeeded", row
+    assert row["reopen"] == "succeeded" and row["close"] == "succeeded", row
+    assert row["failure_mode"] is None, row
+    assert row["relearned"] is False
+    assert set(row["phase_seconds"]) == {"explore", "reopen_close"}
 
     ents = _entities(rrd)
     assert any(e.startswith("/map/") for e in ents), sorted(ents)
@@ -51,9 +57,12 @@ def test_demo_learns_then_reopens_from_the_map_and_records(
     assert again["from_memory"] is True
     assert again["explore"] == "skipped"
     assert again["learned_model"] == "prismatic"
-    assert again["reopen"] in {"succeeded", "failed"}
-    if again["reopen"] == "failed":
-        assert again["failure_mode"] is not None, "a failed re-open names its failure mode"
+    assert again["relearned"] is False
+    assert again["reopen"] == "succeeded" and again["close"] == "succeeded", again
+    assert again["failure_mode"] is None
+    # the re-open reconstructed the drawer from the head camera (next to the store)
+    assert again["part_points"] is not None and again["part_points"] >= 30, again
+    assert any((tmp_path / "map.parts").glob("*.cloud.ply"))
 
 
 def test_demo_unknown_object_is_a_clear_error(

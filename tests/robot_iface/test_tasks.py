@@ -107,13 +107,18 @@ def test_drawer_explored_reopened_from_the_map_and_closed(
     assert np.linalg.norm(handle.pose.position - k.truth(obj).X_world_handle_closed.position) < 0.03
 
     # re-open from the map alone (no learning), then close
+    n_models = len(k.smap.models_of(k.iri(obj)))
     opened = tasks.open(k.smap, k.robot, k.iri(obj), config=task_config)
     assert opened.from_memory, opened.episode
     assert len(opened.episodes) == 1 and opened.episode.action == "open"
-    if opened.succeeded:
-        assert k.truth(obj).opening >= 0.4
-    else:  # a failed re-open is classified and ends safely (see docs/skills.md, known limits)
-        assert opened.episode.failure_mode is not None
+    assert opened.succeeded, (opened.episode.failure_mode, opened.episode.note)
+    assert k.truth(obj).opening >= 0.38
+    _assert_safe(k, q_home)
+    assert k.truth(obj).opening >= 0.38  # the retracting arm left the drawer open
+    closed = tasks.close(k.smap, k.robot, k.iri(obj), config=task_config)
+    assert closed.succeeded, (closed.episode.failure_mode, closed.episode.note)
+    assert k.truth(obj).opening <= 0.02
+    assert len(k.smap.models_of(k.iri(obj))) == n_models  # nothing re-learned
     _assert_safe(k, q_home)
 
 
