@@ -491,6 +491,8 @@ def run(
         watcher.send_signal(signal.SIGTERM)
         stdout, _ = watcher.communicate(timeout=30)
         noise = json.loads([ln for ln in stdout.splitlines() if ln.startswith("{")][-1])
+        # on a remote store the service reports the store's own timeout as store_error
+        limits = {"too_many_results", "timeout"} | ({"store_error"} if split else set())
         rows: dict[str, dict[str, Any]] = {}
         for k, out in enumerate(outputs):
             transport = "zenoh" if k % 2 == 0 else "http"
@@ -502,7 +504,7 @@ def run(
                 row["queries"] += 1
                 if outcome == "ok" and kind != "heavy":
                     row["lat"].append(seconds)
-                elif kind == "heavy" and outcome in ("too_many_results", "timeout"):
+                elif kind == "heavy" and outcome in limits:
                     row["limited"] += 1
                 else:
                     row["errors"] += 1
