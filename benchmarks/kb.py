@@ -20,12 +20,14 @@ rdflib runs each query in a child process with a time limit; a query that exceed
 reported as "> limit". Targets: nearest-object and handle-of-object under 2 ms at 10,000
 objects on the embedded store.
 
-Run: ``.venv/bin/python benchmarks/kb.py [--quick] [--objects N] [--limit-s S] [--no-rdflib]``
+Run: ``.venv/bin/python benchmarks/kb.py [--quick] [--objects N] [--limit-s S] [--no-rdflib]
+[--no-typed]`` (``--no-typed`` skips the typed load and ``validate()``, the slow part).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import multiprocessing as mp
 import statistics
 import sys
@@ -329,6 +331,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--objects", type=int, default=None, help="number of objects (default 10000)")
     ap.add_argument("--limit-s", type=float, default=None, help="rdflib time limit per query")
     ap.add_argument("--no-rdflib", action="store_true", help="skip the rdflib side (faster)")
+    ap.add_argument(
+        "--no-typed", action="store_true", help="skip the typed load and validate() (faster)"
+    )
     args = ap.parse_args(argv)
     n = args.objects or (500 if args.quick else 10_000)
     limit_s = args.limit_s or (20.0 if args.quick else 120.0)
@@ -343,7 +348,11 @@ def main(argv: list[str] | None = None) -> int:
 
     rows: list[tuple[str, float | None, float | None]] = []
     with tempfile.TemporaryDirectory() as tmp:
-        typed_ms, validate_ms, n_violations = typed_load_ms(records, str(Path(tmp) / "typed"))
+        typed_ms, validate_ms, n_violations = (
+            (math.nan, math.nan, 0)
+            if args.no_typed
+            else typed_load_ms(records, str(Path(tmp) / "typed"))
+        )
         smap = SemanticMap.open(str(Path(tmp) / "map"))
         backend = smap._backend
         import pyoxigraph as ox

@@ -22,18 +22,16 @@ from datetime import datetime
 from rdflib import RDF, URIRef
 from rdflib.term import Node
 
-from knowledge._rdf import parse_datetime
+from knowledge._rdf import FAILURE_NAME, parse_datetime
+from knowledge._records import LastFailure
 from knowledge.namespaces import ARTIMAP as AM
 
-__all__ = ["EpisodeIndex", "FailedRow"]
+__all__ = ["EpisodeIndex"]
 
 _OPENING = frozenset({str(AM.Explore), str(AM.Open), str(AM.Teach), str(AM.Traverse)})
 _SUCCEEDED = str(AM.Succeeded)
 _FAILED = str(AM.Failed)
 _TRACKED = frozenset({AM.actedOn, AM.startTime, AM.endTime, AM.outcome, AM.action, AM.failureMode})
-
-#: (target, episode, failure mode IRI or None, end)
-FailedRow = tuple[str, str, str | None, datetime]
 
 
 def _time(value: Node | None) -> tuple[bool, datetime | None]:
@@ -77,8 +75,8 @@ class EpisodeIndex:
         self._kitchens_of: dict[str, set[str]] = {}
         self._in_kitchen: dict[str, set[str]] = {}
         self._opened: set[str] = set()
-        self._failed: dict[str, list[FailedRow]] = {}
-        self._cache: dict[tuple[str, str | None], list[str] | list[FailedRow]] = {}
+        self._failed: dict[str, LastFailure] = {}
+        self._cache: dict[tuple[str, str | None], list[str] | list[LastFailure]] = {}
 
     # building -------------------------------------------------------------------------------
     @classmethod
@@ -130,17 +128,21 @@ class EpisodeIndex:
             self._opened.discard(target)
         starts = [ep.start for _, ep in eps if ep.start is not None]
         latest = max(starts) if starts else None
-        rows: list[FailedRow] = []
+        best: tuple[str, _Episode] | None = None
         for i, ep in eps:
             if ep.outcome != _FAILED or not ep.has_start or ep.end is None:
                 continue
             if ep.start is not None and latest is not None and latest > ep.start:
                 continue  # a later episode exists
-            rows.append((target, i, ep.mode, ep.end))
-        if rows:
-            self._failed[target] = rows
-        else:
+            if best is None or i < best[0]:  # two latest at the same instant: first by IRI
+                best = (i, ep)
+        if best is None:
             self._failed.pop(target, None)
+            return
+        i, ep = best
+        assert ep.end is not None
+        mode = None if ep.mode is None else FAILURE_NAME.get(URIRef(ep.mode))
+        self._failed[target] = LastFailure(target, i, mode, ep.end)  # type: ignore[arg-type]
 
     # the write path -------------------------------------------------------------------------
     def refresh(self, changed: Iterable[Node], triples: Iterable[tuple[Node, Node, Node]]) -> None:
@@ -208,9 +210,9 @@ class EpisodeIndex:
             self._cache[key] = got
         return list(got)  # type: ignore[arg-type]
 
-    def last_failed(self, kitchen: str | None = None) -> list[FailedRow]:
-        """Rows of targets whose latest attempt failed (any target, or objects of
-        ``kitchen``), sorted by target and episode."""
+    def last_failed(self, kitchen: str | None = None) -> list[LastFailure]:
+        """Targets whose latest attempt failed (any target, or objects of ``kitchen``),
+        one each (the first latest failed episode by IRI), sorted by target."""
         key = ("failed", kitchen)
         got = self._cache.get(key)
         if got is None:
@@ -218,8 +220,6 @@ class EpisodeIndex:
                 targets: Iterable[str] = self._failed
             else:
                 targets = self._in_kitchen.get(kitchen, set()) & self._failed.keys()
-            got = sorted(
-                (row for t in targets for row in self._failed[t]), key=lambda r: (r[0], r[1])
-            )
+            got = [self._failed[t] for t in sorted(targets)]
             self._cache[key] = got
         return list(got)  # type: ignore[arg-type]

@@ -30,7 +30,7 @@ from articulation.errors import (
 )
 from knowledge import _queries as Q  # noqa: N812
 from knowledge._concurrency import ModelEvidence, model_preference
-from knowledge._episode_index import EpisodeIndex, FailedRow
+from knowledge._episode_index import EpisodeIndex
 from knowledge._import import (
     ImportReport,
     import_graph_name,
@@ -1129,42 +1129,32 @@ class SemanticMap:
         """
         if kitchen is not None:
             self._check_iri(kitchen)
-        failed: list[FailedRow]
         if not self._backend.remote:
             with self._lock:
-                failed = self._episodes_index().last_failed(kitchen)
+                return self._episodes_index().last_failed(kitchen)
+        if kitchen is None:
+            rows = self._backend.select(Q.LAST_ATTEMPT_FAILED).rows
         else:
-            if kitchen is None:
-                rows = self._backend.select(Q.LAST_ATTEMPT_FAILED).rows
-            else:
-                rows = self._backend.select(
-                    Q.LAST_ATTEMPT_FAILED_IN_KITCHEN, {"kitchen": URIRef(kitchen)}
-                ).rows
-            rows.sort(key=lambda r: (r["object"]["value"], r["episode"]["value"]))
-            failed = [
-                (
-                    r["object"]["value"],
-                    r["episode"]["value"],
-                    None if r.get("mode") is None else r["mode"]["value"],
-                    parse_datetime(json_to_node(r["end"])),
-                )
-                for r in rows
-            ]
+            rows = self._backend.select(
+                Q.LAST_ATTEMPT_FAILED_IN_KITCHEN, {"kitchen": URIRef(kitchen)}
+            ).rows
+        rows.sort(key=lambda r: (r["object"]["value"], r["episode"]["value"]))
         out = []
         seen: set[str] = set()
-        for obj, ep, mode, end in failed:
-            if obj in seen:  # two latest episodes at the same instant
+        for r in rows:
+            if r["object"]["value"] in seen:  # two latest episodes at the same instant
                 continue
-            seen.add(obj)
+            seen.add(r["object"]["value"])
+            mode = r.get("mode")
             out.append(
                 LastFailure(
-                    object=obj,
-                    episode=ep,
+                    object=r["object"]["value"],
+                    episode=r["episode"]["value"],
                     failure_mode=cast(
                         FailureMode | None,
-                        None if mode is None else FAILURE_NAME.get(URIRef(mode)),
+                        None if mode is None else FAILURE_NAME.get(URIRef(mode["value"])),
                     ),
-                    end=end,
+                    end=parse_datetime(json_to_node(r["end"])),
                 )
             )
         return out
