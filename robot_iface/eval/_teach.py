@@ -28,7 +28,7 @@ __all__ = ["OBJECTS", "TeachRepeatProtocol"]
 #: (kitchen, object, taught model, teaching distance in metres)
 OBJECTS: tuple[tuple[str, str, str, float], ...] = (
     ("kitchen2", "drawer_pots", "drawer", 1.0),
-    ("kitchen3", "drawer_upper", "drawer", 1.0),
+    ("kitchen2", "drawer_top", "drawer", 1.1),
     ("kitchen2", "door_left_hinged", "left_hinge", 1.1),
     ("kitchen3", "door_left_hinged", "left_hinge", 1.1),
     ("kitchen2", "door_right_hinged", "right_hinge", 1.1),
@@ -146,7 +146,23 @@ def run_teach_repeat(
         out["model_source"] = None if current is None else current.source
         out["taught"] = out["teach_state"] == "succeeded" and _success(kind, "open", opening)
         reps = []
-        for action in actions if taught_iri is not None else ():
+        for action in actions:
+            if taught_iri is None:  # nothing to repeat: each repetition counts as failed
+                reps.append(
+                    {
+                        "action": action,
+                        "recalled": False,
+                        "visual_recall": False,
+                        "similarity": None,
+                        "state": "not_taught",
+                        "failure_mode": "not_taught",
+                        "message": "the object was not taught",
+                        "opening": opening,
+                        "grasped": False,
+                        "success": False,
+                    }
+                )
+                continue
             _place(robot, object_id, distance_m, side_m)
             frame = web.capture()
             clicks = truth_clicks(robot, frame, object_id)
@@ -276,7 +292,12 @@ class TeachRepeatProtocol(EvalProtocol):
             "teaching": rate_row(
                 len(records), sum(1 for r in done if (r.result or {}).get("taught"))
             ),
-            "recall": rate_row(len(reps), sum(1 for _, x in reps if x["visual_recall"])),
+            # visual recall needs the closed front (an open door is no detected rectangle):
+            # counted on the repetitions that open
+            "recall": rate_row(
+                sum(1 for _, x in reps if x["action"] == "open"),
+                sum(1 for _, x in reps if x["action"] == "open" and x["visual_recall"]),
+            ),
             "recall_any": rate_row(len(reps), len(recalled)),
             "grasp": rate_row(len(recalled), len(grasped)),
             "manipulation": rate_row(len(grasped), sum(1 for x in grasped if x["success"])),
@@ -293,7 +314,7 @@ class TeachRepeatProtocol(EvalProtocol):
             [name, s["trials"], s["successes"], pct(s["rate"]), paper.get(key, "n/a")]
             for key, name in (
                 ("teaching", "teaching"),
-                ("recall", "visual recall (door features + click)"),
+                ("recall", "visual recall (door features + click; closed fronts: OPEN)"),
                 ("recall_any", "recall (features, or the stored model for an open door)"),
                 ("grasp", "grasp (of recalled)"),
                 ("manipulation", "manipulation (of grasped)"),
