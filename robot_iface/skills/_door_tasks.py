@@ -1,12 +1,21 @@
-"""Room-door attempts written to the map: the episode and what was learned about the door."""
+"""Room-door attempts written to the map: the episode and what was learned about the door.
+
+The learned facts (lever direction, hinge side, push or pull side, a locked lever seen,
+the doorway's width) are properties of the ``am:RoomDoor`` node (``ontologies/doors.ttl``,
+checked by ``ams:RoomDoorFactsShape``), written by ``write_door_facts`` as one
+SHACL-checked SPARQL update whose terms are rdflib nodes (``n3()``: IRIs checked, literals
+escaped), and read back with ``door_facts_of``.
+"""
 
 from __future__ import annotations
 
 import math
 import uuid
+from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 
 import numpy as np
+from rdflib import XSD, Literal, Namespace, URIRef
 
 from articulation import FloatArray, Pose
 from knowledge import (
@@ -20,7 +29,148 @@ from knowledge import (
 from robot_iface.robot import Robot
 from robot_iface.skills._doors import DoorConfig, DoorResult, open_room_door
 
-__all__ = ["door_facts", "record_door_result", "traverse_door"]
+__all__ = [
+    "DoorFacts",
+    "door_facts",
+    "door_facts_of",
+    "record_door_result",
+    "traverse_door",
+    "write_door_facts",
+]
+
+#: The artimap vocabulary; the room-door terms are defined in ontologies/doors.ttl.
+AM = Namespace("https://w3id.org/artimap#")
+_LEVER = {"clockwise": AM.Clockwise, "counter_clockwise": AM.CounterClockwise}
+_HINGE = {"left": AM.LeftHinge, "right": AM.RightHinge}
+_SIDE = {"push": AM.PushSide, "pull": AM.PullSide}
+_FACT_PROPS = (
+    AM.leverDirection,
+    AM.hingeSide,
+    AM.openingSide,
+    AM.lockedSeen,
+    AM.doorwayWidth,
+    AM.doorFactsSeenAt,
+)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class DoorFacts:
+    """What the map knows about a room door (``None``: never learned).
+
+    Attributes
+    ----------
+    door : the door's IRI.
+    lever_direction : ``"clockwise"`` | ``"counter_clockwise"``, seen from the front.
+    hinge : ``"left"`` | ``"right"``, seen from the front.
+    opens : ``"push"`` | ``"pull"``.
+    locked_seen : at the last attempt that reached the lever, whether it was locked.
+    doorway_width_m : the leaf's width measured in the depth data, metres.
+    seen_at : when these facts were last written (the attempt's start), UTC.
+    """
+
+    door: str
+    lever_direction: str | None
+    hinge: str | None
+    opens: str | None
+    locked_seen: bool | None
+    doorway_width_m: float | None
+    seen_at: datetime | None
+
+
+def _fact_nodes(result: DoorResult, seen_at: datetime) -> dict[URIRef, URIRef | Literal]:
+    """The learned facts of one attempt as (property -> RDF node); unknown ones left out."""
+    out: dict[URIRef, URIRef | Literal] = {}
+    if result.lever_direction is not None:
+        out[AM.leverDirection] = _LEVER[result.lever_direction]
+    if result.hinge is not None:
+        out[AM.hingeSide] = _HINGE[result.hinge]
+    if result.opens is not None:
+        out[AM.openingSide] = _SIDE[result.opens]
+    if result.locked:
+        out[AM.lockedSeen] = Literal(True)
+    elif result.lever_direction is not None:  # an end of the lever moved: not locked
+        out[AM.lockedSeen] = Literal(False)
+    if result.doorway_width_m is not None and result.doorway_width_m > 0:
+        out[AM.doorwayWidth] = Literal(float(result.doorway_width_m), datatype=XSD.double)
+    if out:
+        out[AM.doorFactsSeenAt] = Literal(seen_at.astimezone(UTC), datatype=XSD.dateTime)
+    return out
+
+
+def write_door_facts(
+    smap: SemanticMap, door: str, result: DoorResult, *, seen_at: datetime, robot_id: str
+) -> dict[str, str]:
+    """Write the facts an attempt learned onto the door node (one SHACL-checked update).
+
+    Facts the attempt did not learn keep their earlier values. The door must already be in
+    the map (``record_door_result`` creates it). Returns the written facts as
+    (property IRI -> value text).
+
+    Raises
+    ------
+    InvalidInputError
+        ``door`` is not a valid IRI.
+    ShapeViolationError
+        The facts violate ``ams:RoomDoorFactsShape`` (the map is unchanged).
+    """
+    from articulation.errors import InvalidInputError
+
+    facts = _fact_nodes(result, seen_at)
+    if not facts:
+        return {}
+    try:
+        d = URIRef(door).n3()  # rdflib refuses to serialise an invalid IRI
+    except Exception as exc:
+        raise InvalidInputError(f"door must be an IRI (got {door!r}): {exc}") from exc
+    delete, insert, where = [], [], []
+    for i, (prop, value) in enumerate(facts.items()):
+        delete.append(f"{d} {prop.n3()} ?old{i} .")
+        insert.append(f"{d} {prop.n3()} {value.n3()} .")
+        where.append(f"OPTIONAL {{ {d} {prop.n3()} ?old{i} }}")
+    update = (
+        f"DELETE {{ {' '.join(delete)} }}\nINSERT {{ {' '.join(insert)} }}\n"
+        f"WHERE {{ {' '.join(where)} }}"
+    )
+    smap.sparql_update(update, robot=robot_id)
+    return {str(p): str(v) for p, v in facts.items()}
+
+
+def door_facts_of(smap: SemanticMap, door: str) -> DoorFacts:
+    """The door facts the map holds for ``door`` (SPARQL with the door bound, not formatted)."""
+    rows = smap.query(
+        """PREFIX am: <https://w3id.org/artimap#>
+SELECT ?door ?lever ?hinge ?side ?locked ?width ?at WHERE {
+  OPTIONAL { ?door am:leverDirection ?lever }
+  OPTIONAL { ?door am:hingeSide ?hinge }
+  OPTIONAL { ?door am:openingSide ?side }
+  OPTIONAL { ?door am:lockedSeen ?locked }
+  OPTIONAL { ?door am:doorwayWidth ?width }
+  OPTIONAL { ?door am:doorFactsSeenAt ?at }
+}""",
+        {"door": URIRef(door)},
+    )
+    assert isinstance(rows, dict)
+    bindings = rows["results"]["bindings"]
+    row = bindings[0] if bindings else {}
+
+    def value(key: str) -> str | None:
+        cell = row.get(key)
+        return None if cell is None else str(cell["value"])
+
+    def back(table: dict[str, URIRef], key: str) -> str | None:
+        v = value(key)
+        return next((k for k, iri in table.items() if str(iri) == v), None)
+
+    width, locked, at = value("width"), value("locked"), value("at")
+    return DoorFacts(
+        door=door,
+        lever_direction=back(_LEVER, "lever"),
+        hinge=back(_HINGE, "hinge"),
+        opens=back(_SIDE, "side"),
+        locked_seen=None if locked is None else locked in ("true", "1"),
+        doorway_width_m=None if width is None else float(width),
+        seen_at=None if at is None else datetime.fromisoformat(at),
+    )
 
 
 def door_facts(result: DoorResult) -> str:
@@ -81,7 +231,8 @@ def record_door_result(
 
     Written: the door (kind ``room_door``) if the map lacks it, its lever handle at the pose
     found by touch, a revolute prior for the hinge (when hinge side and leaf width were
-    measured) and the episode, whose note holds the learned facts (``door_facts``).
+    measured) and the episode, whose note holds the learned facts (``door_facts``); then,
+    for a room door, the facts as properties of the door (``write_door_facts``).
     """
     records: list[object] = []
     known = {o.iri for o in smap.list_objects()}
@@ -128,7 +279,19 @@ def record_door_result(
     )
     records.append(episode)
     smap.put(*records, robot=robot_id)  # type: ignore[arg-type]
+    if known_kind(smap, door) == "room_door":
+        write_door_facts(smap, door, result, seen_at=start, robot_id=robot_id)
     return episode
+
+
+def known_kind(smap: SemanticMap, door: str) -> str | None:
+    """The object kind the map has for ``door``, or None if absent."""
+    from articulation.errors import NotFoundError
+
+    try:
+        return smap.get_object(door).kind
+    except NotFoundError:
+        return None
 
 
 def traverse_door(
