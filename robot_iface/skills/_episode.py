@@ -419,8 +419,9 @@ def _choose_base(  # noqa: PLR0917
     now = robot.torso_height()
     lifts = [0.0, *[h - now for h in cfg.torso_heights_m if abs(h - now) >= 0.02]]
     cands = place_base_covering(
-        robot, rmap, hypotheses, approach, world=world, config=cfg.placement, lifts_m=lifts
-    )
+        robot, rmap, hypotheses, approach, world=world, config=cfg.placement, lifts_m=lifts,
+        reachable_from=robot.base_pose().as_array()[:2],
+    )  # fmt: skip
     return cands[0] if cands else None
 
 
@@ -956,6 +957,12 @@ def _drive(  # noqa: PLR0917
                 break
     if robot.move_base(target):
         return True
+    _log.info(
+        "drive to %s blocked at %s (path %s)",
+        np.round(target.as_array(), 2),
+        np.round(robot.base_pose().as_array(), 2),
+        None if path is None else len(path),
+    )
     # blocked: go round through a point further out from the handle
     out = target.as_array()[:2] - np.asarray(away_from_world)[:2]
     norm = float(np.linalg.norm(out))

@@ -633,6 +633,43 @@ class CoverageCandidate:
     approach_score: float = 0.0
 
 
+def _connected(
+    cand: FloatArray, start: FloatArray, world: CollisionWorld | None, cfg: BasePlacementConfig
+) -> np.ndarray:
+    """(C,) mask of the candidates (C, 2) connected to ``start`` through free grid spots."""
+    step = cfg.step_m
+    lo = np.minimum(cand.min(axis=0), start) - 2 * step
+    hi = np.maximum(cand.max(axis=0), start) + 2 * step
+    nx, ny = (int(v) + 1 for v in np.ceil((hi - lo) / step))
+    gx, gy = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    cells = lo + step * np.column_stack([gx.ravel(), gy.ravel()])
+    obstacles = _obstacles_2d(world, None, cfg)
+    radius = min(cfg.footprint_half_size_m) + cfg.clearance_m
+    if len(obstacles):
+        d, _ = cKDTree(obstacles).query(cells)
+        free = (np.asarray(d) >= radius).reshape(nx, ny)
+    else:
+        free = np.ones((nx, ny), dtype=bool)
+    s_ij = tuple(np.clip(np.round((start - lo) / step).astype(int), 0, [nx - 1, ny - 1]))
+    # the robot stands at the start: what is seen there is (mostly) the robot itself
+    own = np.linalg.norm(cells - start, axis=1).reshape(nx, ny) <= float(
+        np.hypot(*cfg.footprint_half_size_m)
+    )
+    free |= own
+    seen = np.zeros_like(free)
+    seen[s_ij] = True
+    stack = [s_ij]
+    while stack:
+        i, j = stack.pop()
+        for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            a, b = i + di, j + dj
+            if 0 <= a < nx and 0 <= b < ny and free[a, b] and not seen[a, b]:
+                seen[a, b] = True
+                stack.append((a, b))
+    idx = np.clip(np.round((cand - lo) / step).astype(int), 0, [nx - 1, ny - 1])
+    return np.asarray(seen[idx[:, 0], idx[:, 1]])
+
+
 def _prefix_fraction(ok: np.ndarray) -> np.ndarray:
     """(C,) fraction of leading True values along the last axis of (C, T)."""
     if ok.shape[-1] == 0:
@@ -764,6 +801,7 @@ def place_base_covering(
     world: CollisionWorld | None = None,
     config: BasePlacementConfig | None = None,
     lifts_m: Sequence[float] = (0.0,),
+    reachable_from: FloatArray | None = None,
     max_checks: int = 10,
     verify_weight: float = 0.2,
     bound_slack: float = 0.05,
@@ -787,6 +825,10 @@ def place_base_covering(
     search stops after ``max_checks`` verified candidates (spread by ``diversity_m`` /
     ``diversity_rad``), or as soon as the best verified score is within ``bound_slack`` of
     the next candidate's map estimate (the map's estimate bounds what IK finds).
+
+    With ``reachable_from`` ((2,) x y, world frame: where the base stands now), only
+    candidates the base can drive to (connected to it through spots whose footprint circle
+    clears ``world``) are kept: a free spot behind a wall is no candidate.
 
     A lift scores the arm as if the torso stood that much higher than now (the torso lifts
     the arm vertically: the map is looked up, and IK solved, for the targets lowered by
@@ -818,6 +860,8 @@ def place_base_covering(
     dist = np.linalg.norm(cand - centre[:2], axis=1)
     cand = cand[(dist <= r) & (dist >= 0.2)]
     cand = np.asarray(_free_footprints(cand, world, swept, cfg))
+    if reachable_from is not None and len(cand):
+        cand = cand[_connected(cand, np.asarray(reachable_from, dtype=np.float64), world, cfg)]
     if len(cand) == 0:
         return []
     tol = rmap.config.horizontal_tolerance_rad
