@@ -175,6 +175,7 @@ def run_teach_repeat(
                 rep["recalled"] = recalled["object"] == taught_iri
                 rep["visual_recall"] = rep["recalled"] and recalled["similarity"] is not None
                 rep["similarity"] = recalled["similarity"]
+                rep["recall_note"] = recalled.get("note")
                 view = web.wait()
                 assert view is not None
                 rep["state"] = view.state

@@ -786,7 +786,7 @@ class OperatorWeb:
                 raise ServiceError(
                     "unknown_door", "no door has been taught yet: teach it first", status=404
                 )
-            _p, obj, similarity, shape = self._recall(fr, u, v, stored)
+            _p, obj, similarity, shape, note = self._recall(fr, u, v, stored)
             rec = self.map.current_model(obj)
             if rec is None or rec.range is None:
                 raise ServiceError(
@@ -822,7 +822,7 @@ class OperatorWeb:
                 self._finish(view, result, str(action))
 
             out = self._start(data, view, work)
-            out["recalled"] = {"object": obj, "similarity": similarity}
+            out["recalled"] = {"object": obj, "similarity": similarity, "note": note}
             return out
 
     def _label(self, obj: str) -> str:
@@ -833,8 +833,9 @@ class OperatorWeb:
 
     def _recall(
         self, fr: _Frame, u: float, v: float, stored: dict[str, Any]
-    ) -> tuple[Any, str, float | None, list[list[float]] | None]:
-        """(click point, object, similarity or None, shape in pixels) of a handle click.
+    ) -> tuple[Any, str, float | None, list[list[float]] | None, str | None]:
+        """(click point, object, similarity or None, shape in pixels, why the features did
+        not recall it or None) of a handle click.
 
         By door features and the click first (``mapping.recall``); a door left open is
         often no detected rectangle, so then by the stored model: the click within 8 cm of
@@ -856,7 +857,8 @@ class OperatorWeb:
                 )
             else:
                 self._handle_point(fr, got.candidate, u, v)
-                return p, got.door_id, got.similarity, np.asarray(got.candidate.corners_px).tolist()
+                shape = np.asarray(got.candidate.corners_px).tolist()
+                return p, got.door_id, got.similarity, shape, None
         # by the stored model, from the ray of the click (the pixel may lack depth)
         f = fr.frame
         k = f.intrinsics
@@ -880,7 +882,7 @@ class OperatorWeb:
         if best is None:
             assert err is not None
             raise err
-        return best[2], best[1], None, None
+        return best[2], best[1], None, None, None if err is None else err.message
 
     def _handle_now(self, obj: str) -> Any:
         """Where the handle of ``obj`` is now by its model and last episode (None if unknown)."""
