@@ -9,6 +9,7 @@ import select
 import signal
 import subprocess
 import sys
+import tempfile
 import textwrap
 import time
 import urllib.request
@@ -37,12 +38,14 @@ class Proc:
         self, argv: list[str], *, timeout_s: float = 120.0, env: dict[str, str] | None = None
     ) -> None:
         self.argv = argv
+        # stderr to a file: a chatty child must never block on a full pipe
+        self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 (lives as long as the child)
         self.proc = subprocess.Popen(
             argv,
             cwd=REPO,
             stdin=subprocess.DEVNULL,
             stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
+            stderr=self._stderr,
             text=True,
             env={**os.environ, **(env or {})},
         )
@@ -61,9 +64,9 @@ class Proc:
         return self.proc.stdout.readline() if ready else ""
 
     def stderr_text(self) -> str:
-        if self.proc.poll() is None or self.proc.stderr is None:
-            return ""
-        return self.proc.stderr.read()[-4000:]
+        """The last 4000 characters the child wrote on stderr so far."""
+        self._stderr.seek(0)
+        return self._stderr.read().decode("utf-8", "replace")[-4000:]
 
     def alive(self) -> bool:
         return self.proc.poll() is None
