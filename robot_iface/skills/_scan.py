@@ -88,14 +88,31 @@ def default_head_targets(
     return targets
 
 
+def _same_handle(a: mapping.HandleDetection, b: mapping.HandleDetection, radius_m: float) -> bool:
+    """Within ``radius_m``, or on the other's line within its half length + 3 cm.
+
+    A long bar seen in part, or a post of a handle, is a short cluster on the same line.
+    """
+    d = b.X_world_handle.position - a.X_world_handle.position
+    if float(np.linalg.norm(d)) <= radius_m:
+        return True
+    for h in (a, b):
+        line = h.X_world_handle.rotation_matrix()[:, 2]
+        along = abs(float(d @ line))
+        across = float(np.linalg.norm(d - (d @ line) * line))
+        if across <= 0.03 and along <= h.length_m / 2 + 0.03:
+            return True
+    return False
+
+
 def _merge(
     detections: Sequence[mapping.HandleDetection], radius_m: float
 ) -> list[mapping.HandleDetection]:
-    """Greedy merge: best score first; later detections within ``radius_m`` are the same."""
+    """Greedy merge: best score (then longest) first; later detections of the same handle
+    (:func:`_same_handle`) are dropped."""
     kept: list[mapping.HandleDetection] = []
-    for det in sorted(detections, key=lambda d: -d.score):
-        p = det.X_world_handle.position
-        if all(np.linalg.norm(p - k.X_world_handle.position) > radius_m for k in kept):
+    for det in sorted(detections, key=lambda d: (-d.score, -d.length_m)):
+        if not any(_same_handle(det, k, radius_m) for k in kept):
             kept.append(det)
     return kept
 

@@ -283,7 +283,8 @@ def test_handle_precision_and_recall_over_the_seed_kitchens(kitchen_scans) -> No
     print(
         f"handles: precision {precision:.3f} ({tp}/{tp + fp}), recall {recall:.3f} ({found}/{total})"
     )
-    # measured: 28/29 and 28/29 (before the protrusion/width limits: 28/31 and 28/29)
+    # measured: 28/28 and 28/29 (before the protrusion/width limits and the line merge:
+    # 28/31 and 28/29)
     assert precision >= 0.95
     assert recall >= 0.93
     # kitchen1: the five reachable handles within 2 cm
