@@ -60,9 +60,11 @@ class EstimatorState:
 #: Cost of scoring one hypothesis of each kind, in revolute scorings (the search's budget
 #: unit); measured on the 60-pose refinement subset.
 _HYPOTHESIS_COST = {"rigid": 0.25, "prismatic": 0.35, "revolute": 1.0}
-#: Cost of one warm refinement round of a challenger, and of one duel, in the same unit.
+#: Cost of one warm refinement round of a challenger, and of one duel at 1000 poses (it
+#: grows with the trajectory), in the same unit.
 _ROUND_COST = {"rigid": 0.5, "prismatic": 0.6, "revolute": 3.0}
-_DUEL_COST = {"rigid": 0.5, "prismatic": 0.7, "revolute": 2.0}
+_DUEL_COST = {"rigid": 0.3, "prismatic": 0.4, "revolute": 1.0}
+SEARCH_ORDER = ("revolute", "prismatic", "rigid")
 
 
 class OnlineEstimator:
@@ -150,6 +152,7 @@ class OnlineEstimator:
         self._width = 0
         self._models: dict[str, ArticulationModel] | None = None
         self._sub: Data | None = None
+        self._data: Data | None = None
         self._search: Iterator[None] | None = None
         self._searches = 0
         self._phase = 0
@@ -185,6 +188,7 @@ class OnlineEstimator:
         self._width = 0
         self._models = None
         self._sub = None
+        self._data = None
         self._search = None
         self._searches = 0
         self._phase = 0
@@ -234,6 +238,7 @@ class OnlineEstimator:
         data = make_data(self._buf[: self._n, :width], self.noise)
         idx = self._subset_index(data.n)
         sub = self._sub = data.subset(idx)
+        self._data = data
         self._fresh.clear()
         if self._models is None:
             self._models = self._initial_models(sub)
@@ -248,7 +253,8 @@ class OnlineEstimator:
                 )
             elif phase == 1:
                 for kind in ("prismatic", "rigid"):
-                    self._models[kind] = self._track(self._models[kind], sub)
+                    # Their closed-form step is cheap enough for the whole trajectory.
+                    self._models[kind] = self._track_on_all(kind, self._models[kind], data, None)
                 self._advance_search(0.5 * self.search_budget)
             else:
                 self._advance_search(self.search_budget)
@@ -331,16 +337,22 @@ class OnlineEstimator:
         return ev
 
     def _track_on_all(
-        self, kind: str, model: ArticulationModel, data: Data, idx: npt.NDArray[np.intp]
+        self,
+        kind: str,
+        model: ArticulationModel,
+        data: Data,
+        idx: npt.NDArray[np.intp] | None,
     ) -> ArticulationModel:
-        """One warm step on the subset ``idx`` with the weights of the whole trajectory,
-        kept when it explains the whole trajectory at least as well (the evaluations are
-        the ones the posterior needs anyway, so the check costs nothing extra)."""
+        """One warm step on the subset ``idx`` (None: every pose) with the weights of the
+        whole trajectory, kept when it explains the whole trajectory at least as well (the
+        evaluations are the ones the posterior needs anyway, so the check costs little)."""
         ev = self._on_all(kind, model, data)
-        sub = data.subset(idx)
-        weights = ev.weights[idx]
+        if idx is None:
+            sub, weights, inliers = data, ev.weights, ev.inliers
+        else:
+            sub, weights, inliers = data.subset(idx), ev.weights[idx], ev.inliers[idx]
         cand = model._refine(sub, weights, one_step=True, max_radius_m=self.max_radius_m)
-        cand = cand._canonical(sub, ev.inliers[idx], cand._configurations(sub), ev.gamma)
+        cand = cand._canonical(sub, inliers, cand._configurations(sub), ev.gamma)
         kept = (self._cache[kind], self._fresh[kind])
         if self._on_all(kind, cand, data).log_likelihood + 1e-9 < ev.log_likelihood:
             self._cache[kind], self._fresh[kind] = kept
@@ -361,7 +373,11 @@ class OnlineEstimator:
         assert self._sub is not None
         snapshot = self._sub
         spent = 0.0
-        for kind in KINDS:
+        # Revolute first: the closed-form rigid and prismatic steps find their optimum from
+        # almost any start, the revolute step does not. The first restarts are small, so a
+        # first challenger arrives within a few centimetres of motion.
+        scale = min(self.search_scale, 0.1 * 2.0**self._searches)
+        for kind in SEARCH_ORDER:
             cls = MODEL_CLASSES[kind]
             best: ArticulationModel | None = None
             best_ll = -math.inf
@@ -369,7 +385,7 @@ class OnlineEstimator:
                 snapshot,
                 self.noise,
                 self.rng,
-                hyp_scale=self.search_scale,
+                hyp_scale=scale,
                 max_radius_m=self.max_radius_m,
             )
             for hyp in hyps:
@@ -392,23 +408,36 @@ class OnlineEstimator:
                     yield
                     spent = 0.0
                 spent += _ROUND_COST[kind]
-                assert self._sub is not None
-                challenger, ev = self._round(challenger, self._sub)
+                # The closed-form kinds are cheap enough to refine on every pose.
+                on = self._sub if kind == "revolute" else self._data
+                assert on is not None
+                challenger, ev = self._round(challenger, on)
                 if ev.log_likelihood - prev < 1e-3:
                     break
                 prev = ev.log_likelihood
-            if spent and spent + _DUEL_COST[kind] > self._budget:
+            # The duel scores the challenger on the whole trajectory: its cost grows with N.
+            assert self._data is not None
+            cost = _DUEL_COST[kind] * (1.0 + self._data.n / 1000.0)
+            if spent and spent + cost > self._budget:
                 yield
                 spent = 0.0
-            spent += _DUEL_COST[kind]
+            spent += cost
             self._duel(kind, challenger)
 
     def _duel(self, kind: str, challenger: ArticulationModel) -> None:
-        assert self._sub is not None and self._models is not None
-        sub = self._sub
+        """Swap ``challenger`` in when it explains the whole trajectory better (the same
+        likelihood the posterior uses; the model in use is evaluated there anyway)."""
+        assert self._sub is not None and self._models is not None and self._data is not None
+        sub, data = self._sub, self._data
         ev = challenger._evaluate(sub)
-        if ev.log_likelihood > self._models[kind]._evaluate(sub).log_likelihood:
-            self._models[kind] = challenger._canonical(sub, ev.inliers, ev.q, ev.gamma)
+        cand = challenger._canonical(sub, ev.inliers, ev.q, ev.gamma)
+        incumbent = self._models[kind]
+        ll = self._on_all(kind, incumbent, data).log_likelihood
+        kept = (self._cache[kind], self._fresh[kind])
+        if self._on_all(kind, cand, data).log_likelihood > ll:
+            self._models[kind] = cand
+        else:
+            self._cache[kind], self._fresh[kind] = kept
 
     def _moving(self) -> bool:
         """Is the grasp still moving? Compares the means of the two halves of the window.

@@ -12,7 +12,9 @@ Run: ``.venv/bin/python benchmarks/articulation.py`` (``--quick`` for a smoke ru
    200, 500, 2000 poses, and the distribution of ``OnlineEstimator.update`` (median, p95,
    p99, max; CPU and wall time) over the 100 updates up to N = 100, 500, 1000, 2000 poses
    of one opening, against a baseline measured in the same run: a full ``select_model``
-   refit per update. The load average is printed with it. ``--latency-only`` skips 1.
+   refit per update. The opening is run 5 times; the per-update minimum over the runs is
+   the load-robust estimate. The load average is printed with it. ``--latency-only``
+   skips 1.
 
 A PNG of the learning curve is written to ``benchmarks/out/`` (``--out`` to change).
 """
@@ -160,26 +162,33 @@ def stats_ms(seconds: list[float]) -> tuple[float, float, float, float]:
 
 
 def update_latency(
-    sizes: list[int], window: int, baseline_updates: int
-) -> list[tuple[int, tuple[float, ...], tuple[float, ...], tuple[float, ...]]]:
-    """Per N: online ``update`` CPU and wall statistics over the ``window`` updates up to N
-    poses, and the baseline's CPU statistics (a full ``select_model`` refit per update, over
-    the last ``baseline_updates`` updates up to N).
+    sizes: list[int], window: int, baseline_updates: int, runs: int
+) -> list[tuple[int, dict[str, tuple[float, float, float, float]]]]:
+    """Per N: statistics of ``OnlineEstimator.update`` over the ``window`` updates up to N
+    poses, and of the baseline (a full ``select_model`` refit per update, over the last
+    ``baseline_updates`` updates up to N), in ms.
 
-    One estimator runs over the whole opening, as a controller would use it. CPU time of
-    this process (``time.process_time``) depends less on what else runs on a shared
-    machine than wall time, which is reported beside it.
+    One estimator runs over the whole opening, as a controller would use it, ``runs``
+    times. The estimator is deterministic, so every run does the same work pose for pose:
+    besides the first run's CPU and wall time, the per-update minimum over the runs
+    estimates the cost on an idle machine (on a shared one, other processes only ever add
+    time). CPU time is ``time.process_time`` of this process.
     """
     traj = door_track(max(sizes))
-    est = OnlineEstimator(rng=np.random.default_rng(0))
-    cpu: list[float] = []
+    cpu_runs = []
     wall: list[float] = []
-    for row in traj:
-        pose = Pose.from_array(row)
-        t0, w0 = time.process_time(), time.perf_counter()
-        est.update(pose)
-        cpu.append(time.process_time() - t0)
-        wall.append(time.perf_counter() - w0)
+    for r in range(runs):
+        est = OnlineEstimator(rng=np.random.default_rng(0))
+        cpu: list[float] = []
+        for row in traj:
+            pose = Pose.from_array(row)
+            t0, w0 = time.process_time(), time.perf_counter()
+            est.update(pose)
+            cpu.append(time.process_time() - t0)
+            if r == 0:
+                wall.append(time.perf_counter() - w0)
+        cpu_runs.append(cpu)
+    cpu_min = np.min(np.asarray(cpu_runs), axis=0)
     rows = []
     for n in sizes:
         lo = max(0, n - window)
@@ -188,7 +197,17 @@ def update_latency(
             t0 = time.process_time()
             select_model(traj[: i + 1], rng=np.random.default_rng(i))
             base.append(time.process_time() - t0)
-        rows.append((n, stats_ms(cpu[lo:n]), stats_ms(wall[lo:n]), stats_ms(base)))
+        rows.append(
+            (
+                n,
+                {
+                    "online CPU": stats_ms(cpu_runs[0][lo:n]),
+                    f"online min{runs}": stats_ms(list(cpu_min[lo:n])),
+                    "online wall": stats_ms(wall[lo:n]),
+                    "refit CPU": stats_ms(base),
+                },
+            )
+        )
     return rows
 
 
@@ -244,12 +263,12 @@ def main(argv: list[str] | None = None) -> int:
         distances = [1.0, 3.0, 10.0]
         trials = args.trials or 6
         sizes, repeats = [50, 200], 1
-        online_sizes, window, base_updates = [100, 500], 100, 3
+        online_sizes, window, base_updates, runs = [100, 500], 100, 3, 2
     else:
         distances = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 15.0, 20.0, 25.0]
         trials = args.trials or 100
         sizes, repeats = [50, 200, 500, 2000], 3
-        online_sizes, window, base_updates = [100, 500, 1000, 2000], 100, 10
+        online_sizes, window, base_updates, runs = [100, 500, 1000, 2000], 100, 10, 5
 
     print(f"# load average (1, 5, 15 min) at start: {os.getloadavg()}, {os.cpu_count()} CPUs")
     print("\n# latency (ms CPU): one full select_model on N door poses (median)")
@@ -261,12 +280,15 @@ def main(argv: list[str] | None = None) -> int:
         "estimator over the whole opening), against the baseline measured here: a full "
         f"select_model refit per update (last {base_updates} updates up to N); ms"
     )
-    print("     N  what           median     p95     p99     max  baseline/online (median)")
-    for n, cpu, wall, base in update_latency(online_sizes, window, base_updates):
-        for name, st in (("online CPU", cpu), ("online wall", wall), ("refit CPU", base)):
-            ratio = f"{base[0] / cpu[0]:8.0f}" if name == "online CPU" else ""
+    print("     N  what            median     p95     p99     max  refit/online (median)")
+    for n, table in update_latency(online_sizes, window, base_updates, runs):
+        base = table["refit CPU"][0]
+        for name, st in table.items():
+            ratio = (
+                f"{base / st[0]:8.0f}" if name.startswith("online") and "wall" not in name else ""
+            )
             print(
-                f"{n:6d}  {name:12s} {st[0]:7.2f} {st[1]:7.2f} {st[2]:7.2f} {st[3]:7.2f}  {ratio}"
+                f"{n:6d}  {name:13s} {st[0]:7.2f} {st[1]:7.2f} {st[2]:7.2f} {st[3]:7.2f}  {ratio}"
             )
     print(f"# load average at the end of the latency runs: {os.getloadavg()}")
     if args.latency_only:

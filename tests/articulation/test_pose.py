@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from articulation import Pose, rotation_angle
@@ -13,16 +13,19 @@ from tests.strategies import poses
 
 
 @given(X=poses())
+@settings(deadline=None)  # no timing in unit tests (a shared machine is slow)
 def test_pose_times_inverse_is_identity(X: Pose) -> None:
     assert (X @ X.inverse()).isclose(Pose.identity(), atol_m=1e-9, atol_rad=1e-6)
 
 
 @given(X=poses(), Y=poses())
+@settings(deadline=None)  # no timing in unit tests (a shared machine is slow)
 def test_compose_matches_matrix_product(X: Pose, Y: Pose) -> None:
     np.testing.assert_allclose((X @ Y).matrix(), X.matrix() @ Y.matrix(), atol=1e-9)
 
 
 @given(X=poses())
+@settings(deadline=None)  # no timing in unit tests (a shared machine is slow)
 def test_matrix_round_trip(X: Pose) -> None:
     assert Pose.from_matrix(X.matrix()).isclose(X, atol_m=1e-12, atol_rad=1e-6)
 
@@ -62,6 +65,7 @@ def test_pose_arrays_are_read_only() -> None:
 
 
 @given(angle=st.floats(0.0, np.pi - 1e-6))
+@settings(deadline=None)  # no timing in unit tests (a shared machine is slow)
 def test_rotation_angle_is_shortest(angle: float) -> None:
     a = Pose.from_xyz_rpy((0, 0, 0), (0, 0, 0)).quaternion
     b = Pose.from_xyz_rpy((0, 0, 0), (0, 0, angle)).quaternion
