@@ -17,12 +17,12 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from datetime import datetime
+from datetime import UTC, datetime
 
 from rdflib import RDF, URIRef
 from rdflib.term import Node
 
-from knowledge._rdf import FAILURE_NAME, parse_datetime
+from knowledge._rdf import FAILURE_NAME
 from knowledge._records import LastFailure
 from knowledge.namespaces import ARTIMAP as AM
 
@@ -34,14 +34,15 @@ _FAILED = str(AM.Failed)
 _TRACKED = frozenset({AM.actedOn, AM.startTime, AM.endTime, AM.outcome, AM.action, AM.failureMode})
 
 
-def _time(value: Node | None) -> tuple[bool, datetime | None]:
+def _time(value: str | None) -> tuple[bool, datetime | None]:
     """(bound, parsed): an unparsable time is bound but compares with nothing (as in SPARQL)."""
     if value is None:
         return False, None
     try:
-        return True, parse_datetime(value)
+        t = datetime.fromisoformat(value)
     except (TypeError, ValueError):
         return True, None
+    return True, t if t.tzinfo is not None else t.replace(tzinfo=UTC)
 
 
 @dataclass(slots=True)
@@ -82,17 +83,29 @@ class EpisodeIndex:
     @classmethod
     def from_rows(
         cls,
-        episodes: Iterable[Mapping[str, Node]],
+        episodes: Iterable[Mapping[str, Mapping[str, str]]],
         objects: Iterable[str],
         kitchens: Iterable[tuple[str, str]],
     ) -> EpisodeIndex:
-        """An index from the three ``QUERIES``' solutions (episode rows as rdflib terms)."""
+        """An index from the three ``QUERIES``' solutions (episode rows as SPARQL results
+        JSON terms, objects and (object, kitchen) IRIs)."""
         index = cls()
         for row in episodes:
-            e = str(row["e"])
+            e = row["e"]["value"]
             if e in index._episodes:  # a second value of some property: the first counts
                 continue
-            index._put(e, row)
+            acted = row["object"]
+            if acted["type"] != "uri":
+                continue
+            index._put(
+                e,
+                acted["value"],
+                {
+                    k: row[k]["value"]
+                    for k in ("start", "end", "outcome", "action", "mode")
+                    if k in row
+                },
+            )
         index._objects.update(objects)
         for o, k in kitchens:
             index._kitchens_of.setdefault(o, set()).add(k)
@@ -101,21 +114,17 @@ class EpisodeIndex:
             index._derive(target)
         return index
 
-    def _put(self, e: str, values: Mapping[str, Node | None]) -> None:
-        target = values.get("object")
-        if not isinstance(target, URIRef):
-            return
+    def _put(self, e: str, target: str, values: Mapping[str, str]) -> None:
         has_start, start = _time(values.get("start"))
         _, end = _time(values.get("end"))
         ep = _Episode(
-            str(target),
+            target,
             has_start,
             start,
             end,
-            *(
-                None if values.get(k) is None else str(values[k])
-                for k in ("outcome", "action", "mode")
-            ),
+            values.get("outcome"),
+            values.get("action"),
+            values.get("mode"),
         )
         self._episodes[e] = ep
         self._by_target.setdefault(ep.target, set()).add(e)
@@ -171,19 +180,17 @@ class EpisodeIndex:
                 self._by_target.get(old.target, set()).discard(s)
                 affected.add(old.target)
             props = by_subject[s]
-            if AM.actedOn in props:
-                self._put(
-                    s,
-                    {
-                        "object": props.get(AM.actedOn),
-                        "start": props.get(AM.startTime),
-                        "end": props.get(AM.endTime),
-                        "outcome": props.get(AM.outcome),
-                        "action": props.get(AM.action),
-                        "mode": props.get(AM.failureMode),
-                    },
-                )
-                affected.add(self._episodes[s].target if s in self._episodes else s)
+            acted = props.get(AM.actedOn)
+            if isinstance(acted, URIRef):
+                names = {
+                    "start": AM.startTime,
+                    "end": AM.endTime,
+                    "outcome": AM.outcome,
+                    "action": AM.action,
+                    "mode": AM.failureMode,
+                }
+                self._put(s, str(acted), {k: str(props[p]) for k, p in names.items() if p in props})
+                affected.add(str(acted))
             if types[s]:
                 self._objects.add(s)
             else:

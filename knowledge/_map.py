@@ -1090,14 +1090,12 @@ class SemanticMap:
         with self._lock:
             if self._episode_idx is None:
                 q_eps, q_objs, q_kitchens = EpisodeIndex.QUERIES
-                eps = [
-                    {k: json_to_node(v) for k, v in r.items()}
-                    for r in self._backend.select(q_eps).rows
-                ]
+                eps = self._backend.select(q_eps).rows
                 objs = [r["o"]["value"] for r in self._backend.select(q_objs).rows]
+                kitchen_rows = self._backend.select(q_kitchens).rows
                 kitchens = [
                     (r["o"]["value"], r["k"]["value"])
-                    for r in self._backend.select(q_kitchens).rows
+                    for r in kitchen_rows
                     if r["k"]["type"] == "uri"
                 ]
                 self._episode_idx = EpisodeIndex.from_rows(eps, objs, kitchens)
