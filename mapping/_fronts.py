@@ -33,7 +33,6 @@ def _check_fraction(value: float, name: str) -> float:
     return v
 
 
-NOISE_K = 0.0
 BoolArray = npt.NDArray[np.bool_]
 IntArray = npt.NDArray[np.int64]
 
@@ -87,11 +86,12 @@ def _accumulate(
         with np.errstate(divide="ignore", invalid="ignore"):
             t_plane = (front.offset - origin @ front.normal) / denom
         facing = (denom < -1e-6) & (t_plane > 0) & (t_plane < max_depth_m)
+        if not facing.any():
+            continue
+        t_plane = np.where(facing, t_plane, 0.0)
         hit = origin + t_plane[:, None] * rays
         yz = (hit - front.X_world_plane.position) @ Rp[:, 1:]
-        cells = np.floor((yz - lo) / cell_m).astype(np.int64) if facing.any() else None
-        if cells is None:
-            continue
+        cells = np.floor((yz - lo) / cell_m).astype(np.int64)
         inside = (
             facing
             & (cells[:, 0] >= 0)
@@ -106,11 +106,9 @@ def _accumulate(
         with np.errstate(invalid="ignore"):
             sd = np.where(valid, (z - t_plane) * denom, np.nan)  # > 0: in front of the plane
         on = inside & valid & (np.abs(sd) < on_m)
-        # the depth cue only where the sensor resolves a 2 cm step: noise (Nguyen et al.)
-        # plus the disparity quantisation step, both growing with z^2
-        zc = np.where(valid, z, 0.0)
-        noise = 0.0012 + 0.0019 * np.square(np.maximum(zc - 0.4, 0.0)) + 0.0014 * zc * zc
-        behind = inside & valid & (sd < -behind_m - NOISE_K * noise) & (sd > -0.15)
+        # the carcass seen through a gap (at 2 m the sensor's disparity steps are ~1 cm, so
+        # this cue is noisy far away; the colour edges carry most of the evidence)
+        behind = inside & valid & (sd < -behind_m) & (sd > -0.15)
         busy = inside & (~valid | ((sd >= on_m) & (sd < 0.15)))
         seam = behind.copy()
         if rgb is not None:
@@ -227,9 +225,10 @@ def split_front(
     in front of the plane or has no depth (handles and their holes). A cell is a seam when
     at least ``seam_ratio`` of its pixels are seams. The plane's box is then cut
     recursively along the grid row or column (a straight seam parallel to a plane axis)
-    whose valid cells (observed, not within 3 cm of busy cells) are seams in at least
-    ``min_score`` of the rows / columns, when both sides keep ``min_front_m`` of observed
-    cells; the best-scoring cut first.
+    whose valid cells (observed, not within 3 cm of busy cells) are seams (within +-2
+    cells) in at least ``min_score`` of the rows / columns; the best-scoring cut first,
+    each side shrunk to its observed cells. Cuts may leave thin strips (a counter lip
+    above the fronts): leaves narrower or lower than ``min_front_m`` are dropped.
 
     Parameters
     ----------
