@@ -355,7 +355,8 @@ class TeachRepeatProtocol(EvalProtocol):
     ) -> str:
         if target.path[0] == "teaching":
             bad = [
-                f"{(r.result or {}).get('object')}: {(r.result or {}).get('teach_message')}"
+                f"{r.trial_id}: {r.result.get('teach_message')} (opened to "
+                f"{float(r.result.get('teach_opening') or 0.0):.2f} in the simulator)"
                 for r in records
                 if r.result is not None and not r.result.get("taught")
             ]
