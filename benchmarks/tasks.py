@@ -54,8 +54,15 @@ class _Clock:
 
         robot.step = step  # type: ignore[method-assign]
 
+    def mark(self) -> None:
+        """A sample now (robot time may not have moved since the last one)."""
+        self.robot_s.append(self.robot.now())
+        self.wall_s.append(time.perf_counter())
+
     def wall(self, robot_s: float) -> float:
-        return float(np.interp(robot_s, self.robot_s, self.wall_s))
+        """Wall time of the latest sample at or before ``robot_s``."""
+        i = int(np.searchsorted(np.asarray(self.robot_s), robot_s, side="right")) - 1
+        return self.wall_s[max(i, 0)]
 
 
 class _PlanTimer:
@@ -103,6 +110,7 @@ def run(kitchen: str, obj: str, cfg: TaskConfig, timer: _PlanTimer) -> list[Row]
             ("close from the map", lambda: tasks.close(smap, robot, iri, config=cfg)),
         ):
             timer.take()
+            clock.mark()
             t0, s0 = time.perf_counter(), robot.now()
             result = call()
             wall, sim = time.perf_counter() - t0, robot.now() - s0
