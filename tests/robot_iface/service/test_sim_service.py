@@ -155,6 +155,42 @@ print(json.dumps(out))
     assert any(e["event"] == "episode_recorded" for e in out["events"]), out["events"]
 
 
+def test_open_and_close_the_explored_drawer_over_zenoh(sim_service: Served) -> None:
+    """After the explore above, open (half way) and close the drawer from the map."""
+    drawer = "https://w3id.org/artimap/data/kitchen1/drawer_top_left"
+    proc = run_client(
+        f"""
+import json, sys
+from robot_iface.service import ZenohClient
+out = {{}}
+with ZenohClient([sys.argv[1]], token=sys.argv[2], timeout_s=20) as c:
+    for action, extra in (("open", {{"to": 0.5}}), ("close", {{}})):
+        acc = c.task("pr2", {{"action": action, "object": {drawer!r}, **extra}})
+        seen = []
+        final = c.wait("pr2", acc["task"], timeout_s=300, on_status=seen.append)
+        q = ("SELECT ?action WHERE {{ <" + str(final.get("episode")) + "> "
+             "<https://w3id.org/artimap#action> ?action }}")
+        rows = c.select(q)["results"]["bindings"] if final.get("episode") else []
+        out[action] = {{"final": final, "statuses": sorted({{s["status"] for s in seen}}),
+                       "actions": [r["action"]["value"] for r in rows]}}
+print(json.dumps(out))
+""",
+        sim_service.endpoint,
+        TOKEN,
+        timeout=700,
+    )
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    for action in ("open", "close"):
+        final = out[action]["final"]
+        assert final["status"] in {"succeeded", "failed"}, final
+        assert "running" in out[action]["statuses"]
+        if final["status"] == "failed":  # a failed attempt is classified (docs/skills.md)
+            assert final["failure_mode"] or final["message"], final
+        assert final["episode"], final
+        assert out[action]["actions"], final  # the episode is in the map
+
+
 def test_cancel_a_running_task_over_zenoh_stops_it_safely(sim_service: Served) -> None:
     door = "https://w3id.org/artimap/data/kitchen1/cabinet_door_middle"
     proc = run_client(
