@@ -7,6 +7,7 @@ to it; ``SparqlHttpServer`` and ``ZenohService`` are its two faces over one ``Sp
 from robot_iface.service._client import ZenohClient
 from robot_iface.service._config import SCOPES, Credential, Limits, ServiceConfig, load_config
 from robot_iface.service._events import classify_changes, watch_map
+from robot_iface.service._guard import TaskCancelled, TaskRobot
 from robot_iface.service._http import SparqlHttpServer, parse_host_port
 from robot_iface.service._results import QueryAnswer
 from robot_iface.service._serve import (
@@ -48,11 +49,13 @@ __all__ = [  # noqa: RUF022 (plain sorted(), like the other packages)
     "SparqlEngine",
     "SparqlHttpServer",
     "TASK_ACTIONS",
+    "TaskCancelled",
     "TaskContext",
     "TaskExecutor",
     "TaskOutcome",
     "TaskQueue",
     "TaskRequest",
+    "TaskRobot",
     "TaskStatus",
     "ZenohClient",
     "ZenohService",

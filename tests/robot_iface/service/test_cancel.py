@@ -14,8 +14,8 @@ from rerun.chunk import RrdReader
 
 from knowledge import SemanticMap
 from robot_iface.robot import BasePose
-from robot_iface.service import LockedRobot, TaskQueue, TaskRequest
-from robot_iface.service._guard import BASE_SEGMENT_M, TaskCancelled, TaskRobot
+from robot_iface.service import LockedRobot, TaskCancelled, TaskQueue, TaskRequest, TaskRobot
+from robot_iface.service._guard import BASE_SEGMENT_M
 from robot_iface.service._sim import SimTaskExecutor
 from robot_iface.viz import RerunRecorder
 from tests.robot_iface.fakes import KinematicRobot

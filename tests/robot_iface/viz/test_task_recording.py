@@ -11,7 +11,7 @@ from rerun.chunk import RrdReader
 
 from articulation import Pose
 from robot_iface.robot import CameraIntrinsics, RGBDFrame, Wrench
-from robot_iface.service._guard import TaskRobot
+from robot_iface.service import TaskRobot
 from robot_iface.viz import RerunRecorder
 from tests.robot_iface.fakes import KinematicRobot
 
