@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from articulation import NoiseModel, RevoluteModel, load_trajectory, select_model
+from articulation import NoiseModel, OnlineEstimator, RevoluteModel, load_trajectory, select_model
 
 FOLDER = "sturm_articulation"
 #: The marker-less stereo tracks are far noisier than a gripper: ~2 cm jitter between
@@ -78,3 +78,19 @@ def test_drawer_stroke_is_consistent_across_runs(shared_data: Path) -> None:
     close = np.abs(s - np.median(s)) < 0.01
     assert close.sum() == 9, s
     assert not close[3]
+
+
+#: Fed pose by pose, the online estimator needs a few dozen updates before its first
+#: revolute search is done, so the sparse short recordings (23 and 31 poses) are left to
+#: select_model; drawer_one/004 is the slipped run (see below), where it ends on revolute.
+ONLINE = [r for r in LABELLED if int(r["n_poses"]) >= 50 and r["path"] != "drawer_one/004.log"]
+
+
+@pytest.mark.parametrize("row", ONLINE, ids=[r["path"] for r in ONLINE])
+def test_online_estimator_ends_on_the_label(row: dict[str, str], shared_data: Path) -> None:
+    traj = load_trajectory(shared_data / FOLDER / row["path"])
+    est = OnlineEstimator(noise=_noise(row), rng=np.random.default_rng(0))
+    for pose in traj:
+        state = est.update(pose)
+    assert state.model is not None and state.model.kind == row["label"].rstrip("?")
+    assert state.confidence > 0.9
