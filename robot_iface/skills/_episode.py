@@ -123,6 +123,7 @@ class EpisodeConfig:
     torso_heights_m : torso heights considered besides the current one when placing the
         base (the torso returns to its height when the sequence ends).
     learn_only : end an exploration after opening and learning (no close and re-open).
+    final_settle_s : after the safe stop, hold up to this long until the arm is still.
     noise : the tracking noise assumed by the articulation estimator. Its orientation part
         is off by default: the grasp can turn on the handle while pulling, so the gripper's
         orientation is weak evidence of the part's; positions decide the model.
@@ -154,6 +155,7 @@ class EpisodeConfig:
     regrasp_steps_m: tuple[float, ...] = (0.04, 0.08, 0.15, 0.25)
     torso_heights_m: tuple[float, ...] = (0.0, 0.2, 0.45)
     learn_only: bool = False
+    final_settle_s: float = 4.0
     noise: NoiseModel = field(default_factory=lambda: NoiseModel(0.005, 0.035, orientation=False))
 
 
@@ -488,6 +490,8 @@ def _explore_object(
         reachable: bool = True,
     ) -> ExploreOutcome:
         motion.safe_stop(q_home)
+        # the safe state is still: let a swinging wrist come to rest
+        motion.settle(timeout_s=cfg.final_settle_s)
         return ExploreOutcome(
             phases.items, failure, sel, traj, X_grasp, q_closed, q_open, reachable, bases
         )
@@ -690,8 +694,8 @@ def _locate_along_model(  # noqa: PLR0917
 
     The head looks at ``look_at``; every configuration in [q_lo, q_hi] (1 cm steps at the
     handle) places the moving front (a door's leaf, a drawer's front) where the model puts
-    it, and the one with the most of its sample points near the cloud wins (it must beat
-    the others clearly: at least 30 % of its points within 2.5 cm).
+    it, and the one with the most of its sample points near the cloud wins (at least 30 %
+    of its points within 2.5 cm).
     """
     from scipy.spatial import cKDTree
 
