@@ -31,7 +31,15 @@ from knowledge import (
     RevoluteParameters,
     SemanticMap,
 )
-from mapping import LinkSphere, link_shape_filter, reconstruct_part, save_part
+from mapping import (
+    LinkSphere,
+    ReconstructedPart,
+    estimate_opening,
+    link_shape_filter,
+    load_part,
+    reconstruct_part,
+    save_part,
+)
 from robot_iface.robot import Robot
 from robot_iface.skills import (
     ArmGeometry,
@@ -53,6 +61,7 @@ from robot_iface.skills._episode import (
 )
 from robot_iface.skills._failure import SkillOutcome
 from robot_iface.skills._geometry import PART_SUFFIX
+from robot_iface.skills._grasp import gripper_pose_for_handle
 from robot_iface.skills._replay import Observation, ObservationHook
 
 __all__ = ["TaskConfig", "TaskResult", "close", "explore", "open"]
@@ -517,6 +526,56 @@ def _current(smap: SemanticMap, obj: str, rec: ModelRecord) -> float:
 
 
 _RETRY_MODES = ("workspace_limit", "ik_failure")
+#: Smallest support score of a reconstructed part by a cloud that counts as seeing it.
+MIN_PART_SCORE = 0.3
+
+
+def locate_part(
+    points_world: FloatArray,
+    part: ReconstructedPart,
+    model: ArticulationModel,
+    q_range: tuple[float, float],
+    X_world_grasp_closed: Pose,
+    *,
+    q_closed: float = 0.0,
+    min_score: float = MIN_PART_SCORE,
+) -> float | None:
+    """Where a known part is now (configuration), from one cloud: the reconstructed part
+    (grasp frame) placed along the model and scored by the cloud's support
+    (``mapping.estimate_opening``); None if no configuration is supported well enough."""
+    lo, hi = q_range
+    if not hi > lo or len(points_world) == 0:
+        return None
+    est = estimate_opening(
+        points_world,
+        part,
+        lambda q: part_pose(model, q_closed, q, X_world_grasp_closed),
+        (lo, hi),
+    )
+    return est.q if est.score >= min_score else None
+
+
+def _relocate(smap: SemanticMap, robot: Robot, obj: str, rec: ModelRecord) -> float | None:
+    """The part's configuration from the head camera and its last reconstruction, if any."""
+    assert rec.range is not None
+    parts = smap.parts_of(obj)
+    if not parts:
+        return None
+    try:
+        part = load_part(parts[-1].file.removeprefix("file://"))
+    except (OSError, DegenerateDataError, InvalidInputError):
+        return None
+    prior, _ = _object_prior(smap, obj)
+    model = record_to_model(rec)
+    lo, hi = rec.range
+    X_closed = Pose(model.forward(lo).position, prior.X_world_handle.quaternion)
+    X_grasp = gripper_pose_for_handle(X_closed)
+    clouds = []
+    for q in (lo, 0.5 * (lo + hi), hi):
+        robot.point_head(model.forward(q).position)
+        clouds.append(robot.capture(low_res=True).point_cloud())
+    q_est = locate_part(np.concatenate(clouds), part, model, (lo, hi), X_grasp, q_closed=lo)
+    return q_est
 
 
 def _operate_retrying(  # noqa: PLR0917
@@ -545,12 +604,16 @@ def _operate_retrying(  # noqa: PLR0917
         phases.extend(result.phases)
         q_now = result.episode.configuration_reached
         progressed = q_now is not None and abs(q_now - q) * speed > 0.01
-        if (
-            result.succeeded
-            or result.disagrees
-            or result.episode.failure_mode not in _RETRY_MODES
-            or not progressed
-        ):
+        if result.succeeded or result.disagrees:
+            break
+        if result.episode.failure_mode == "handle_not_found":
+            # the part is not where the map left it (something moved it): look for it
+            q_seen = _relocate(smap, robot, obj, rec)
+            if q_seen is None or abs(q_seen - q) * speed < 0.03:
+                break
+            q = q_seen
+            continue
+        if result.episode.failure_mode not in _RETRY_MODES or not progressed:
             break
         q = _current(smap, obj, rec)
     return TaskResult(
