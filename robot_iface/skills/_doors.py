@@ -57,12 +57,19 @@ class DoorConfig:
 
     Attributes
     ----------
-    limit_n : force above which a press is "rigid", a twist is done and a push stops (the
-        seed used 20 N on a weaker arm).
+    limit_n : the contact force the behaviours must stay under (the seed's 20 N
+        success/stop force); the peaks are reported per phase.
+    stop_n : force at which a press counts as rigid and a push stops (blocked); contact
+        motions stop advancing above it, so overshoot stays under ``limit_n``.
+    traverse_stop_n : the drive through stops (blocked) above this force on the hand: a
+        base step adds force in one go, so it lies further below ``limit_n``.
+    stall_s : a contact motion held at ``stop_n`` this long ends where it is.
+    filter_cycles : the wrist force is averaged over this many control cycles (a
+        sensor's low-pass filter); decisions and the reported peaks use it, except the end
+        probes, which tell the free end by the unfiltered force 1 cm down.
     lost_n : below this the contact is lost while twisting (seed: 2 N).
-    twist_done_n : a twist is done (the lever at its end stop) when the contact force in the
-        door plane exceeds this; a counterbalanced PR2-class arm presses down with only
-        about 10-15 N at a handle, so it lies below ``limit_n``.
+    twist_done_n : the twisting hand does not press harder than this (in the door plane);
+        held there for ``stall_s`` the lever is at its end stop and the twist is done.
     contact_n : force that counts as touching a surface.
     standoff_m : distance of the base centre from the door surface after alignment.
     search_half_width_m, search_step_m : the touch search grid along the door around the point.
@@ -72,12 +79,14 @@ class DoorConfig:
     probe_offset_m : how far either side of the contact the ends are probed.
     probe_travel_m : a probed end that goes down this far under ``limit_n`` moves.
     lever_force_ratio : when both probed points go down, the free end is the one that took
-        less force at 1 cm; if the other took less than this ratio times more, the part is
-        not a lever.
+        less force at 1 cm down; if the other took less than this ratio
+        times more, the part is not a lever.
+    drift_m : when both probed points go down, the hand's summed drift along the door
+        (it slides down the turning bar's slope) names the free end if it exceeds this.
     direction_step_m : the twist direction is re-estimated every this much motion.
     twist_travel_m : largest travel of a twist; twist_min_m : a twist is done only after
-        this much travel (0 by default: 2 cm made the counter-clockwise pull door's hand
-        catch under the returning lever in the safe stop; see docs/doors.md).
+        this much travel; twist_speed_m_s : speed of the pressing hand; twist_offset_m :
+        the hand presses this far from the lever's contact towards its free end.
     push_test_m : depth of the pushability test; door_moved_m : the surface must move away by
         at least this much in the depth data.
     traverse_beyond_m : the base ends this far beyond the door plane.
@@ -85,11 +94,21 @@ class DoorConfig:
         free edge (the open leaf fills the hinge side).
     torso_height_m : torso lift while working at the handle.
     speed_m_s : speed of the equilibrium point during contact motions.
+    touch_speed_m_s : speed of a motion that ends at first contact, and of the probing
+        presses (the impact's force grows with it: the equilibrium leads the hand).
+    sweep_speed_m_s : speed of the downward sweeps that search the lever (it gives way).
+    probe_speed_m_s, press_speed_m_s : speeds of the end probes' touch and press (the
+        free end is told by the force 1 cm down, which depends on them).
+    push_speed_m_s : speed of the hand pushing the leaf open.
     """
 
     limit_n: float = 20.0
+    stop_n: float = 14.0
+    traverse_stop_n: float = 10.0
+    stall_s: float = 0.4
+    filter_cycles: int = 3
     lost_n: float = 2.0
-    twist_done_n: float = 8.0
+    twist_done_n: float = 10.0
     contact_n: float = 4.0
     standoff_m: float = 0.72
     search_half_width_m: float = 0.06
@@ -100,15 +119,23 @@ class DoorConfig:
     probe_offset_m: float = 0.06
     probe_travel_m: float = 0.025
     lever_force_ratio: float = 1.15
+    drift_m: float = 0.005
     direction_step_m: float = 0.02
     twist_travel_m: float = 0.12
-    twist_min_m: float = 0.0
+    twist_min_m: float = 0.02
+    twist_offset_m: float = 0.05
+    twist_speed_m_s: float = 0.02
     push_test_m: float = 0.05
     door_moved_m: float = 0.02
     traverse_beyond_m: float = 0.6
     pass_offset_m: float = 0.08
     torso_height_m: float = 0.45
     speed_m_s: float = 0.06
+    touch_speed_m_s: float = 0.01
+    sweep_speed_m_s: float = 0.02
+    probe_speed_m_s: float = 0.03
+    press_speed_m_s: float = 0.02
+    push_speed_m_s: float = 0.025
     motion: MotionConfig = field(default_factory=lambda: MotionConfig(settle_s=0.15))
 
 
@@ -150,7 +177,11 @@ class DoorResult:
     doorway_width_m : the leaf's width measured in the depth data, or None.
     X_world_handle : the lever's grasp frame found by touch (x out of the door), or None.
     surface : the fitted door surface.
-    max_force_n : largest contact force seen.
+    max_force_n : largest contact force seen (sampled every control cycle of a contact motion).
+    phase_peaks_n : the largest contact force per phase, (phase, newtons) in phase order.
+    raw_peak_n : the largest unfiltered force sample (a contact's first-impact impulse).
+    phase_times_s : robot-clock time spent per phase (phase, seconds), the safe stop
+        counted in the phase that failed.
     traversed : the base ended beyond the door plane.
     """
 
@@ -166,6 +197,9 @@ class DoorResult:
     X_world_handle: Pose | None = None
     surface: DoorSurface | None = None
     max_force_n: float = 0.0
+    phase_peaks_n: tuple[tuple[str, float], ...] = ()
+    raw_peak_n: float = 0.0
+    phase_times_s: tuple[tuple[str, float], ...] = ()
     traversed: bool = False
     start_s: float = 0.0
     end_s: float = 0.0
@@ -229,7 +263,11 @@ def fit_door_line(
 
 
 class _DoorArm:
-    """Cartesian contact motions of the gripper in front of a door (world frame)."""
+    """Cartesian contact motions of the gripper in front of a door (world frame).
+
+    Every control cycle of a contact motion samples the wrist force, so ``peaks`` (the
+    largest force per phase) is what the hand really felt, not only what a stop test saw.
+    """
 
     def __init__(
         self, robot: Robot, surface: DoorSurface, config: DoorConfig, rng: np.random.Generator
@@ -243,6 +281,12 @@ class _DoorArm:
         x_g = np.cross(y_g, z_g)
         self.quat = Rotation.from_matrix(np.column_stack([x_g, y_g, z_g])).as_quat()
         self.max_force = 0.0
+        self.phase = "touch"
+        self.peaks: dict[str, float] = {}
+        self.stalled = False
+        self.raw_peak = 0.0
+        self.raw_force = np.zeros(3)
+        self._recent: list[FloatArray] = []
 
     def pose(self, point: FloatArray) -> Pose:
         return Pose(np.asarray(point, dtype=np.float64), self.quat)
@@ -251,11 +295,24 @@ class _DoorArm:
         return np.asarray(self.motion.X_world_gripper().position)
 
     def force_world(self) -> FloatArray:
+        """The contact force on the hand now (world), low-passed over ``filter_cycles``.
+
+        Decisions and the reported peaks use it (a wrist sensor's filter: a simulated
+        contact's first impact is a one-step impulse); ``raw_force`` is the last unfiltered
+        sample and ``raw_peak`` the largest one.
+        """
         w = self.robot.wrist_wrench()
         R = self.motion.X_world_gripper().rotation_matrix()
-        f = np.asarray(R @ np.asarray(w.force))
-        self.max_force = max(self.max_force, float(np.linalg.norm(f)))
-        return f
+        raw = np.asarray(R @ np.asarray(w.force))
+        self.raw_peak = max(self.raw_peak, float(np.linalg.norm(raw)))
+        self._recent.append(raw)
+        del self._recent[: -self.cfg.filter_cycles]
+        f = np.mean(self._recent, axis=0)
+        self.raw_force = raw
+        mag = float(np.linalg.norm(f))
+        self.max_force = max(self.max_force, mag)
+        self.peaks[self.phase] = max(self.peaks.get(self.phase, 0.0), mag)
+        return np.asarray(f)
 
     def go(self, point: FloatArray) -> bool:
         """Planned joint move to a free-space pose (no contact expected)."""
@@ -265,21 +322,93 @@ class _DoorArm:
             return False
         return self.motion.move_joints(q)
 
+    def straight(
+        self, target: FloatArray, *, stop: Callable[[FloatArray], bool], speed: float
+    ) -> None:
+        """A plain straight equilibrium move (no force cap); ``stop(raw force)`` each cycle.
+
+        The end probes use it: the free end is told by the unfiltered force 1 cm down.
+        """
+
+        def check() -> bool:
+            self.force_world()
+            return stop(self.raw_force)
+
+        self.motion.move_straight(self.pose(target), speed_m_s=speed, stop=check)
+
+    def step(self, seconds: float | None = None) -> None:
+        """One control cycle (or ``seconds`` of them) holding the equilibrium, force sampled."""
+        dt = self.cfg.motion.dt_s
+        t_end = self.robot.now() + (seconds if seconds is not None else dt)
+        while True:
+            self.motion.controller.hold()
+            self.robot.step(dt)
+            self.force_world()
+            if self.robot.now() >= t_end - 1e-9:
+                return
+
     def line(
         self,
         target: FloatArray,
         *,
         stop: Callable[[FloatArray], bool] | None = None,
         speed: float | None = None,
+        cap_n: float | None = None,
+        settle_s: float | None = None,
     ) -> tuple[bool, bool]:
-        """Straight equilibrium move; ``stop(force_world)`` ends it early. (reached, stopped)."""
+        """Straight equilibrium move; ``stop(force_world)`` ends it early. (reached, stopped).
 
-        def check() -> bool:
-            return stop is not None and stop(self.force_world())
-
-        return self.motion.move_straight(
-            self.pose(target), speed_m_s=speed or self.cfg.speed_m_s, stop=check if stop else None
-        )
+        The equilibrium advances by ``speed * dt`` per control cycle; while the force against
+        the motion exceeds ``cap_n`` (default ``stop_n``) it does not advance (and backs off
+        by one step), so a stiff contact cannot build up much more force than the cap. If it
+        stays above the cap for ``stall_s`` the move ends there (``stalled`` is set). The
+        force is sampled every cycle.
+        """
+        cfg = self.cfg
+        dt = cfg.motion.dt_s
+        v = speed or cfg.speed_m_s
+        cap = cfg.stop_n if cap_n is None else cap_n
+        self.stalled = False
+        goal = np.asarray(target, dtype=np.float64)
+        ctrl = self.motion.controller
+        ctrl.reset()
+        start = self.position()
+        path = goal - start
+        dist = float(np.linalg.norm(path))
+        u = path / dist if dist > 1e-9 else np.zeros(3)
+        s = 0.0
+        step = v * dt
+        stalled, stall_limit = 0, round(cfg.stall_s / dt)
+        t_end = self.robot.now() + 2.0 * dist / v + 2.0
+        while s < dist:
+            if self.robot.now() > t_end:  # pushed back and forth at the cap: end here
+                self.stalled = True
+                return False, False
+            f = self.force_world()
+            if stop is not None and stop(f):
+                return False, True
+            if -float(f @ u) > cap:
+                s = max(0.0, s - step)
+                stalled += 1
+                if stalled > stall_limit:  # the contact does not give: end here, not reached
+                    self.stalled = True
+                    return False, False
+            else:
+                stalled = 0
+                s = min(dist, s + step)
+            if not ctrl.command(self.motion.to_base(self.pose(start + s * u))):
+                return False, False
+            self.robot.step(dt)
+        end = start + s * u
+        t_settle = self.robot.now() + (cfg.motion.settle_s if settle_s is None else settle_s)
+        while self.robot.now() < t_settle:
+            ctrl.command(self.motion.to_base(self.pose(end)))
+            self.robot.step(dt)
+            f = self.force_world()
+            if stop is not None and stop(f):
+                return False, True
+        err = float(np.linalg.norm(self.position() - goal))
+        return err < 0.02, False
 
 
 # phases ---------------------------------------------------------------------------------------
@@ -364,11 +493,34 @@ class _Session:
         self.robot = robot
         self.cfg = cfg
         self.rng = rng
-        self.phase = "align"
+        self._phase = "align"
+        self.times: dict[str, float] = {}
+        self.on_phase: Callable[[str], None] | None = None
+        self._phase_start = robot.now()
         self.notes: list[str] = []
         self.learned: dict[str, object] = {}
         self.arm: _DoorArm | None = None
         self.start_s = robot.now()
+
+    @property
+    def phase(self) -> str:
+        return self._phase
+
+    @phase.setter
+    def phase(self, value: str) -> None:
+        now = self.robot.now()
+        self.times[self._phase] = self.times.get(self._phase, 0.0) + now - self._phase_start
+        self._phase_start = now
+        self._phase = value
+        if self.on_phase is not None:
+            self.on_phase(value)
+        if self.arm is not None:
+            self.arm.phase = value
+
+    def _times(self) -> tuple[tuple[str, float], ...]:
+        times = dict(self.times)
+        times[self._phase] = times.get(self._phase, 0.0) + self.robot.now() - self._phase_start
+        return tuple(times.items())
 
     def result(self, mode: FailureMode | None, **extra: object) -> DoorResult:
         values = {**self.learned, **extra}
@@ -377,6 +529,9 @@ class _Session:
             failure_mode=mode,
             phase=self.phase,
             max_force_n=self.arm.max_force if self.arm else 0.0,
+            phase_peaks_n=tuple(self.arm.peaks.items()) if self.arm else (),
+            raw_peak_n=self.arm.raw_peak if self.arm else 0.0,
+            phase_times_s=self._times(),
             start_s=self.start_s,
             end_s=self.robot.now(),
             notes=tuple(self.notes),
@@ -408,10 +563,13 @@ def _touch_along(  # noqa: PLR0917
     travel: float,
     axis: FloatArray,
     threshold: float,
+    speed: float | None = None,
 ) -> FloatArray | None:
     """Move from ``start`` along ``direction`` until the force along ``axis`` exceeds
     ``threshold``; the gripper position at contact, or None."""
     hit: list[bool] = []
+    if float(np.linalg.norm(arm.position() - start)) > 0.005:
+        arm.line(start)  # to the start first: a diagonal approach would touch elsewhere
 
     def stop(f: FloatArray) -> bool:
         if float(f @ axis) > threshold:
@@ -419,45 +577,67 @@ def _touch_along(  # noqa: PLR0917
             return True
         return False
 
-    arm.line(start + travel * direction, stop=stop, speed=0.03)
+    arm.line(start + travel * direction, stop=stop, speed=speed or arm.cfg.touch_speed_m_s)
     return arm.position() if hit else None
 
 
-def _press(arm: _DoorArm, at: FloatArray, cfg: DoorConfig) -> tuple[str, float]:
-    """Press down at ``at`` (above a bar): (``"none"`` | ``"rigid"`` | ``"moves"``, the force
-    it took to push the contact down by 1 cm, or inf)."""
+def _press(
+    arm: _DoorArm, at: FloatArray, cfg: DoorConfig, t: FloatArray
+) -> tuple[str, float, float]:
+    """Press down at ``at`` (above a bar): (``"none"`` | ``"rigid"`` | ``"moves"``, the
+    unfiltered force when the contact had gone 1 cm down, or inf, and how far the hand
+    drifted along ``t`` while pressing)."""
     up = np.array([0.0, 0.0, 1.0])
     arm.line(at + 0.03 * up)
-    contact = _touch_along(arm, at + 0.03 * up, -up, 0.08, up, cfg.contact_n)
-    if contact is None:
+    hit: list[bool] = []
+
+    def touch(f: FloatArray) -> bool:
+        if float(f[2]) > cfg.contact_n:
+            hit.append(True)
+            return True
+        return False
+
+    arm.straight(at - 0.05 * up, stop=touch, speed=cfg.probe_speed_m_s)
+    if not hit:
         arm.line(at + 0.03 * up)
-        return "none", math.inf
+        return "none", math.inf, 0.0
+    contact = arm.position()
     z0 = float(contact[2])
-    at_1cm: list[float] = []
+    samples: list[float] = []
 
     def stop(f: FloatArray) -> bool:
-        if not at_1cm and z0 - float(arm.position()[2]) >= 0.01:
-            at_1cm.append(float(f[2]))
-        return float(np.linalg.norm(f)) > cfg.limit_n
+        if not samples and z0 - float(arm.position()[2]) >= 0.01:
+            samples.append(float(f[2]))
+        return float(np.linalg.norm(f)) > cfg.stop_n
 
-    arm.line(contact - (cfg.probe_travel_m + 0.02) * up, stop=stop, speed=0.02)
+    arm.straight(contact - (cfg.probe_travel_m + 0.02) * up, stop=stop, speed=cfg.press_speed_m_s)
     travel = z0 - float(arm.position()[2])
+    drift = float((arm.position() - contact) @ t)
+    force = samples[0] if samples else math.inf
     _log.info(
-        "pressed at %s: contact z %.3f, travel %.3f m, force at 1 cm %s",
+        "pressed at %s: contact z %.3f, travel %.3f m, force at 1 cm %.1f N, drift %.3f m",
         np.round(at, 3),
         z0,
         travel,
-        at_1cm,
+        force,
+        drift,
     )
     arm.line(contact + 0.04 * up)
     moved = travel >= cfg.probe_travel_m
-    return ("moves" if moved else "rigid"), (at_1cm[0] if at_1cm else math.inf)
+    return ("moves" if moved else "rigid"), force, drift
 
 
 def _twist(
     arm: _DoorArm, start: FloatArray, surface: DoorSurface, cfg: DoorConfig
 ) -> tuple[str, float]:
-    """Twist the lever down from ``start`` with force feedback: ("done"|"lost"|"short", travel)."""
+    """Twist the lever down from ``start`` with force feedback: ("done"|"lost"|"short", travel).
+
+    The hand presses along the direction opposite the contact force in the door plane,
+    re-estimated every ``direction_step_m``. The equilibrium does not advance while that
+    force exceeds ``twist_done_n``; held there for ``stall_s`` (the lever at its end stop)
+    after at least ``twist_min_m`` of travel, the twist is done. Below ``lost_n`` for 10
+    cycles the contact is lost.
+    """
     up = np.array([0.0, 0.0, 1.0])
     contact = _touch_along(arm, start + 0.03 * up, -up, 0.08, up, cfg.contact_n)
     if contact is None:
@@ -465,30 +645,34 @@ def _twist(
     t = surface.tangent
     direction = -up
     travelled = 0.0
-    state: dict[str, int | str] = {"low": 0, "why": ""}
+    low = [0]
 
-    def stop(f: FloatArray) -> bool:
-        fp = np.array([f @ t, f[2]])
-        mag = float(np.linalg.norm(fp))
-        if mag > cfg.twist_done_n:
-            # the first contact's spike is not the end stop: done only after some travel
-            if float(np.linalg.norm(arm.position() - contact)) < cfg.twist_min_m:
-                return False
-            state["why"] = "done"
-            return True
-        low = int(state["low"]) + 1 if mag < cfg.lost_n else 0
-        state["low"] = low
-        if low > 10:
-            state["why"] = "lost"
-            return True
-        return False
+    def lost(f: FloatArray) -> bool:
+        mag = float(np.hypot(f @ t, f[2]))
+        low[0] = low[0] + 1 if mag < cfg.lost_n else 0
+        return low[0] > 10
 
     while travelled < cfg.twist_travel_m:
         here = arm.position()
-        arm.line(here + cfg.direction_step_m * direction + 0.005 * direction, stop=stop, speed=0.03)
-        travelled += float(np.linalg.norm(arm.position() - here))
-        if state["why"]:
-            return str(state["why"]), travelled
+        _, stopped = arm.line(
+            here + (cfg.direction_step_m + 0.005) * direction,
+            stop=lost,
+            speed=cfg.twist_speed_m_s,
+            cap_n=cfg.twist_done_n,
+            settle_s=0.0,
+        )
+        travelled = float(np.linalg.norm(arm.position() - contact))
+        _log.info(
+            "twist: at %s travel %.3f force %s stalled %s",
+            np.round(arm.position(), 3),
+            travelled,
+            np.round(arm.force_world(), 1),
+            arm.stalled,
+        )
+        if stopped:
+            return "lost", travelled
+        if arm.stalled:
+            return ("done" if travelled >= cfg.twist_min_m else "short"), travelled
         f = arm.force_world()
         fp = float(f @ t) * t + float(f[2]) * up
         if float(np.linalg.norm(fp)) > cfg.lost_n:
@@ -530,6 +714,7 @@ def open_room_door(
     config: DoorConfig | None = None,
     rng: np.random.Generator,
     traverse: bool = True,
+    on_phase: Callable[[str], None] | None = None,
 ) -> DoorResult:
     """Open a room door from a coarse point near its lever and (optionally) drive through.
 
@@ -540,6 +725,7 @@ def open_room_door(
     config : thresholds and distances (documented defaults).
     rng : seeded generator (joint-space planner).
     traverse : after opening, drive through the doorway.
+    on_phase : called with the name of each phase as it starts (progress, timing).
 
     Returns
     -------
@@ -549,6 +735,9 @@ def open_room_door(
     cfg = config or DoorConfig()
     point = np.asarray(point_world, dtype=np.float64).reshape(3)
     sess = _Session(robot, cfg, rng)
+    sess.on_phase = on_phase
+    if on_phase is not None:
+        on_phase(sess.phase)
     try:
         return _run(sess, point, traverse)
     except Exception:
@@ -572,7 +761,9 @@ def _run(sess: _Session, point: FloatArray, traverse: bool) -> DoorResult:
     pre = on + 0.14 * n - 0.14 * up  # below the lever: its own reach is better there
     if not arm.go(pre):
         return _fail(sess, FailureMode.IK_FAILURE)
-    contact = _touch_along(arm, pre, -n, 0.2, n, cfg.contact_n)
+    near = on + 0.04 * n - 0.14 * up  # quickly to 4 cm in front of the fitted surface
+    arm.line(near)
+    contact = _touch_along(arm, near, -n, 0.2, n, cfg.contact_n)
     if contact is None:
         return _fail(sess, FailureMode.HANDLE_NOT_FOUND)
     face = on + float((contact - on) @ n) * n  # the door surface at the point, by touch
@@ -586,9 +777,8 @@ def _run(sess: _Session, point: FloatArray, traverse: bool) -> DoorResult:
         top = depth + j * cfg.search_step_m * t + cfg.search_above_m * up
         arm.line(top + 0.06 * n)
         arm.line(top)
-        found = _touch_along(
-            arm, top, -up, cfg.search_above_m + cfg.search_below_m, up, cfg.contact_n
-        )
+        travel = cfg.search_above_m + cfg.search_below_m
+        found = _touch_along(arm, top, -up, travel, up, cfg.contact_n, cfg.sweep_speed_m_s)
         arm.line(top)
         arm.line(top + 0.06 * n)
         if found is not None:
@@ -600,24 +790,30 @@ def _run(sess: _Session, point: FloatArray, traverse: bool) -> DoorResult:
     arm.line(found + 0.04 * up)
     # 4. which end moves
     sess.phase = "probe"
-    ends: dict[int, tuple[str, float]] = {}
+    sess.learned["X_world_handle"] = Pose(found - 0.01 * up, arm.quat)
+    ends: dict[int, tuple[str, float, float]] = {}
     for sd in (-1, 1):
-        ends[sd] = _press(arm, found + sd * cfg.probe_offset_m * t, cfg)
+        ends[sd] = _press(arm, found + sd * cfg.probe_offset_m * t, cfg, t)
         if ends[sd][0] == "none":  # beyond the bar's end: probe half as far out
-            ends[sd] = _press(arm, found + sd * cfg.probe_offset_m / 2 * t, cfg)
+            ends[sd] = _press(arm, found + sd * cfg.probe_offset_m / 2 * t, cfg, t)
     sess.notes.append(
-        f"lever ends: left {ends[-1][0]} ({ends[-1][1]:.1f} N), "
-        f"right {ends[1][0]} ({ends[1][1]:.1f} N)"
+        f"lever ends: left {ends[-1][0]} ({ends[-1][1]:.1f} N, drift {ends[-1][2]:+.3f} m), "
+        f"right {ends[1][0]} ({ends[1][1]:.1f} N, drift {ends[1][2]:+.3f} m)"
     )
     moving = [sd for sd, r in ends.items() if r[0] == "moves"]
     if len(moving) == 2:
-        # both go down: a lever needs clearly less force at its free end than near its spindle
-        lo_side = min(moving, key=lambda sd: ends[sd][1])
-        hi_side = -lo_side
-        if ends[hi_side][1] < cfg.lever_force_ratio * ends[lo_side][1]:
-            sess.notes.append("both ends move alike: not a lever")
-            return _fail(sess, FailureMode.HANDLE_NOT_FOUND)
-        moving = [lo_side]
+        # both went down: the hand slid towards the free end on both (the bar's top slopes
+        # down that way); without a clear drift, a lever needs clearly less force at its
+        # free end than near its spindle
+        drift = ends[-1][2] + ends[1][2]
+        if abs(drift) >= cfg.drift_m:
+            moving = [1 if drift > 0 else -1]
+        else:
+            lo_side = min(moving, key=lambda sd: ends[sd][1])
+            if ends[-lo_side][1] < cfg.lever_force_ratio * ends[lo_side][1]:
+                sess.notes.append("both ends move alike: not a lever")
+                return _fail(sess, FailureMode.HANDLE_NOT_FOUND)
+            moving = [lo_side]
     if not moving:
         if any(r[0] == "rigid" for r in ends.values()):
             sess.learned["locked"] = True
@@ -625,7 +821,6 @@ def _run(sess: _Session, point: FloatArray, traverse: bool) -> DoorResult:
         return _fail(sess, FailureMode.HANDLE_NOT_FOUND)
     side = moving[0]
     sess.learned["lever_direction"] = "clockwise" if side > 0 else "counter_clockwise"
-    sess.learned["X_world_handle"] = Pose(found - 0.01 * up, arm.quat)
     if span is not None:
         lo, hi = span
         sess.learned["doorway_width_m"] = hi - lo
@@ -634,7 +829,8 @@ def _run(sess: _Session, point: FloatArray, traverse: bool) -> DoorResult:
         sess.learned["hinge"] = "left" if abs(hi - u_found) < abs(u_found - lo) else "right"
     # 5. twist
     sess.phase = "twist"
-    how, travel = _twist(arm, found + side * cfg.probe_offset_m * t, surface, cfg)
+    arm.line(arm.position() + 0.03 * up)
+    how, travel = _twist(arm, found + side * cfg.twist_offset_m * t, surface, cfg)
     sess.notes.append(f"twist {how} after {travel:.3f} m")
     if how != "done":
         return _fail(sess, FailureMode.CONTACT_LOST if how == "lost" else FailureMode.LOCKED)
@@ -648,10 +844,12 @@ def _run(sess: _Session, point: FloatArray, traverse: bool) -> DoorResult:
 
     def push_stop(f: FloatArray) -> bool:
         pushed.append(float(-(f @ n)))
-        return float(f @ n) > cfg.limit_n
+        return float(f @ n) > cfg.stop_n
 
     arm.line(
-        held - (cfg.lever_depth_m + cfg.push_test_m) * n - 0.01 * up, stop=push_stop, speed=0.03
+        held - (cfg.lever_depth_m + cfg.push_test_m) * n - 0.01 * up,
+        stop=push_stop,
+        speed=cfg.touch_speed_m_s,
     )
     _, after = _depth_change(robot, look, None, surface, span_u)
     moved = after - before
@@ -664,19 +862,21 @@ def _run(sess: _Session, point: FloatArray, traverse: bool) -> DoorResult:
     # 7. push the leaf open with the hand (above the lever), then drive through
     sess.phase = "push"
     here = arm.position()
-    arm.line(here + 0.06 * n + 0.02 * up)
-    arm.line(here + 0.06 * n - 0.12 * up)
+    # let the lever return slowly under the hand (above its rest), then out and below it
+    arm.line(here + 0.09 * up, speed=cfg.touch_speed_m_s)
+    arm.line(here + 0.12 * n + 0.09 * up)
+    arm.line(here + 0.12 * n - 0.12 * up)
     blocked: list[bool] = []
 
     def leaf_stop(f: FloatArray) -> bool:
-        if float(f @ n) > cfg.limit_n:
+        if float(f @ n) > cfg.stop_n or float(np.linalg.norm(f)) > cfg.stop_n:
             blocked.append(True)
             return True
         return False
 
-    reach = here - 0.28 * n - 0.12 * up
-    arm.line(reach, stop=leaf_stop, speed=0.05)
-    if blocked:
+    reach = here - 0.34 * n - 0.12 * up
+    arm.line(reach, stop=leaf_stop, speed=cfg.push_speed_m_s)
+    if blocked or arm.stalled:  # the leaf needs more than stop_n
         return _fail(sess, FailureMode.BLOCKED)
     if not traverse:
         sess.phase = "done"
@@ -707,18 +907,25 @@ def _traverse(
         p = here + (i / steps) * lateral * t
         if not robot.move_base(BasePose(float(p[0]), float(p[1]), yaw)):
             return _fail(sess, FailureMode.BLOCKED)
-        if float(arm.force_world() @ n) > cfg.limit_n:
+        if float(arm.force_world() @ n) > cfg.stop_n:
             return _fail(sess, FailureMode.BLOCKED)
     # drive through in steps; the arm, stiff in the base frame, pushes the leaf aside
     base0 = robot.base_pose()
     b0 = np.array([base0.x, base0.y, 0.0])
     distance = float((b0 - centre) @ n) + cfg.traverse_beyond_m
-    steps = max(1, int(distance / 0.05))
-    for i in range(1, steps + 1):
-        p = b0 - (i / steps) * distance * n
+    # 1 cm steps in free space, 5 mm steps while the hand feels the leaf (the stiff arm
+    # turns each step into force, ~8 N per cm against a blocked leaf)
+    done_m = 0.0
+    force = arm.force_world()
+    while done_m < distance - 1e-9:
+        step = 0.01 if float(np.linalg.norm(force)) < cfg.contact_n else 0.005
+        done_m = min(distance, done_m + step)
+        p = b0 - done_m * n
         ok = robot.move_base(BasePose(float(p[0]), float(p[1]), yaw))
-        if float(arm.force_world() @ n) > cfg.limit_n or not ok:
-            sess.notes.append(f"stopped after {i * distance / steps:.2f} m of {distance:.2f} m")
+        arm.step(0.05)
+        force = arm.force_world()
+        if float(np.linalg.norm(force)) > cfg.traverse_stop_n or not ok:
+            sess.notes.append(f"stopped after {done_m:.2f} m of {distance:.2f} m")
             return _fail(sess, FailureMode.BLOCKED)
     sess.phase = "done"
     sess.learned["traversed"] = True
