@@ -94,17 +94,25 @@ def run_serve(args: argparse.Namespace) -> int:
         recorder.log_map(service.map)
         service.add_listener(lambda _events: recorder.log_map(service.map))
         sim = None
+        web = None
         if args.sim:
             from robot_iface.service._sim import attach_sim
 
             sim = attach_sim(
                 service, args.sim, robot_id=args.robot_id, seed=args.seed, recorder=recorder
             )
+            from robot_iface.service._web import mount_operator
+
+            web = mount_operator(service, sim, kitchen=args.sim)
         ready = {"ready": True, **service.endpoints, "robot": args.robot_id if args.sim else None}
+        if web is not None and service.http is not None:
+            ready["operator"] = service.http.url + "/"
         print(json.dumps(ready), flush=True)
         try:
             stop.wait()
         finally:
+            if web is not None:
+                web.close()
             if sim is not None:
                 service.close()  # stop tasks before the simulator goes away
                 sim.close()
