@@ -54,6 +54,12 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--no-zenoh", action="store_true", help="serve HTTP only")
     p.add_argument("--http", metavar="HOST:PORT", help="serve the SPARQL 1.1 protocol over HTTP")
+    p.add_argument(
+        "--robot-only",
+        action="store_true",
+        help="do not answer the map's zenoh keys (kb/sparql, kb/update): for robot processes "
+        "on a map that one map service serves (each answerer would apply an update)",
+    )
     p.add_argument("--sim", metavar="KITCHEN", help="serve a simulated robot in this kitchen")
     p.add_argument("--robot-id", default="sim_robot", metavar="ID", help="default: sim_robot")
     p.add_argument("--seed", type=int, default=0, help="simulator seed (default 0)")
@@ -85,6 +91,7 @@ def run_serve(args: argparse.Namespace) -> int:
         http=args.http,
         robot_id=args.robot_id,
         config=config,
+        serve_map=not args.robot_only,
     )
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

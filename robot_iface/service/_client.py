@@ -175,22 +175,33 @@ class ZenohClient:
         sub = self.session.declare_subscriber(
             f"{self.prefix}/robot/{robot}/tasks/{task}", on_sample
         )
+        deadline = time.monotonic() + timeout_s
+
+        def ask() -> dict[str, Any] | None:
+            # while the link is down no reply comes: keep asking until the deadline
+            try:
+                return self.status(robot, task)
+            except RobotLinkError:
+                if time.monotonic() >= deadline:
+                    raise
+                return None
+
         try:
-            latest = self.status(robot, task)
+            first = ask()
+            latest: dict[str, Any] = first if first is not None else {"seq": 0}
             seen = int(latest.get("seq", 0))
-            if on_status is not None:
+            if on_status is not None and first is not None:
                 on_status(latest)
-            deadline = time.monotonic() + timeout_s
             while latest.get("status") not in _FINAL:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise RobotLinkError(f"task {task} not finished after {timeout_s:g} s")
                 try:
-                    st = updates.get(timeout=min(left, 1.0))
+                    st: dict[str, Any] | None = updates.get(timeout=min(left, 1.0))
                 except queue.Empty:
                     # a lost publication (link drop) is healed by asking again
-                    st = self.status(robot, task)
-                if int(st.get("seq", 0)) <= seen:
+                    st = ask()
+                if st is None or int(st.get("seq", 0)) <= seen:
                     continue
                 seen = int(st["seq"])
                 latest = st

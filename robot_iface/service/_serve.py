@@ -57,6 +57,7 @@ class ServeOptions:
     http: str | None = None
     robot_id: str = "sim_robot"
     config: ServiceConfig = field(default_factory=ServiceConfig)
+    serve_map: bool = True
 
 
 def _pid_alive(pid: int) -> bool:
@@ -266,7 +267,9 @@ class Service:
                     config_file=options.config.zenoh_config_file,
                     multicast=options.multicast,
                 )
-                self.zenoh = ZenohService(cfg, self.engine, options.config)
+                self.zenoh = ZenohService(
+                    cfg, self.engine, options.config, serve_map=options.serve_map
+                )
             self._write_service_file()
         except BaseException:
             self.close()

@@ -141,6 +141,9 @@ class ZenohService:
     engine : the SPARQL engine (the map).
     config : credentials, key prefix, ``trust_acl``.
     workers : threads that answer queries (a slow query never blocks zenoh's own threads).
+    serve_map : answer ``P/kb/sparql`` and ``P/kb/update``. Off for robot processes that
+        share a map served by another process: every answerer of ``P/kb/update`` would
+        apply an update, so one shared map needs exactly one.
     """
 
     def __init__(
@@ -150,6 +153,7 @@ class ZenohService:
         config: ServiceConfig,
         *,
         workers: int = 8,
+        serve_map: bool = True,
     ) -> None:
         self.engine = engine
         self.config = config
@@ -168,12 +172,13 @@ class ZenohService:
         p = self.prefix
         self._events = self.session.declare_publisher(f"{p}/kb/events")
         self._decl.append(self._events)
-        self._decl.append(
-            self.session.declare_queryable(f"{p}/kb/sparql", self._dispatch(self._on_sparql))
-        )
-        self._decl.append(
-            self.session.declare_queryable(f"{p}/kb/update", self._dispatch(self._on_update))
-        )
+        if serve_map:
+            self._decl.append(
+                self.session.declare_queryable(f"{p}/kb/sparql", self._dispatch(self._on_sparql))
+            )
+            self._decl.append(
+                self.session.declare_queryable(f"{p}/kb/update", self._dispatch(self._on_update))
+            )
 
     # lifecycle ------------------------------------------------------------------------------
     def __enter__(self) -> ZenohService:

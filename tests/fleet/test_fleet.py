@@ -29,9 +29,14 @@ def test_what_r1_learns_r2_reopens_from_the_shared_map(tmp_path: Path) -> None:
         procs.append(ServeProcess(*common))  # the map service
         # robots start one after the other: each writes the kitchen's prior map if missing
         for rid in ("r1", "r2"):
-            procs.append(ServeProcess(*common, "--sim", "kitchen1", "--robot-id", rid))
+            procs.append(
+                ServeProcess(*common, "--sim", "kitchen1", "--robot-id", rid, "--robot-only")
+            )
             assert procs[-1].info["robot"] == rid
         with ZenohClient([router.endpoint], token=TOKEN, timeout_s=20) as client:
+            # only the map service answers the map's keys (an update is applied once)
+            replies = client.request("artimap/kb/sparql", "ASK { ?s ?p ?o }")
+            assert len(replies) == 1, replies
             acc = client.task("r1", {"action": "explore", "object": DRAWER})
             learned = wait_through_drops(client, "r1", acc["task"], timeout_s=600)
             assert learned["status"] == "succeeded", learned
