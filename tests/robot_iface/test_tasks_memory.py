@@ -23,6 +23,7 @@ from robot_iface._cli_demo import object_iri, write_prior_map
 from robot_iface.sim import SimConfig, SimRobot
 from robot_iface.skills import gripper_pose_for_handle
 from robot_iface.tasks import TaskConfig, model_to_record
+from tests.robot_iface.sim.helpers import stand_in_front
 
 pytestmark = [pytest.mark.sim, pytest.mark.slow]
 
@@ -60,6 +61,8 @@ class Known:
             HandleRecord(handle.iri, self.iri, handle.kind, X_handle, handle.specular),
             robot="test",
         )
+        # the robot was left in front of the drawer (as after exploring it)
+        stand_in_front(self.robot, f"kitchen1/{OBJ}", distance_m=1.0)
 
     def truth(self):
         return self.robot.world.ground_truth(f"kitchen1/{OBJ}")
@@ -157,5 +160,24 @@ def test_reopen_into_the_end_stop_ends_there_not_in_a_timeout(cfg: TaskConfig) -
         assert "end stop" in note or "reached" in note, note
         assert k.truth().opening >= stroke - 0.02
         assert not opened.relearned
+    finally:
+        k.close()
+
+
+def test_a_part_moved_since_it_was_left_is_found_by_its_reconstruction(
+    cfg: TaskConfig, tmp_path: Path
+) -> None:
+    k = Known()
+    try:
+        with_parts = TaskConfig(cache_dir=cfg.cache_dir, parts_dir=tmp_path / "parts")
+        opened = tasks.open(k.smap, k.robot, k.iri, config=with_parts)
+        assert opened.succeeded and opened.part is not None, opened.episode.note
+        # someone pushes the drawer nearly shut: the map still says open, and the handle
+        # lies beyond the grasp's search along the model
+        k.robot.world.set_opening(f"kitchen1/{OBJ}", 0.03)
+        closed = tasks.close(k.smap, k.robot, k.iri, config=cfg)
+        summary = [(e.outcome, e.failure_mode, e.note) for e in closed.episodes]
+        assert closed.succeeded, summary
+        assert k.truth().opening <= 0.02
     finally:
         k.close()
