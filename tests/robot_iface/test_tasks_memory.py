@@ -179,5 +179,8 @@ def test_a_part_moved_since_it_was_left_is_found_by_its_reconstruction(
         summary = [(e.outcome, e.failure_mode, e.note) for e in closed.episodes]
         assert closed.succeeded, summary
         assert k.truth().opening <= 0.02
+        # the first attempt found no handle where the map had it; the part was seen nearly
+        # shut and the second attempt closed it from there
+        assert [e.failure_mode for e in closed.episodes] == ["handle_not_found", None], summary
     finally:
         k.close()
