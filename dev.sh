@@ -21,7 +21,7 @@ find_python() {
     return 1
 }
 
-setup() {
+browser() {
     # the operator page's browser tests drive Debian's chromium through playwright (which
     # never downloads a browser here); as root on Debian/Ubuntu, install it when missing
     if ! command -v chromium >/dev/null 2>&1; then
@@ -34,6 +34,9 @@ setup() {
                 "(as root: apt-get install chromium)" >&2
         fi
     fi
+}
+
+setup() {
     local stamp="$VENV/.artimap-installed"
     if [ -f "$stamp" ] && [ "$stamp" -nt pyproject.toml ] && [ "$stamp" -nt constraints.txt ]; then
         return 0
@@ -54,6 +57,7 @@ cmd=${1:-help}
 shift || true
 case "$cmd" in
     setup)
+        browser
         setup
         ;;
     demo)
@@ -61,6 +65,7 @@ case "$cmd" in
         exec "$VENV/bin/artimap" demo "$@"
         ;;
     test)
+        browser
         setup
         echo "== ruff check"
         "$VENV/bin/ruff" check .
