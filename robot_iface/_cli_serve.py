@@ -108,9 +108,11 @@ def run_serve(args: argparse.Namespace) -> int:
             sim = attach_sim(
                 service, args.sim, robot_id=args.robot_id, seed=args.seed, recorder=recorder
             )
+            from robot_iface.service._sim import sim_object_iri
             from robot_iface.service._web import mount_operator
 
-            web = mount_operator(service, sim, kitchen=args.sim)
+            # objects taught on the page go to the served kitchen (IRIs as the demo's)
+            web = mount_operator(service, sim, kitchen=sim_object_iri(args.sim))
         ready = {"ready": True, **service.endpoints, "robot": args.robot_id if args.sim else None}
         if web is not None and service.http is not None:
             ready["operator"] = service.http.url + "/"
