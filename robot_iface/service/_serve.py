@@ -133,6 +133,9 @@ class RobotThread:
     """
 
     def __init__(self, factory: Callable[[], Any]) -> None:
+        #: held by whoever drives the robot through a task (the zenoh task queue, the
+        #: operator page), so two clients never move one robot at once
+        self.task_lock = threading.Lock()
         self._jobs: queue.Queue[tuple[Callable[[], Any], Future[Any]] | None] = queue.Queue()
         self._ready: Future[Any] = Future()
         self._thread = threading.Thread(

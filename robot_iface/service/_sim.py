@@ -112,6 +112,14 @@ class SimTaskExecutor:
         return resolve_object(self.map, request)
 
     def __call__(self, request: TaskRequest, object_iri: str, context: TaskContext) -> TaskOutcome:
+        # one driver at a time: the operator page's tasks take the same lock
+        lock = getattr(self.robot, "task_lock", None)
+        if lock is None:
+            return self._execute(request, object_iri, context)
+        with lock:
+            return self._execute(request, object_iri, context)
+
+    def _execute(self, request: TaskRequest, object_iri: str, context: TaskContext) -> TaskOutcome:
         try:
             tasks = importlib.import_module("robot_iface.tasks")
         except ImportError as exc:

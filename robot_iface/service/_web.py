@@ -588,16 +588,34 @@ class OperatorWeb:
         view: TaskView,
         work: Callable[[Any, TaskView], None],
     ) -> dict[str, Any]:
+        lock = getattr(self.robot, "task_lock", None)
+        if lock is not None and not lock.acquire(blocking=False):
+            raise ServiceError(
+                "busy",
+                "the robot is running a task of another client (a zenoh task request); wait "
+                "for it to end",
+                status=409,
+            )
         rid = data.get("request_id")
         if isinstance(rid, str):
             self._requests[rid] = view.id
         self._stop.clear()
         self._task = view
         self._thread = threading.Thread(
-            target=self._run, args=(view, work), name=f"operator-{view.action}", daemon=True
+            target=self._run_locked,
+            args=(view, work, lock),
+            name=f"operator-{view.action}",
+            daemon=True,
         )
         self._thread.start()
         return {**self.status(), "accepted": view.id, "duplicate": False}
+
+    def _run_locked(self, view: TaskView, work: Callable[[Any, TaskView], None], lock: Any) -> None:
+        try:
+            self._run(view, work)
+        finally:
+            if lock is not None:
+                lock.release()
 
     def _run(self, view: TaskView, work: Callable[[Any, TaskView], None]) -> None:
         robot = _Stoppable(self.robot, self._stop)
