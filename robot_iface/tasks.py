@@ -352,9 +352,20 @@ def explore(
     return _write_explore(smap, robot, prior, handle, out, wall_start, t0)
 
 
-def _wall(wall_start: datetime, t0: float, t: float) -> datetime:
-    """Wall-clock time of robot time ``t`` (robot clocks may run faster than real time)."""
-    return wall_start + timedelta(seconds=max(0.0, t - t0))
+def _wall(wall_start: datetime, t0: float, t: float, robot_end: float | None = None) -> datetime:
+    """Wall-clock time of robot time ``t`` of a task that started at ``wall_start`` (robot
+    time ``t0``) and ends now (robot time ``robot_end``).
+
+    A robot clock may run faster than real time (a simulator): the robot times are then
+    compressed into the task's real duration, so no episode is stamped after the task
+    ended (the next task's episodes must come later: the last one says where a part was
+    left).
+    """
+    dt = max(0.0, t - t0)
+    if robot_end is not None and robot_end > t0:
+        wall_span = max(0.0, (_now() - wall_start).total_seconds())
+        dt *= min(1.0, wall_span / (robot_end - t0))
+    return wall_start + timedelta(seconds=dt)
 
 
 def _write_explore(  # noqa: PLR0917
@@ -401,6 +412,7 @@ def _write_explore(  # noqa: PLR0917
             records.append(feats)
     actions = {"explore": "explore", "close": "close", "reopen": "open", "close_again": "close"}
     episodes = []
+    robot_end = robot.now()
     model_iri = model_rec.iri if model_rec is not None else None
     for ph in out.phases:
         q = ph.q_reached
@@ -421,8 +433,8 @@ def _write_explore(  # noqa: PLR0917
                 actions[ph.name],
                 robot,
                 ph_c,
-                _wall(wall_start, t0, ph.start_s),
-                _wall(wall_start, t0, ph.end_s),
+                _wall(wall_start, t0, ph.start_s, robot_end),
+                _wall(wall_start, t0, ph.end_s, robot_end),
                 model_iri,
             )
         )
@@ -680,8 +692,8 @@ def _operate(  # noqa: PLR0917
         action,
         robot,
         out.phase,
-        _wall(wall_start, t0, out.phase.start_s),
-        _wall(wall_start, t0, out.phase.end_s),
+        _wall(wall_start, t0, out.phase.start_s, robot.now()),
+        _wall(wall_start, t0, out.phase.end_s, robot.now()),
         rec.iri,
         note,
     )
