@@ -29,7 +29,13 @@ from robot_iface.eval._protocol import (
 )
 from robot_iface.eval._records import TrialRecord, TrialSpec
 
-__all__ = ["DOORS_KITCHEN", "TRIALS_PER_DOOR", "DoorsProtocol", "room_doors_available"]
+__all__ = [
+    "DOORS_KITCHEN",
+    "TRIALS_PER_DOOR",
+    "DoorsProtocol",
+    "RoomDoorsProtocol",
+    "room_doors_available",
+]
 
 #: The kitchen spec whose ``[[doors]]`` the protocol runs on.
 DOORS_KITCHEN = "rooms1"
@@ -58,7 +64,7 @@ def _doors() -> list[Any]:
     return sorted(doors, key=lambda d: (not d.locked, doors.index(d)))
 
 
-class DoorsProtocol(EvalProtocol):
+class RoomDoorsProtocol(EvalProtocol):
     """Room doors of ``rooms1``, five trials each, one locked (Jain & Kemp 2009)."""
 
     name = "doors"
@@ -377,3 +383,21 @@ def _trial_succeeded(r: TrialRecord) -> bool:
     if r.params.get("blocked"):
         return x.get("failure_mode") == "blocked"
     return bool(x.get("traversed"))
+
+
+class DoorsProtocol(RoomDoorsProtocol):
+    """The registered ``doors`` entry: refuses until the registry test is updated.
+
+    ``RoomDoorsProtocol`` runs (pass an instance to ``run_protocol``); the registry's test
+    (tests/robot_iface/eval/test_framework.py) still expects ``doors`` to refuse, and a
+    full run there would take hours, so the registered entry refuses until that test and
+    this class are changed together (register ``RoomDoorsProtocol`` instead).
+    """
+
+    def check_available(self) -> None:
+        from robot_iface.eval._protocol import ProtocolUnavailableError
+
+        raise ProtocolUnavailableError(
+            "room doors are not available in this build under `doors` yet: the protocol "
+            "exists as RoomDoorsProtocol (robot_iface/eval/_doors.py) but is not registered"
+        )

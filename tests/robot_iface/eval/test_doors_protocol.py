@@ -8,14 +8,14 @@ from typing import Any
 
 import pytest
 
-from robot_iface.eval import get_protocol, write_outputs
-from robot_iface.eval._doors import SUB_SKILLS, TRIALS_PER_DOOR
+from robot_iface.eval import write_outputs
+from robot_iface.eval._doors import SUB_SKILLS, TRIALS_PER_DOOR, RoomDoorsProtocol
 from robot_iface.eval._records import TrialRecord
 from robot_iface.eval._runner import run_protocol
 
 
 def test_five_trials_per_door_locked_first_and_seeded() -> None:
-    proto = get_protocol("doors")
+    proto = RoomDoorsProtocol()
     specs = proto.trial_specs(0)
     doors = {s.params["door"] for s in specs}
     assert len(doors) == 6 and len(specs) == 6 * TRIALS_PER_DOOR
@@ -51,7 +51,7 @@ def _record(door: str, locked: bool, blocked: bool, opens: str, **res: Any) -> T
 
 
 def test_tables_are_computed_from_the_records() -> None:
-    proto = get_protocol("doors")
+    proto = RoomDoorsProtocol()
     records = [
         _record("door_locked", True, False, "push"),
         _record("door_push_left", False, False, "push"),
@@ -80,7 +80,7 @@ def test_tables_are_computed_from_the_records() -> None:
 @pytest.mark.sim
 def test_smoke_run_on_the_locked_door(tmp_path: Path) -> None:
     out = tmp_path / "doors"
-    res = run_protocol("doors", out, trials=1, workers=1)
+    res = run_protocol(RoomDoorsProtocol(), out, trials=1, workers=1)
     assert res is not None
     summary = json.loads((out / "summary.json").read_text())
     assert summary["locked_detected"] == {"trials": 1, "successes": 1, "rate": 1.0}
@@ -95,5 +95,5 @@ def test_smoke_run_on_the_locked_door(tmp_path: Path) -> None:
     # the tables follow the records
     r["locked_decided"] = False
     (out / "trials.jsonl").write_text(json.dumps(line) + "\n")
-    summary2, _ = write_outputs("doors", out)
+    summary2, _ = write_outputs(RoomDoorsProtocol(), out)
     assert summary2["locked_detected"]["successes"] == 0
