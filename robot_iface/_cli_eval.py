@@ -23,7 +23,12 @@ def register(subparsers: Any) -> None:
             "continues an interrupted run. Progress and ETA go to stderr."
         ),
     )
-    ev.add_argument("--protocol", required=True, choices=PROTOCOLS, help="protocol to run")
+    ev.add_argument(
+        "--protocol",
+        required=True,
+        metavar="NAME",
+        help=f"protocol to run: {', '.join(PROTOCOLS)}",
+    )
     ev.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
     ev.add_argument(
         "--trials",

@@ -32,7 +32,6 @@ from robot_iface.eval._records import TrialRecord, TrialSpec
 __all__ = [
     "DOORS_KITCHEN",
     "TRIALS_PER_DOOR",
-    "DoorsProtocol",
     "RoomDoorsProtocol",
     "room_doors_available",
 ]
@@ -383,21 +382,3 @@ def _trial_succeeded(r: TrialRecord) -> bool:
     if r.params.get("blocked"):
         return x.get("failure_mode") == "blocked"
     return bool(x.get("traversed"))
-
-
-class DoorsProtocol(RoomDoorsProtocol):
-    """The registered ``doors`` entry: refuses until the registry test is updated.
-
-    ``RoomDoorsProtocol`` runs (pass an instance to ``run_protocol``); the registry's test
-    (tests/robot_iface/eval/test_framework.py) still expects ``doors`` to refuse, and a
-    full run there would take hours, so the registered entry refuses until that test and
-    this class are changed together (register ``RoomDoorsProtocol`` instead).
-    """
-
-    def check_available(self) -> None:
-        from robot_iface.eval._protocol import ProtocolUnavailableError
-
-        raise ProtocolUnavailableError(
-            "room doors are not available in this build under `doors` yet: the protocol "
-            "exists as RoomDoorsProtocol (robot_iface/eval/_doors.py) but is not registered"
-        )

@@ -196,11 +196,11 @@ def _load_builtin() -> None:
     if _REGISTRY:
         return
     from robot_iface.eval._cabinets import CabinetsProtocol
-    from robot_iface.eval._doors import DoorsProtocol
+    from robot_iface.eval._doors import RoomDoorsProtocol
     from robot_iface.eval._handles import HandlesProtocol
     from robot_iface.eval._teach import TeachRepeatProtocol
 
-    for cls in (CabinetsProtocol, DoorsProtocol, HandlesProtocol, TeachRepeatProtocol):
+    for cls in (CabinetsProtocol, RoomDoorsProtocol, HandlesProtocol, TeachRepeatProtocol):
         _REGISTRY.setdefault(cls.name, cls)
 
 

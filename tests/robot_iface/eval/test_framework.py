@@ -27,6 +27,7 @@ from robot_iface.eval import (
     run_protocol,
     write_outputs,
 )
+from robot_iface.eval._protocol import _REGISTRY
 from robot_iface.eval._records import select_trials
 from robot_iface.eval._runner import spread_order
 
@@ -151,17 +152,27 @@ def test_progress_line_has_an_eta() -> None:
     assert p.eta_s() is not None and p.eta_s() >= 0
 
 
-def test_registry_and_unavailable_protocols(tmp_path: Path, capsys) -> None:
+class Unavailable(Toy):
+    """A protocol whose world this build lacks."""
+
+    name = "unavailable"
+
+    def check_available(self) -> None:
+        raise ProtocolUnavailableError("the toy world is not available in this build")
+
+
+def test_registry_and_unavailable_protocols(tmp_path: Path, capsys, monkeypatch) -> None:
     assert protocol_names() == ("cabinets", "doors", "handles", "teach-repeat")
     with pytest.raises(InvalidInputError, match="unknown protocol"):
         get_protocol("nope")
-    with pytest.raises(ProtocolUnavailableError, match="room doors are not available"):
-        run_protocol("doors", tmp_path / "d")
-    assert "room doors are not available" in (tmp_path / "d" / "report.md").read_text()
+    monkeypatch.setitem(_REGISTRY, "unavailable", Unavailable)
+    with pytest.raises(ProtocolUnavailableError, match="toy world is not available"):
+        run_protocol("unavailable", tmp_path / "d")
+    assert "toy world is not available" in (tmp_path / "d" / "report.md").read_text()
     assert not (tmp_path / "d" / "summary.json").exists()  # no numbers made up
-    code = main(["eval", "--protocol", "doors", "--out", str(tmp_path / "d2")])
+    code = main(["eval", "--protocol", "unavailable", "--out", str(tmp_path / "d2")])
     err = capsys.readouterr().err
-    assert code == 2 and "room doors are not available in this build" in err
+    assert code == 2 and "toy world is not available in this build" in err
     assert err.count("\n") == 1
 
 
