@@ -382,6 +382,19 @@ class BaseCandidate:
     mean_score: float
 
 
+def _grid_around(centre: FloatArray, cfg: BasePlacementConfig) -> FloatArray:
+    """(K, 2) floor points on a ``cfg.step_m`` grid between 0.2 m and ``cfg.max_distance_m``
+    of ``centre`` (x, y)."""
+    r = cfg.max_distance_m
+    gx = np.arange(centre[0] - r, centre[0] + r + 1e-9, cfg.step_m)
+    gy = np.arange(centre[1] - r, centre[1] + r + 1e-9, cfg.step_m)
+    xx, yy = np.meshgrid(gx, gy, indexing="ij")
+    cand = np.column_stack([xx.ravel(), yy.ravel()])
+    dist = np.linalg.norm(cand - centre[:2], axis=1)
+    out: FloatArray = cand[(dist <= r) & (dist >= 0.2)]
+    return out
+
+
 def place_base(
     rmap: ReachabilityMap,
     targets_world: Sequence[Pose],
@@ -410,13 +423,7 @@ def place_base(
         raise InvalidInputError("targets_world must hold at least one pose")
     pos_w, yaw_w, _ = _pose_features(targets_world)
     centre = pos_w.mean(axis=0)
-    r = cfg.max_distance_m
-    gx = np.arange(centre[0] - r, centre[0] + r + 1e-9, cfg.step_m)
-    gy = np.arange(centre[1] - r, centre[1] + r + 1e-9, cfg.step_m)
-    xx, yy = np.meshgrid(gx, gy, indexing="ij")
-    cand = np.column_stack([xx.ravel(), yy.ravel()])
-    dist = np.linalg.norm(cand - centre[:2], axis=1)
-    cand = cand[(dist <= r) & (dist >= 0.2)]
+    cand = _grid_around(centre, cfg)
     cand = _free_footprints(cand, world, swept_points_world, cfg)
     if len(cand) == 0:
         return []
@@ -852,13 +859,7 @@ def place_base_covering(
     swept = np.concatenate(clear) if clear else None
     pos_a, _, _ = _pose_features(approach_world)
     centre = pos_a.mean(axis=0)
-    r = cfg.max_distance_m
-    gx = np.arange(centre[0] - r, centre[0] + r + 1e-9, cfg.step_m)
-    gy = np.arange(centre[1] - r, centre[1] + r + 1e-9, cfg.step_m)
-    xx, yy = np.meshgrid(gx, gy, indexing="ij")
-    cand = np.column_stack([xx.ravel(), yy.ravel()])
-    dist = np.linalg.norm(cand - centre[:2], axis=1)
-    cand = cand[(dist <= r) & (dist >= 0.2)]
+    cand = _grid_around(centre, cfg)
     cand = np.asarray(_free_footprints(cand, world, swept, cfg))
     if reachable_from is not None and len(cand):
         cand = cand[_connected(cand, np.asarray(reachable_from, dtype=np.float64), world, cfg)]
