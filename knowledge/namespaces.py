@@ -30,9 +30,11 @@ class ARTIMAP(DefinedNamespace):
     CabinetDoor: URIRef
     Cancelled: URIRef
     Clean: URIRef
+    Clockwise: URIRef
     Close: URIRef
     ConfigurationRange: URIRef
     ContactLost: URIRef
+    CounterClockwise: URIRef
     Dishwasher: URIRef
     DoorFeatures: URIRef
     Drawer: URIRef
@@ -43,12 +45,15 @@ class ARTIMAP(DefinedNamespace):
     GraspFailed: URIRef
     Handle: URIRef
     HandleNotFound: URIRef
+    HingeSide: URIRef
     IKFailure: URIRef
     Importer: URIRef
     Kitchen: URIRef
     KnobHandle: URIRef
     Learned: URIRef
+    LeftHinge: URIRef
     LegacyResource: URIRef
+    LeverDirection: URIRef
     LeverHandle: URIRef
     Locked: URIRef
     MapImport: URIRef
@@ -56,15 +61,19 @@ class ARTIMAP(DefinedNamespace):
     ModelSource: URIRef
     NotPushable: URIRef
     Open: URIRef
+    OpeningSide: URIRef
     Outcome: URIRef
     Oven: URIRef
     Point: URIRef
     Pose: URIRef
     Prior: URIRef
     PrismaticModel: URIRef
+    PullSide: URIRef
+    PushSide: URIRef
     ReconstructedPart: URIRef
     Refrigerator: URIRef
     RevoluteModel: URIRef
+    RightHinge: URIRef
     RigidModel: URIRef
     Robot: URIRef
     RoomDoor: URIRef
@@ -92,8 +101,10 @@ class ARTIMAP(DefinedNamespace):
     configurationReached: URIRef
     depth: URIRef
     direction: URIRef
+    doorFactsSeenAt: URIRef
     doorHeight: URIRef
     doorWidth: URIRef
+    doorwayWidth: URIRef
     endTime: URIRef
     failureMode: URIRef
     file: URIRef
@@ -110,13 +121,17 @@ class ARTIMAP(DefinedNamespace):
     hasPart: URIRef
     hasPose: URIRef
     height: URIRef
+    hingeSide: URIRef
     inKitchen: URIRef
     inlierRatio: URIRef
     label: URIRef
+    leverDirection: URIRef
+    lockedSeen: URIRef
     modelOf: URIRef
     modelSource: URIRef
     note: URIRef
     numberOfPoses: URIRef
+    openingSide: URIRef
     origin: URIRef
     outcome: URIRef
     pointCount: URIRef

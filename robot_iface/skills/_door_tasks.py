@@ -1,8 +1,9 @@
 """Room-door attempts written to the map: the episode and what was learned about the door.
 
 The learned facts (lever direction, hinge side, push or pull side, a locked lever seen,
-the doorway's width) are properties of the ``am:RoomDoor`` node (``ontologies/doors.ttl``,
-checked by ``ams:RoomDoorFactsShape``), written by ``write_door_facts`` as one
+the doorway's width) are properties of the ``am:RoomDoor`` node (terms of
+``ontologies/artimap.ttl`` in ``knowledge.namespaces.ARTIMAP``, checked by
+``ams:RoomDoorFactsShape``), written by ``write_door_facts`` as one
 SHACL-checked SPARQL update whose terms are rdflib nodes (``n3()``: IRIs checked, literals
 escaped), and read back with ``door_facts_of``.
 """
@@ -15,10 +16,11 @@ from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 
 import numpy as np
-from rdflib import XSD, Literal, Namespace, URIRef
+from rdflib import XSD, Literal, URIRef
 
 from articulation import FloatArray, Pose
 from knowledge import (
+    ARTIMAP,
     ArticulatedObjectRecord,
     EpisodeRecord,
     HandleRecord,
@@ -38,8 +40,8 @@ __all__ = [
     "write_door_facts",
 ]
 
-#: The artimap vocabulary; the room-door terms are defined in ontologies/doors.ttl.
-AM = Namespace("https://w3id.org/artimap#")
+#: The artimap vocabulary (closed: a misspelt room-door term raises AttributeError).
+AM = ARTIMAP
 _LEVER = {"clockwise": AM.Clockwise, "counter_clockwise": AM.CounterClockwise}
 _HINGE = {"left": AM.LeftHinge, "right": AM.RightHinge}
 _SIDE = {"push": AM.PushSide, "pull": AM.PullSide}

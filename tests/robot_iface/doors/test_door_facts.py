@@ -119,3 +119,22 @@ def test_shapes_refuse_a_second_lever_direction_and_a_wrong_value() -> None:
                 )
         facts = door_facts_of(smap, DOOR)
         assert (facts.lever_direction, facts.hinge) == ("clockwise", "right")
+
+
+def test_door_fact_terms_are_artimap_terms_in_the_maps_ontology() -> None:
+    # the terms are in the closed ARTIMAP namespace (a typo raises) and in the ontology
+    # graph every map holds
+    from knowledge import ARTIMAP
+
+    terms = [
+        ARTIMAP.leverDirection, ARTIMAP.hingeSide, ARTIMAP.openingSide, ARTIMAP.lockedSeen,
+        ARTIMAP.doorwayWidth, ARTIMAP.doorFactsSeenAt, ARTIMAP.Clockwise,
+        ARTIMAP.CounterClockwise, ARTIMAP.LeftHinge, ARTIMAP.RightHinge, ARTIMAP.PushSide,
+        ARTIMAP.PullSide,
+    ]  # fmt: skip
+    with pytest.raises(AttributeError):
+        _ = ARTIMAP.leverDirecton
+    smap = SemanticMap.open("memory:")
+    for term in terms:
+        answer = smap.query("ASK { GRAPH ?g { ?term a ?type } }", {"term": term})
+        assert isinstance(answer, dict) and answer["boolean"], term
