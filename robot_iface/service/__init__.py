@@ -7,7 +7,7 @@ to it; ``SparqlHttpServer`` and ``ZenohService`` are its two faces over one ``Sp
 from robot_iface.service._client import ZenohClient
 from robot_iface.service._config import SCOPES, Credential, Limits, ServiceConfig, load_config
 from robot_iface.service._events import classify_changes, watch_map
-from robot_iface.service._guard import TaskCancelled, TaskRobot
+from robot_iface.service._guard import FAULT_FAILURE_MODE, RobotFault, TaskCancelled, TaskRobot
 from robot_iface.service._http import SparqlHttpServer, parse_host_port
 from robot_iface.service._results import QueryAnswer
 from robot_iface.service._serve import (
@@ -35,10 +35,12 @@ from robot_iface.service._zenoh import ZenohService, bearer, zenoh_config
 
 __all__ = [  # noqa: RUF022 (plain sorted(), like the other packages)
     "Credential",
+    "FAULT_FAILURE_MODE",
     "Limits",
     "LockedRobot",
     "QueryAnswer",
     "Reply",
+    "RobotFault",
     "RobotThread",
     "SCOPES",
     "SERVICE_FILE",

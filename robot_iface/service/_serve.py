@@ -136,6 +136,8 @@ class RobotThread:
         #: held by whoever drives the robot through a task (the zenoh task queue, the
         #: operator page), so two clients never move one robot at once
         self.task_lock = threading.Lock()
+        #: the task executor serving this robot, if any (``attach_sim`` sets it)
+        self.executor: Any = None
         self._jobs: queue.Queue[tuple[Callable[[], Any], Future[Any]] | None] = queue.Queue()
         self._ready: Future[Any] = Future()
         self._thread = threading.Thread(

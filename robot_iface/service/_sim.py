@@ -15,7 +15,7 @@ import numpy as np
 
 from articulation.errors import ArtimapError, NotFoundError
 from knowledge import DATA, HANDLE_KINDS, SemanticMap
-from robot_iface.service._guard import TaskCancelled, TaskRobot
+from robot_iface.service._guard import FAULT_FAILURE_MODE, RobotFault, TaskCancelled, TaskRobot
 from robot_iface.service._sparql import ServiceError
 from robot_iface.service._tasks import TaskContext, TaskOutcome, TaskRequest
 
@@ -75,10 +75,14 @@ class SimTaskExecutor:
     optional keywords they accept (``to``, ``progress``, ``cancelled``, ``recorder``,
     ``config``) are passed when their signature has them.
 
-    Each task drives a ``TaskRobot`` around ``robot``: a ``cancel`` makes its next motion
-    command raise ``TaskCancelled``; the executor then stops the robot safely (gripper
-    open, hand backed off, arm back where the task started, base still) and writes an
-    episode with outcome ``cancelled`` whose note says where it stopped. With a recorder,
+    Each task drives a ``TaskRobot`` around ``robot``: a ``cancel`` makes the robot call in
+    progress (after its current physics step, on the simulated robot) or the next motion
+    command raise ``TaskCancelled``; the executor then stops the robot safely (base and
+    torso held, gripper open, hand backed off, arm back where the task started) and writes
+    an episode with outcome ``cancelled`` whose note says where it stopped. An arm error
+    the robot's driver reports (``RobotFault``) stops the task the same way without moving
+    the arm, and the episode is ``failed`` (``FAULT_FAILURE_MODE``), its note naming the
+    fault. With a recorder,
     the pulling force and camera frames of the task are logged at bounded rates.
 
     Parameters
@@ -156,8 +160,12 @@ class SimTaskExecutor:
             result = fn(self.map, robot, object_iri, **kwargs)
         except TaskCancelled as stop:
             return self._cancelled(request, object_iri, robot, stop, start)
+        except RobotFault as fault:
+            return self._faulted(request, object_iri, robot, fault, start)
         except ArtimapError as exc:
             return TaskOutcome(False, object=object_iri, message=f"{type(exc).__name__}: {exc}")
+        finally:
+            robot.close()
         # robot_iface.tasks returns a TaskResult holding the episode (or the episode itself)
         episode = getattr(result, "episode", result)
         self._record(object_iri, result)
@@ -210,6 +218,47 @@ class SimTaskExecutor:
             with contextlib.suppress(Exception):
                 self.recorder.log_text(f"{object_iri}: {request.action} cancelled")
         return TaskOutcome(False, object=object_iri, episode=iri, message=note, cancelled=True)
+
+    def _faulted(
+        self,
+        request: TaskRequest,
+        object_iri: str,
+        robot: TaskRobot,
+        fault: RobotFault,
+        start: datetime,
+    ) -> TaskOutcome:
+        """Stop after a robot fault (the arm is not moved), and a ``failed`` episode."""
+        from knowledge import EpisodeRecord
+
+        try:
+            robot.fault_stop()
+            safe = "safe stop: base and torso held, gripper opened, arm held where it stopped"
+        except Exception as exc:  # the episode is written whatever happened
+            safe = f"safe stop failed: {type(exc).__name__}: {exc}"
+        note = f"robot fault: {fault}; {safe}"
+        episode = EpisodeRecord(
+            f"{object_iri}/episode/{uuid.uuid4().hex[:12]}",
+            object_iri,
+            request.action,  # type: ignore[arg-type]
+            robot.robot_id,
+            start,
+            max(start, datetime.now(UTC)),
+            "failed",
+            failure_mode=FAULT_FAILURE_MODE,  # type: ignore[arg-type]
+            note=note,
+        )
+        iri: str | None = episode.iri
+        try:
+            self.map.put(episode, robot=robot.robot_id)
+        except ArtimapError as exc:
+            iri = None
+            note += f"; the episode could not be written: {exc}"
+        if self.recorder is not None and getattr(self.recorder, "enabled", False):
+            with contextlib.suppress(Exception):
+                self.recorder.log_text(f"{object_iri}: {request.action} stopped by a robot fault")
+        return TaskOutcome(
+            False, object=object_iri, failure_mode=FAULT_FAILURE_MODE, episode=iri, message=note
+        )
 
     def _world(self) -> Any:
         """The map's boxes as obstacles for the safe stop's retract."""
@@ -373,6 +422,7 @@ def attach_sim(
             prior = robot.run(lambda raw: raw.world.prior_map())
             write_sim_prior(service.map, prior, kitchen=kitchen)
         executor = SimTaskExecutor(service.map, robot, recorder=recorder)
+        robot.executor = executor
 
         def state() -> dict[str, Any]:
             msg: dict[str, Any] = robot.run(robot_state)

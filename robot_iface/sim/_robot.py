@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -167,6 +168,9 @@ class SimRobot:
         self._closed = False
         self._kin = -1
         self._pending_s = 0.0
+        # fault injection and supervision (robot_iface.sim._faults): see add_step_hook
+        self._step_hooks: list[Callable[[SimRobot], None]] = []
+        self._arm_errors: dict[str, str] = {}
         try:
             self._renderer = self.world.renderer
             self._load_robot(config)
@@ -351,6 +355,9 @@ class SimRobot:
         self.world.pre_step()
         p.stepSimulation(physicsClientId=self.world.client)
         self.world.time_s += self.world.time_step_s
+        if self._step_hooks:
+            for hook in tuple(self._step_hooks):
+                hook(self)
 
     def _run(self, seconds: float) -> None:
         for _ in range(max(1, round(seconds / self.world.time_step_s))):
@@ -774,6 +781,30 @@ class SimRobot:
     def capture(self, *, low_res: bool = False) -> RGBDFrame:
         """One RGB-D frame with the sensor's noise and missing returns."""
         return self.render(low_res=low_res)[0]
+
+    # fault injection and supervision --------------------------------------------------------------
+    def add_step_hook(self, hook: Callable[[SimRobot], None]) -> None:
+        """Call ``hook(robot)`` after every physics step until ``remove_step_hook``.
+
+        For fault injection (``robot_iface.sim._faults``, tests and evaluation) and for
+        supervision (a served task's ``TaskRobot`` checks for a cancel on every step). An
+        exception the hook raises ends the robot call in progress (a drive, a gripper
+        close, ``step``) after that physics step; the robot keeps its current targets.
+        """
+        if not callable(hook):
+            raise InvalidInputError(f"a step hook must be callable (got {hook!r})")
+        self._step_hooks.append(hook)
+
+    def remove_step_hook(self, hook: Callable[[SimRobot], None]) -> None:
+        """Stop calling ``hook`` (no error if it is not installed)."""
+        with contextlib.suppress(ValueError):
+            self._step_hooks.remove(hook)
+
+    def arm_errors(self) -> dict[str, str]:
+        """Errors the arm's joint drivers report now, ``{joint name: message}``; empty on a
+        healthy arm. A real arm's driver reports such flags (a joint that stopped
+        following, a motor or encoder error); here only an injected fault raises one."""
+        return dict(self._arm_errors)
 
     # lifetime ---------------------------------------------------------------------------------------
     def close(self) -> None:

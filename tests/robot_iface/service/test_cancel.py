@@ -36,16 +36,21 @@ class Counting(KinematicRobot):
         return super().capture(low_res=low_res)
 
 
-def test_the_next_motion_command_after_a_cancel_raises_and_reads_still_work() -> None:
+def test_the_next_robot_call_after_a_cancel_raises() -> None:
     stop = threading.Event()
     robot = TaskRobot(Counting(), should_stop=stop.is_set)
     for _ in range(5):
         robot.step(0.01)
+    assert robot.arm_state().positions.shape == (6,)
     stop.set()
-    assert robot.arm_state().positions.shape == (6,)  # reads are never refused
     with pytest.raises(TaskCancelled) as err:
         robot.step(0.01)
     assert err.value.cycle == 5 and robot.cycles == 5 and robot.cancelled is err.value
+    # reads stop a cancelled task too: planning between motions reads the robot
+    for read in (robot.arm_state, robot.base_pose, robot.forward_kinematics, robot.wrist_wrench):
+        with pytest.raises(TaskCancelled):
+            read()
+    assert robot.now() >= 0.0 and robot.robot_id  # the clock and the identity stay readable
     for call in (
         lambda: robot.command_arm(np.zeros(6), stiffness=np.ones(6), damping=np.ones(6)),
         lambda: robot.move_base(BasePose(1.0, 0.0, 0.0)),
