@@ -741,22 +741,35 @@ class OperatorWeb:
 
             def work(robot: Any, view: TaskView) -> None:
                 from robot_iface import tasks
+                from robot_iface.skills._teach import learned_from_motion
 
                 self.map.put(*records, robot=None)
                 view.message = "taught and stored; opening along the taught model"
+                seen: list[Any] = []
+                progress = self._hook(view, taught.range[1])
+
+                def observe(obs: Any) -> None:
+                    seen.append(np.asarray(obs.X_world_gripper.position, dtype=np.float64))
+                    progress(obs)
+
                 result = tasks.open(
-                    self.map,
-                    robot,
-                    iri,
-                    config=self.task_config,
-                    on_observation=self._hook(view, taught.range[1]),
+                    self.map, robot, iri, config=self.task_config, on_observation=observe
                 )
+                note = ""
+                taught_ok = result.model is not None and result.model.source == "taught"
+                if result.succeeded and result.model is not None and taught_ok:
+                    # the motion was observed: the model learned from it replaces the taught one
+                    learned, note = learned_from_motion(np.asarray(seen), result.model)
+                    if learned is not None:
+                        self.map.put(learned, robot=str(self.robot.robot_id))
                 self._finish(view, result, "teach (open along the taught model)")
                 if result.model is not None and result.model.source == "learned":
                     view.message += (
                         f" (the taught model did not fit; the robot explored it and stored a "
                         f"learned {result.model.kind} model instead)"
                     )
+                elif note:
+                    view.message += f" ({note})"
 
             return self._start(data, view, work)
 

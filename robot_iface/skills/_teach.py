@@ -6,7 +6,9 @@ canonical articulation model (q = 0 closed, q grows while opening) and ``teach_r
 into the map records of a new object: front, handle, door features and the model with
 source ``taught``. The robot then operates the object along that model with the compliant
 controller (``robot_iface.tasks.open``); a wrong guess shows as force or as the hand
-leaving the path, and the task learns the true model instead.
+leaving the path, and the task learns the true model instead. When the taught model was
+right, the hand's observed motion is fitted (``learned_from_motion``) and the learned
+model replaces the taught one.
 
 Conventions (the door frame of ``DoorCandidate.X_world_door``): x = the front's outward
 normal (towards the robot), y = right as seen from the front, z = up.
@@ -20,16 +22,25 @@ normal (towards the robot), y = right as seen from the front, z = up.
 
 from __future__ import annotations
 
+import uuid
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
-from articulation import ArticulationModel, Pose, PrismaticModel, RevoluteModel, readonly
-from articulation.errors import InvalidInputError
+from articulation import (
+    ArticulationModel,
+    Pose,
+    PrismaticModel,
+    RevoluteModel,
+    readonly,
+    select_model,
+)
+from articulation.errors import ArtimapError, InvalidInputError
 from knowledge import (
     ArticulatedObjectRecord,
     DoorFeaturesRecord,
+    FitQuality,
     HandleRecord,
     ModelRecord,
     PrismaticParameters,
@@ -42,6 +53,7 @@ __all__ = [
     "DRAWER_STROKE_M",
     "TEACH_MODELS",
     "TaughtObject",
+    "learned_from_motion",
     "taught_handle_pose",
     "taught_model",
     "taught_object",
@@ -57,6 +69,11 @@ TEACH_MODELS = ("drawer", "left_hinge", "right_hinge", "bottom_hinge")
 DOOR_ANGLE_RAD = 1.2
 #: Default range of a taught drawer, metres.
 DRAWER_STROKE_M = 0.4
+
+#: Least handle travel (metres) before a taught model is replaced by one learned from the
+#: observed motion, and the least posterior of the learned kind.
+LEARN_MIN_TRAVEL_M = 0.05
+LEARN_MIN_CONFIDENCE = 0.9
 
 #: Object kind written for each taught model (a hint for later exploration).
 _KIND = {
@@ -276,3 +293,78 @@ def teach_records(
             source="taught",
         ),
     ]
+
+
+def learned_from_motion(
+    positions: npt.ArrayLike,
+    taught: ModelRecord,
+    *,
+    seed: int = 0,
+    min_travel_m: float = LEARN_MIN_TRAVEL_M,
+    min_confidence: float = LEARN_MIN_CONFIDENCE,
+) -> tuple[ModelRecord | None, str]:
+    """The model learned from the hand's motion while it opened a taught object.
+
+    The robot holds the handle while it follows the taught model with the compliant
+    controller, so the gripper positions are the handle's true motion. When they cover
+    ``min_travel_m`` and ``select_model`` picks the taught kind with posterior
+    ``min_confidence`` or more, the fit (canonical: q = 0 where the motion started, at the
+    closed front) replaces the taught model: a new ``ModelRecord`` with source ``learned``
+    and its fit quality. Its range keeps the taught extent when the motion stopped short
+    of it (the robot stopped where it was told to, not at an end stop).
+
+    Parameters
+    ----------
+    positions : (N, 3) gripper positions while opening, world frame, metres.
+    taught : the taught model record that was followed.
+    seed : seed of the sample-consensus fit.
+
+    Returns
+    -------
+    (record or None, a sentence saying what was decided and why).
+    """
+    from robot_iface.tasks import canonical_model, model_to_record
+
+    pts = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if len(pts) < 10:
+        return None, f"kept the taught model: {len(pts)} observed poses are too few to learn from"
+    travel = float(np.max(np.linalg.norm(pts - pts[0], axis=1)))
+    if travel < min_travel_m:
+        return None, (
+            f"kept the taught model: the handle moved {travel * 100:.1f} cm "
+            f"(< {min_travel_m * 100:.0f} cm)"
+        )
+    try:
+        sel = select_model(pts, rng=np.random.default_rng(seed))
+    except ArtimapError as exc:
+        return None, f"kept the taught model: the observed motion could not be fitted ({exc})"
+    best = sel.best
+    if best.kind != taught.kind or sel.confidence < min_confidence:
+        return None, (
+            f"kept the taught model: the observed motion fits {best.kind} with posterior "
+            f"{sel.confidence:.2f} (taught {taught.kind})"
+        )
+    q = np.asarray(best.configurations(pts), dtype=np.float64)
+    far = int(np.argmax(np.abs(q - q[0])))
+    canon, q_open = canonical_model(best, float(q[0]), float(q[far]))
+    hi = max(q_open, taught.range[1]) if taught.range is not None else q_open
+    record = model_to_record(
+        canon,
+        f"{taught.object}/model/learned-{uuid.uuid4().hex[:10]}",
+        taught.object,
+        range=(0.0, float(hi)),
+        source="learned",
+        quality=FitQuality(sel.confidence, sel.inlier_ratio, sel.n_poses),
+    )
+    detail = (
+        f"radius {canon.radius:.3f} m"
+        if isinstance(canon, RevoluteModel)
+        else f"direction {np.round(canon.direction, 2).tolist()}"
+        if isinstance(canon, PrismaticModel)
+        else ""
+    )
+    return record, (
+        f"learned a {best.kind} model from {len(pts)} observed poses over {travel * 100:.0f} cm "
+        f"of handle travel ({detail}, posterior {sel.confidence:.2f}); it replaces the taught one"
+    )

@@ -196,6 +196,10 @@ def test_teach_a_door_by_touch_on_a_phone_then_close_and_open_it(
     task = op.teach("door_right_hinged", "right_hinge")
     assert task["state"] == "succeeded", task
     assert served.opening("door_right_hinged") > 1.0  # radians
+    # the robot observed the motion: a learned model replaced the taught one
+    assert "replaces the taught one" in task["message"], task
+    current = served.web.map.current_model(task["object"])
+    assert current is not None and current.source == "learned" and current.kind == "revolute"
     served.stand_in_front("door_right_hinged", 1.1)
     op.refresh()
     task = op.operate("door_right_hinged", "close")

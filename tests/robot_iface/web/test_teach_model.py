@@ -5,11 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from articulation import Pose
+from articulation import Pose, RevoluteModel
 from articulation.errors import InvalidInputError
-from knowledge import SemanticMap
+from knowledge import ModelRecord, RevoluteParameters, SemanticMap
 from robot_iface.service._web import png_bytes, project_points, select_candidate
-from robot_iface.skills._teach import taught_model, taught_object, teach_records
+from robot_iface.skills._teach import (
+    learned_from_motion,
+    taught_model,
+    taught_object,
+    teach_records,
+)
 
 # a front facing -y (as in the seed kitchens): x = (0, -1, 0), y = (1, 0, 0), z = up
 X_FRONT = Pose.from_matrix(
@@ -117,3 +122,76 @@ def test_png_and_projection() -> None:
     px = project_points(np.array([[0.1, 0.0, 1.0], [0, 0, -1.0]]), K, Pose(np.zeros(3)))
     np.testing.assert_allclose(px[0], [370, 240])
     assert np.isnan(px[1]).all()
+
+
+def _taught_record(choice: str, p: np.ndarray) -> ModelRecord:
+    taught = taught_object(X_FRONT, W, H, p, choice)
+    records = teach_records(
+        taught, "http://example.org/taught/x", kitchen="http://example.org/kitchen"
+    )
+    (rec,) = [r for r in records if isinstance(r, ModelRecord)]
+    return rec
+
+
+def test_motion_observed_along_a_taught_door_replaces_it_by_the_learned_model() -> None:
+    # taught: a right hinge at the front's edge; the true hinge sits 3 cm further in
+    p = _handle(-0.24, 0.1)
+    rec = _taught_record("right_hinge", p)
+    true = RevoluteModel(
+        np.array([1.33, 2.8, 0.6]), np.array([0.0, 0.0, 1.0]), 0.0, has_orientation=False
+    )
+    radial = p - true.axis_point
+    radial[2] = 0.0
+    true = RevoluteModel(
+        np.array([1.33, 2.8, p[2]]),
+        np.array([0.0, 0.0, 1.0]),
+        float(np.linalg.norm(radial)),
+        reference_direction=radial / np.linalg.norm(radial),
+        has_orientation=False,
+    )
+    rng = np.random.default_rng(4)
+    q = np.linspace(0.0, 1.0, 200) * (1 if true.forward(0.3).position[1] < p[1] else -1)
+    pts = true.forward_many(q)[:, :3] + rng.normal(0.0, 0.003, (200, 3))
+    learned, why = learned_from_motion(pts, rec)
+    assert learned is not None, why
+    assert learned.source == "learned" and learned.kind == "revolute"
+    assert learned.object == rec.object and learned.iri != rec.iri
+    assert isinstance(learned.parameters, RevoluteParameters)
+    assert learned.parameters.radius == pytest.approx(true.radius, abs=0.01)
+    # canonical: q = 0 where the motion started, the taught extent kept
+    assert learned.range == pytest.approx((0.0, 1.2))
+    assert learned.quality is not None and learned.quality.posterior > 0.9
+    assert "replaces the taught one" in why
+    # written after the taught model, it becomes the current one
+    smap = SemanticMap.open("memory:")
+    smap.put(
+        *teach_records(
+            taught_object(X_FRONT, W, H, p, "right_hinge"),
+            rec.object,
+            kitchen="http://example.org/kitchen",
+        )
+    )
+    smap.put(learned)
+    current = smap.current_model(rec.object)
+    assert current is not None and current.iri == learned.iri
+
+
+def test_too_little_motion_or_another_kind_keeps_the_taught_model() -> None:
+    p = _handle(0.0, 0.25)
+    rec = _taught_record("drawer", p)
+    rng = np.random.default_rng(5)
+    still = p + rng.normal(0.0, 0.002, (50, 3))
+    learned, why = learned_from_motion(still, rec)
+    assert learned is None and "cm" in why
+    door = RevoluteModel(
+        p + np.array([0.3, 0.0, 0.0]),
+        np.array([0.0, 0.0, 1.0]),
+        0.3,
+        reference_direction=np.array([-1.0, 0.0, 0.0]),
+        has_orientation=False,
+    )
+    arc = door.forward_many(np.linspace(0.0, 1.2, 150))[:, :3] + rng.normal(0.0, 0.002, (150, 3))
+    learned, why = learned_from_motion(arc, rec)
+    assert learned is None and "revolute" in why and "taught prismatic" in why
+    learned, why = learned_from_motion(np.zeros((3, 3)), rec)
+    assert learned is None and "too few" in why
