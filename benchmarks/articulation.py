@@ -13,8 +13,10 @@ Run: ``.venv/bin/python benchmarks/articulation.py`` (``--quick`` for a smoke ru
    p99, max; CPU and wall time) over the 100 updates up to N = 100, 500, 1000, 2000 poses
    of one opening, against a baseline measured in the same run: a full ``select_model``
    refit per update. The opening is run 5 times; the per-update minimum over the runs is
-   the load-robust estimate. The load average is printed with it. ``--latency-only``
-   skips 1.
+   the load-robust estimate. The load average is printed with it. A control runs beside
+   the first run: a fixed piece of work (scoring one 2000-pose door three times, about one
+   update's cost) timed after every update, so a tail that the fixed work shows too is
+   told apart from one of the estimator's own. ``--latency-only`` skips 1.
 
 A PNG of the learning curve is written to ``benchmarks/out/`` (``--out`` to change).
 """
@@ -48,6 +50,8 @@ SIGMA_P = 0.005
 SIGMA_O = math.radians(2.0)
 SLIP_PROBABILITY = 0.03
 SPACING_M = 0.001  # one pose per mm of handle travel: a 100 Hz loop opening at 10 cm/s
+#: Scorings of a fixed 2000-pose door per reference measurement (about one update's cost).
+REFERENCE_REPEATS = 3
 
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:
@@ -175,8 +179,11 @@ def update_latency(
     time). CPU time is ``time.process_time`` of this process.
     """
     traj = door_track(max(sizes))
+    ref_traj = door_track(2000, seed=11)
+    ref_door = RevoluteModel(np.zeros(3), (0, 0, 1), 0.45, (1, 0, 0))
     cpu_runs = []
     wall: list[float] = []
+    reference: list[float] = []
     for r in range(runs):
         est = OnlineEstimator(rng=np.random.default_rng(0))
         cpu: list[float] = []
@@ -187,6 +194,12 @@ def update_latency(
             cpu.append(time.process_time() - t0)
             if r == 0:
                 wall.append(time.perf_counter() - w0)
+                # The control: the same fixed work after every update (about one update's
+                # cost). Its tail is the machine's, since its work never changes.
+                t0 = time.process_time()
+                for _ in range(REFERENCE_REPEATS):
+                    ref_door.log_likelihood(ref_traj)
+                reference.append(time.process_time() - t0)
         cpu_runs.append(cpu)
     cpu_min = np.min(np.asarray(cpu_runs), axis=0)
     rows = []
@@ -204,6 +217,7 @@ def update_latency(
                     "online CPU": stats_ms(cpu_runs[0][lo:n]),
                     f"online min{runs}": stats_ms(list(cpu_min[lo:n])),
                     "online wall": stats_ms(wall[lo:n]),
+                    "reference CPU": stats_ms(reference[lo:n]),
                     "refit CPU": stats_ms(base),
                 },
             )
@@ -291,6 +305,13 @@ def main(argv: list[str] | None = None) -> int:
                 f"{n:6d}  {name:13s} {st[0]:7.2f} {st[1]:7.2f} {st[2]:7.2f} {st[3]:7.2f}  {ratio}"
             )
     print(f"# load average at the end of the latency runs: {os.getloadavg()}")
+    print(
+        f"# 'online min{runs}' is the per-update minimum over the runs: the estimator does the same\n"
+        "# work pose for pose, so this is the cost of the work itself (target: max < 10 ms at\n"
+        "# 500 poses). 'reference CPU' is a fixed piece of work timed after every update of\n"
+        "# the first run: a single run's rare slow updates that the reference shows too are\n"
+        "# the machine's (a shared virtual machine), not the estimator's."
+    )
     if args.latency_only:
         return 0
 

@@ -215,3 +215,62 @@ def test_options_are_validated(rng: np.random.Generator) -> None:
     ):
         with pytest.raises(InvalidInputError, match=word):
             OnlineEstimator(rng=rng, **kw)  # type: ignore[arg-type]
+
+
+def test_update_work_is_bounded_as_the_trajectory_grows(
+    rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The latency target is about work: every update must do a bounded number of model
+    # scorings (each vectorised, linear in the poses) and a bounded amount of search and
+    # refinement work on the subset, however long the opening. Counted, not timed, so the
+    # test is deterministic; benchmarks/articulation.py reports the times.
+    from articulation import _models
+
+    work = {"scorings": 0, "whole": 0, "subset_poses": 0, "refines": 0, "refine_poses": 0}
+    n_now = [0]
+
+    def counting(original):  # type: ignore[no-untyped-def]
+        def wrapper(self, data):  # type: ignore[no-untyped-def]
+            work["scorings"] += 1
+            if data.n >= n_now[0] - 1:
+                work["whole"] += 1
+            else:
+                work["subset_poses"] += data.n
+            return original(self, data)
+
+        return wrapper
+
+    def counting_refine(original):  # type: ignore[no-untyped-def]
+        def wrapper(self, data, weights, **kw):  # type: ignore[no-untyped-def]
+            work["refines"] += 1
+            work["refine_poses"] += data.n
+            return original(self, data, weights, **kw)
+
+        return wrapper
+
+    for cls in (_models._ModelBase, _models.RevoluteModel):
+        monkeypatch.setattr(cls, "_q_and_e", counting(cls.__dict__["_q_and_e"]))
+    for cls in (_models.RigidModel, _models.PrismaticModel, _models.RevoluteModel):
+        monkeypatch.setattr(cls, "_refine", counting_refine(cls.__dict__["_refine"]))
+
+    traj = noisy(DOOR.forward_many(np.linspace(0.0, 1.4, 1500)), rng, slips=0.03)
+    est = OnlineEstimator(rng=np.random.default_rng(3))
+    per_update = []
+    for i, row in enumerate(traj):
+        n_now[0] = i + 1
+        for key in work:
+            work[key] = 0
+        est.update(Pose.from_array(row))
+        per_update.append(dict(work))
+    assert est.state.model is not None and est.state.model.kind == "revolute"
+
+    def worst(lo: int, hi: int, key: str) -> int:
+        return max(w[key] for w in per_update[lo:hi])
+
+    for key in ("scorings", "whole", "refines"):
+        assert worst(20, 1500, key) <= 16, (key, worst(20, 1500, key))
+    # Search and refinement on the bounded subset: no more at 1500 poses than at 500.
+    assert worst(1400, 1500, "subset_poses") <= 1.25 * worst(400, 500, "subset_poses")
+    assert worst(1400, 1500, "subset_poses") < 2000
+    # Only the closed-form prismatic/rigid steps see every pose: a few such steps at most.
+    assert worst(1400, 1500, "refine_poses") <= 5 * 1500
