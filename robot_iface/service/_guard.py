@@ -164,11 +164,20 @@ class TaskRobot:
         self.max_call_gap_s = max(self.max_call_gap_s, now - self._last_check)
         self._last_check = now
 
+    def _stopped(self) -> None:
+        """Raise the stop already raised, if any: the first one (where the task stopped)
+        unwinds the skills even through their ``finally`` blocks' robot calls."""
+        if self.fault is not None:
+            raise self.fault
+        if self.cancelled is not None:
+            raise self.cancelled
+
     def _check(self, command: str) -> None:
         if self._stopping:
             return
         self._gap()
-        if self.cancelled is not None or self._should_stop():
+        self._stopped()
+        if self._should_stop():
             self.cancelled = TaskCancelled(command, self.cycles, stamp_s=self._stamp())
             raise self.cancelled
         errors = self._arm_errors() if self._arm_errors is not None else None
@@ -186,8 +195,9 @@ class TaskRobot:
         if self._stopping or not self._hooked:
             return
         self._gap()
+        self._stopped()
         command = f"{self.command or 'idle'} (physics step)"
-        if self.cancelled is not None or self._should_stop():
+        if self._should_stop():
             self.cancelled = TaskCancelled(command, self.cycles, stamp_s=float(raw.now()))
             raise self.cancelled
         errors = raw.arm_errors() if hasattr(raw, "arm_errors") else None
@@ -261,8 +271,9 @@ class TaskRobot:
         if self._stopping:
             return
         self._gap()
-        if self.cancelled is not None or self._should_stop():
-            self.cancelled = TaskCancelled(name, self.cycles, stamp_s=None)
+        self._stopped()
+        if self._should_stop():
+            self.cancelled = TaskCancelled(name, self.cycles, stamp_s=self._stamp())
             raise self.cancelled
 
     def now(self) -> float:
