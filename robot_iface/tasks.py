@@ -37,6 +37,7 @@ from mapping import (
     estimate_opening,
     link_shape_filter,
     load_part,
+    mesh_part,
     reconstruct_part,
     save_part,
 )
@@ -63,6 +64,7 @@ from robot_iface.skills._failure import SkillOutcome
 from robot_iface.skills._geometry import PART_SUFFIX
 from robot_iface.skills._grasp import gripper_pose_for_handle
 from robot_iface.skills._replay import Observation, ObservationHook
+from robot_iface.viz import Recorder, entity_name
 
 __all__ = ["TaskConfig", "TaskResult", "close", "explore", "open"]
 
@@ -326,12 +328,15 @@ def explore(
     *,
     config: TaskConfig | None = None,
     on_observation: ObservationHook | None = None,
+    recorder: Recorder | None = None,
 ) -> TaskResult:
     """Explore ``obj``: grasp, open while learning, close, re-open in joint space, close.
 
     Writes in one transaction: the handle pose as grasped, the learned model (``learned``,
     canonical: q = 0 closed) with its range, door features (doors), and one episode per
     phase (explore, close, open, close), or the explore episode with its failure mode.
+    With a ``recorder`` (``robot_iface.viz``), the handle as grasped goes to
+    ``detections/handles/{object}`` (see ``log_handles``).
     """
     cfg = config or TaskConfig()
     prior, handle = _object_prior(smap, obj)
@@ -349,6 +354,8 @@ def explore(
         config=cfg.episode,
         on_observation=on_observation,
     )
+    if out.X_world_grasp is not None:
+        log_handles(recorder, robot, obj, [handle_pose_from_gripper(out.X_world_grasp)])
     return _write_explore(smap, robot, prior, handle, out, wall_start, t0)
 
 
@@ -465,6 +472,7 @@ def open(
     absolute: bool = False,
     config: TaskConfig | None = None,
     on_observation: ObservationHook | None = None,
+    recorder: Recorder | None = None,
 ) -> TaskResult:
     """Open ``obj`` from its stored model, in joint space, to ``to``.
 
@@ -472,12 +480,15 @@ def open(
     configuration in metres or radians. Without a stored model the object is explored
     instead. If execution disagrees with the model (force limit, the hand leaving the
     path), the object is explored again and the new model stored (the old one stays as
-    history).
+    history). With a ``recorder``, the handles as grasped and the reconstructed part are
+    recorded (``log_handles``, ``log_reconstructed_part``).
     """
     cfg = config or TaskConfig()
     rec = smap.current_model(obj)
     if rec is None or rec.range is None or rec.parameters is None:
-        return explore(smap, robot, obj, config=cfg, on_observation=on_observation)
+        return explore(
+            smap, robot, obj, config=cfg, on_observation=on_observation, recorder=recorder
+        )
     lo, hi = rec.range
     q_to = float(to) if absolute else lo + float(to) * (hi - lo)
     if not (lo - 1e-9 <= q_to <= hi + 1e-9):
@@ -488,7 +499,9 @@ def open(
     speed = max(float(np.linalg.norm(np.asarray(record_to_model(rec).tangent(hi))[:3])), 1e-6)
     q_to = min(q_to, hi - min(cfg.episode.range_end_margin_m / speed, 0.5 * (hi - lo)))
     q_from = _current(smap, obj, rec)
-    result = _operate_retrying(smap, robot, obj, rec, q_from, q_to, "open", cfg, on_observation)
+    result = _operate_retrying(
+        smap, robot, obj, rec, q_from, q_to, "open", cfg, on_observation, recorder
+    )
     if result.succeeded or not result.disagrees:
         return result
     # execution disagrees with the model: back to closed along it if the part moved, then
@@ -497,9 +510,11 @@ def open(
     q_left = result.episode.configuration_reached
     speed = max(float(np.linalg.norm(np.asarray(record_to_model(rec).tangent(lo))[:3])), 1e-6)
     if q_left is not None and abs(q_left - lo) * speed > cfg.episode.close.closed_tolerance_m:
-        back = close(smap, robot, obj, config=cfg)
+        back = close(smap, robot, obj, config=cfg, recorder=recorder)
         episodes.extend(back.episodes)
-    relearned = explore(smap, robot, obj, config=cfg, on_observation=on_observation)
+    relearned = explore(
+        smap, robot, obj, config=cfg, on_observation=on_observation, recorder=recorder
+    )
     return TaskResult(
         relearned.episode,
         (*episodes, *relearned.episodes),
@@ -519,14 +534,19 @@ def close(
     obj: str,
     *,
     config: TaskConfig | None = None,
+    recorder: Recorder | None = None,
 ) -> TaskResult:
-    """Close ``obj`` along its stored model (joint space), from where it was left."""
+    """Close ``obj`` along its stored model (joint space), from where it was left.
+
+    With a ``recorder``, the handles as grasped are recorded (``log_handles``)."""
     cfg = config or TaskConfig()
     rec = smap.current_model(obj)
     if rec is None or rec.range is None or rec.parameters is None:
         raise NotFoundError(f"object {obj} has no stored model to close along")
     q_from = _current(smap, obj, rec)
-    return _operate_retrying(smap, robot, obj, rec, q_from, rec.range[0], "close", cfg, None)
+    return _operate_retrying(
+        smap, robot, obj, rec, q_from, rec.range[0], "close", cfg, None, recorder
+    )
 
 
 def _current(smap: SemanticMap, obj: str, rec: ModelRecord) -> float:
@@ -600,6 +620,7 @@ def _operate_retrying(  # noqa: PLR0917
     action: str,
     cfg: TaskConfig,
     on_observation: ObservationHook | None,
+    recorder: Recorder | None = None,
 ) -> TaskResult:
     """``_operate``, tried again from where the part was left after a workspace limit or an
     IK failure that still made progress (``TaskConfig.attempts``); every attempt's episode
@@ -611,7 +632,7 @@ def _operate_retrying(  # noqa: PLR0917
     phases: list[PhaseResult] = []
     q = q_from
     for _attempt in range(max(1, cfg.attempts)):
-        result = _operate(smap, robot, obj, rec, q, q_to, action, cfg, on_observation)
+        result = _operate(smap, robot, obj, rec, q, q_to, action, cfg, on_observation, recorder)
         episodes.extend(result.episodes)
         phases.extend(result.phases)
         q_now = result.episode.configuration_reached
@@ -640,6 +661,14 @@ def _operate_retrying(  # noqa: PLR0917
     )
 
 
+def _known_grasp(config: EpisodeConfig) -> EpisodeConfig:
+    """The skills' parameters for an object operated from the map: its handle pose is the
+    one grasped when it was learned (moved along the model), so the hand closes there
+    first (``GraspConfig.known_pose``) instead of searching for contact beyond it (which
+    pushes an open drawer shut before the force builds up)."""
+    return replace(config, grasp=replace(config.grasp, known_pose=True))
+
+
 def _operate(  # noqa: PLR0917
     smap: SemanticMap,
     robot: Robot,
@@ -650,6 +679,7 @@ def _operate(  # noqa: PLR0917
     action: str,
     cfg: TaskConfig,
     on_observation: ObservationHook | None,
+    recorder: Recorder | None = None,
 ) -> TaskResult:
     prior, _ = _object_prior(smap, obj)
     model = record_to_model(rec)
@@ -661,8 +691,9 @@ def _operate(  # noqa: PLR0917
     rng = np.random.default_rng(cfg.seed)
     world = _world(smap, robot, cfg)
     rmap = _rmap(robot, cfg)
-    recorder = (
-        _PartRecorder(robot, cfg.part_every_steps, on_observation)
+    grasps = _GraspsSeen(on_observation)
+    parts = (
+        _PartRecorder(robot, cfg.part_every_steps, grasps)
         if cfg.parts_dir is not None and action == "open"
         else None
     )
@@ -678,15 +709,20 @@ def _operate(  # noqa: PLR0917
         rmap=rmap,
         world=world,
         rng=rng,
-        config=cfg.episode,
-        on_observation=recorder if recorder is not None else on_observation,
+        config=_known_grasp(cfg.episode),
+        on_observation=parts if parts is not None else grasps,
         name=action,
     )
     note = f"from the map: model {rec.iri} followed in joint space, no learning; {out.phase.detail}"
     part: PartRecord | None = None
-    if recorder is not None and cfg.parts_dir is not None:
-        part, why = recorder.part(obj, cfg.parts_dir)
+    log_handles(recorder, robot, obj, grasps.handles)
+    if parts is not None and cfg.parts_dir is not None:
+        part, why = parts.part(obj, cfg.parts_dir)
         note += f"; part: {why}"
+        if parts.reconstructed is not None and parts.poses:
+            log_reconstructed_part(
+                recorder, robot, smap.get_object(obj), parts.reconstructed, parts.poses[-1]
+            )
     ep = _episode(
         obj,
         action,
@@ -722,6 +758,8 @@ class _PartRecorder:
         self.clouds: list[FloatArray] = []
         self.poses: list[Pose] = []
         self.shapes: list[list[LinkSphere]] = []
+        #: the part reconstructed by ``part`` (grasp frame), if any
+        self.reconstructed: ReconstructedPart | None = None
 
     def __call__(self, obs: Observation) -> None:
         if self.inner is not None:
@@ -750,6 +788,7 @@ class _PartRecorder:
             )
         except (DegenerateDataError, InvalidInputError) as exc:
             return None, f"not reconstructed ({exc})"
+        self.reconstructed = rec.part
         part_iri = _iri(obj, "part")
         stem = f"{obj.rsplit('/', 1)[-1]}-{part_iri.rsplit('/', 1)[-1]}"
         files = save_part(rec.part, directory, stem)
@@ -764,3 +803,59 @@ class _PartRecorder:
             part.bbox_max,
         )
         return record, f"{part.point_count} points from {len(self.clouds)} clouds"
+
+
+class _GraspsSeen:
+    """Observation hook: notes the handle where each replay segment starts (the hand has
+    just grasped it there), then passes the observation on."""
+
+    def __init__(self, inner: ObservationHook | None) -> None:
+        self.inner = inner
+        self.handles: list[Pose] = []
+
+    def __call__(self, obs: Observation) -> None:
+        if obs.index == 0:
+            self.handles.append(handle_pose_from_gripper(obs.X_world_gripper))
+        if self.inner is not None:
+            self.inner(obs)
+
+
+# recording ---------------------------------------------------------------------------------------
+
+
+def handles_path(obj: str) -> str:
+    """Entity path of the handles a task detected on ``obj`` (where its grasps closed)."""
+    return f"detections/handles/{entity_name(obj)}"
+
+
+def log_handles(recorder: Recorder | None, robot: Robot, obj: str, poses: list[Pose]) -> None:
+    """Record the handle poses a task detected by grasping (world frame, the handle frame:
+    x out of the front, y along the bar) at ``handles_path(obj)``, at the robot's time."""
+    if recorder is None or not recorder.enabled or not poses:
+        return
+    recorder.set_time(robot.now())
+    recorder.log_detections(poses, path=handles_path(obj))
+
+
+def log_reconstructed_part(
+    recorder: Recorder | None,
+    robot: Robot,
+    rec: ArticulatedObjectRecord,
+    part: ReconstructedPart,
+    X_world_grasp: Pose,
+) -> None:
+    """Record a reconstructed part where it is now (its grasp frame at ``X_world_grasp``):
+    the points at ``map/{kitchen}/{object}/part`` and, when one can be built, its mesh at
+    ``.../part/mesh`` (``Recorder.log_part``)."""
+    if recorder is None or not recorder.enabled:
+        return
+    points = X_world_grasp.transform_points(np.asarray(part.points_object))
+    mesh: tuple[FloatArray, FloatArray] | None = None
+    try:
+        vertices, triangles = mesh_part(part)
+        if len(triangles):
+            mesh = (X_world_grasp.transform_points(vertices), np.asarray(triangles, float))
+    except (DegenerateDataError, InvalidInputError, RuntimeError):
+        mesh = None
+    recorder.set_time(robot.now())
+    recorder.log_part(rec.iri, rec.kitchen, points, mesh=mesh)

@@ -61,6 +61,11 @@ class GraspConfig:
         an unknown few centimetres).
     grip_force_n : grip force when closing.
     min_aperture_m, max_aperture_m : a closed gripper outside this range holds no handle.
+    known_pose : the handle pose is one this gripper grasped before (the map's handle as
+        grasped, moved along a learned model): the hand goes straight to the grasp pose
+        (stopping at contact) and closes there first; the contact search beyond it runs
+        only if that holds nothing. A part that moves easily (an open drawer) is pushed
+        away by a searching hand before the contact force builds up.
     """
 
     pregrasp_distance_m: float = 0.12
@@ -71,6 +76,7 @@ class GraspConfig:
     grip_force_n: float = 60.0
     min_aperture_m: float = 0.004
     max_aperture_m: float = 0.07
+    known_pose: bool = False
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -101,16 +107,27 @@ def _solve(
     *,
     extra_seeds: int = 4,
     clear_m: float | None = None,
+    near_sigma_rad: float = 0.25,
 ) -> FloatArray | None:
     """IK for a world pose, refusing solutions within ``margin_rad`` of a joint limit.
 
-    The seeds are tried in turn: ``seed``, the middle of the limits, then (only with
-    ``clear_m``) ``extra_seeds`` random ones from the motion's generator. Without
-    ``clear_m`` the first valid solution is returned; with it, the first whose arm (every
-    link) clears the perceived world by ``clear_m`` and the robot's body, else the clearest.
+    The seeds are tried in turn: ``seed``, (only with ``clear_m`` and a ``seed``)
+    ``extra_seeds`` perturbations of it by ``near_sigma_rad``, the middle of the limits,
+    then (only with ``clear_m``) ``extra_seeds`` random ones from the motion's generator.
+    Without ``clear_m`` the first valid solution is returned; with it, the first whose arm
+    (every link) clears the perceived world by ``clear_m`` and the robot's body, else the
+    clearest. Solutions near the seed come first: the seed is the posture from which the
+    base placement verified the rest of the path (an arm flipped to another branch at the
+    pre-grasp may be unable to follow it).
     """
     lower, upper = (np.asarray(a, dtype=np.float64) for a in motion.robot.arm_joint_limits())
     seeds: list[FloatArray | None] = [seed] if seed is not None else [None]
+    if clear_m is not None and seed is not None:
+        s0 = np.asarray(seed, dtype=np.float64)
+        seeds.extend(
+            np.clip(s0 + motion.rng.normal(0.0, near_sigma_rad, s0.shape), lower, upper)
+            for _ in range(extra_seeds)
+        )
     seeds.append((lower + upper) / 2)
     if clear_m is not None:
         seeds.extend(motion.rng.uniform(lower, upper) for _ in range(extra_seeds))
@@ -191,8 +208,22 @@ def grasp_handle(
         # the environment pushes the gripper back along its -z when it touches something
         return bool(-f[2] > cfg.contact_force_n or np.linalg.norm(f) > 2 * cfg.contact_force_n)
 
-    X_deep = X_grasp @ Pose(np.array([0.0, 0.0, cfg.search_depth_m]))
-    _, touched = motion.move_straight(X_deep, speed_m_s=cfg.approach_speed_m_s, stop=contact)
+    touched = False
+    if cfg.known_pose:
+        # straight to where the handle was grasped before, and close there
+        _, touched = motion.move_straight(X_grasp, speed_m_s=cfg.approach_speed_m_s, stop=contact)
+        robot.close_gripper(force_n=cfg.grip_force_n)
+        width = robot.gripper_width()
+        if cfg.min_aperture_m <= width <= cfg.max_aperture_m:
+            motion.controller.reset()
+            motion.grasped()
+            X_now = motion.X_world_gripper()
+            depth = float((X_grasp.inverse() @ X_now).position[2])
+            return GraspResult(None, X_now, width, depth, "grasped where it was grasped before")
+        robot.open_gripper()
+    if not touched:
+        X_deep = X_grasp @ Pose(np.array([0.0, 0.0, cfg.search_depth_m]))
+        _, touched = motion.move_straight(X_deep, speed_m_s=cfg.approach_speed_m_s, stop=contact)
     if not touched:
         return GraspResult(
             FailureMode.HANDLE_NOT_FOUND,

@@ -9,12 +9,19 @@ import numpy as np
 
 from articulation import ArticulationModel, FloatArray, Pose
 from robot_iface.control import JointTrajectoryFollower, PidConfig
-from robot_iface.robot import JointState
+from robot_iface.robot import JointState, Robot
 from robot_iface.skills._failure import FailureMode
-from robot_iface.skills._grasp import grasp_handle, handle_pose_for_gripper
+from robot_iface.skills._grasp import GraspConfig, grasp_handle, handle_pose_for_gripper
 from robot_iface.skills._motion import Motion
 
-__all__ = ["Observation", "ReplayConfig", "ReplayResult", "follow_model", "model_waypoints"]
+__all__ = [
+    "Observation",
+    "ReplayConfig",
+    "ReplayResult",
+    "follow_model",
+    "local_ik",
+    "model_waypoints",
+]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -111,16 +118,63 @@ def model_waypoints(
     seed = np.asarray(motion.robot.arm_state().positions, dtype=np.float64)
     out = []
     for q in qs:
-        X_world = model.forward(float(q)) @ offset
-        sol = motion.robot.inverse_kinematics(motion.to_base(X_world), q_seed=seed)
-        if sol is None:
-            return None
+        X_base = motion.to_base(model.forward(float(q)) @ offset)
+        sol = motion.robot.inverse_kinematics(X_base, q_seed=seed)
+        if sol is None or float(np.max(np.abs(np.asarray(sol) - seed))) > max_joint_jump_rad:
+            # the robot's IK found nothing near the last sample (or another branch): track
+            # the pose locally from the last solution, as the arm moves along the path
+            sol = local_ik(motion.robot, X_base, seed)
+            if sol is None or float(np.max(np.abs(sol - seed))) > max_joint_jump_rad:
+                return None
         sol = np.asarray(sol, dtype=np.float64)
-        if float(np.max(np.abs(sol - seed))) > max_joint_jump_rad:
-            return None
         out.append(sol)
         seed = sol
     return np.array(out), qs
+
+
+def local_ik(
+    robot: Robot,
+    X_base_gripper: Pose,
+    q_seed: FloatArray,
+    *,
+    iterations: int = 30,
+    tol_m: float = 0.002,
+    tol_rad: float = 0.02,
+    margin_rad: float = 0.05,
+) -> FloatArray | None:
+    """Joints reaching ``X_base_gripper`` (base frame) near ``q_seed``, or None.
+
+    Damped least squares on a numerical Jacobian of the robot's forward kinematics,
+    started at ``q_seed`` and kept ``margin_rad`` inside the joint limits: no branch flip.
+    Reached within ``tol_m`` and ``tol_rad``.
+    """
+    lower, upper = (np.asarray(a, dtype=np.float64) for a in robot.arm_joint_limits())
+    lo, hi = lower + margin_rad, upper - margin_rad
+    q = np.clip(np.asarray(q_seed, dtype=np.float64), lo, hi)
+    n = len(q)
+    eps = 1e-4
+    w_rot = 0.3  # metres per radian when weighing orientation against position errors
+    R_t = X_base_gripper.rotation
+    for _ in range(iterations):
+        X = robot.forward_kinematics(q)
+        e_p = X_base_gripper.position - X.position
+        e_r = (R_t * X.rotation.inv()).as_rotvec()
+        if float(np.linalg.norm(e_p)) < tol_m and float(np.linalg.norm(e_r)) < tol_rad:
+            return q
+        J = np.zeros((6, n))
+        for j in range(n):
+            dq = np.zeros(n)
+            dq[j] = eps
+            Xj = robot.forward_kinematics(q + dq)
+            J[:3, j] = (Xj.position - X.position) / eps
+            J[3:, j] = w_rot * (Xj.rotation * X.rotation.inv()).as_rotvec() / eps
+        e = np.concatenate([e_p, w_rot * e_r])
+        step = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(6), e)
+        big = float(np.max(np.abs(step)))
+        if big > 0.2:
+            step *= 0.2 / big
+        q = np.clip(q + step, lo, hi)
+    return None
 
 
 def _path_deviation(model: ArticulationModel, X_offset: Pose, X_world_gripper: Pose) -> float:
@@ -194,7 +248,7 @@ def follow_model(
         motion.controller.hold()
         robot.open_gripper()
         motion.retreat(0.06)
-        g = grasp_handle(motion, X_handle, q_seed=None)
+        g = grasp_handle(motion, X_handle, GraspConfig(known_pose=True), q_seed=None)
         if g.failure is not None or g.X_world_grasp is None:
             return ReplayResult(
                 FailureMode.SLIPPED_DURING_MOTION,

@@ -8,12 +8,13 @@ spawns one. Entity paths:
   arrows (x red out of the front, y green along the bar, z blue) with the kind as label,
   ``.../model/axis`` (arrow: the prismatic direction or the revolute axis), ``.../model/range``
   (segment or arc over the configuration range), ``.../model/trajectory`` (sampled strip),
-  ``.../part`` (reconstructed points);
+  ``.../part`` (reconstructed points) and ``.../part/mesh`` (its triangle mesh);
 - ``learning/{object}/observed`` and ``.../model`` (observed gripper positions vs the current
   model's prediction, on the ``sim_time`` time line);
 - ``plots/posterior/{rigid,prismatic,revolute}`` and ``plots/force`` scalars;
 - ``robot/base``, ``robot/gripper`` transforms; ``robot/camera`` pinhole with ``rgb`` and
-  ``depth`` images; ``robot/cloud`` points; ``detections/handles`` arrows.
+  ``depth`` images; ``robot/cloud`` points; ``detections/handles/{object}`` arrows (the
+  handles the tasks grasped).
 """
 
 from __future__ import annotations
@@ -106,8 +107,16 @@ class Recorder:
     def log_detections(self, poses: Sequence[Pose], *, path: str = "detections/handles") -> None:
         """Detected handle poses (world frame)."""
 
-    def log_part(self, object_iri: str, kitchen_iri: str | None, points: FloatArray) -> None:
-        """A reconstructed moving part, (N, 3) metres, world frame."""
+    def log_part(
+        self,
+        object_iri: str,
+        kitchen_iri: str | None,
+        points: FloatArray,
+        *,
+        mesh: tuple[FloatArray, FloatArray] | None = None,
+    ) -> None:
+        """A reconstructed moving part: (N, 3) points, metres, world frame; optionally its
+        mesh (vertices (V, 3) metres world frame, triangles (T, 3) vertex indices)."""
 
     def log_text(self, message: str, *, path: str = "log") -> None:
         """A line of text (task progress, outcomes)."""
@@ -433,13 +442,32 @@ class RerunRecorder(Recorder):
             else rr.Clear(recursive=False),
         )
 
-    def log_part(self, object_iri: str, kitchen_iri: str | None, points: FloatArray) -> None:
+    def log_part(
+        self,
+        object_iri: str,
+        kitchen_iri: str | None,
+        points: FloatArray,
+        *,
+        mesh: tuple[FloatArray, FloatArray] | None = None,
+    ) -> None:
+        base = f"{object_path(object_iri, kitchen_iri)}/part"
         pts = np.asarray(points, dtype=float)
         if pts.ndim == 2 and pts.shape[1] == 3:
-            self._log(
-                f"{object_path(object_iri, kitchen_iri)}/part",
-                self._rr.Points3D(pts, colors=[(200, 80, 200)], radii=0.003),
-            )
+            self._log(base, self._rr.Points3D(pts, colors=[(200, 80, 200)], radii=0.003))
+        if mesh is not None:
+            vertices = np.asarray(mesh[0], dtype=np.float32)
+            triangles = np.asarray(mesh[1], dtype=np.uint32)
+            if vertices.ndim == 2 and vertices.shape[1] == 3 and triangles.ndim == 2:
+                self._log(
+                    f"{base}/mesh",
+                    self._rr.Mesh3D(
+                        vertex_positions=vertices,
+                        triangle_indices=triangles,
+                        vertex_colors=np.tile(
+                            np.array([[200, 80, 200]], np.uint8), (len(vertices), 1)
+                        ),
+                    ),
+                )
 
     def log_text(self, message: str, *, path: str = "log") -> None:
         self._log(path, self._rr.TextLog(message))
