@@ -113,7 +113,26 @@ def run_teach_repeat(
 
     kind = "drawer" if model == "drawer" else "door"
     out: dict[str, Any] = {"object": f"{kitchen}/{object_id}", "kind": kind, "model": model}
-    robot = RobotThread(lambda: SimRobot(SimConfig(kitchen=kitchen, seed=seed)))
+    from robot_iface.eval._cabinets import _Recording
+
+    # the true opening is sampled at every few control steps: a spring-loaded (self-closing)
+    # drawer shuts again when the hand lets go, so an opening counts at its peak
+    robot = RobotThread(
+        lambda: _Recording(SimRobot(SimConfig(kitchen=kitchen, seed=seed)), object_id)
+    )
+
+    def now() -> float:
+        return float(robot.run(lambda r: r.now()))
+
+    def reached(action: str, t0: float) -> tuple[float, float]:
+        """(final opening, the opening that counts: the peak while opening, else final)."""
+        final = float(robot.run(lambda r: r.world.opening(object_id)))
+        if action != "open":
+            return final, final
+        t1 = now()
+        peak = robot.run(lambda r: (r.sample(), r.max_opening(t0, t1))[1])
+        return final, final if peak is None else max(final, float(peak))
+
     smap = SemanticMap.open("memory:")
     web = OperatorWeb(smap, robot, ServiceConfig())
     try:
@@ -121,6 +140,7 @@ def run_teach_repeat(
         frame = web.capture()
         clicks = truth_clicks(robot, frame, object_id)
         taught_iri = None
+        t_teach = now()
         try:
             web.teach(
                 {
@@ -140,8 +160,9 @@ def run_teach_repeat(
             out["teach_state"] = "refused"
             out["teach_message"] = err.message
             out["teach_failure"] = err.code
-        opening = float(robot.run(lambda r: r.world.opening(object_id)))
+        final, opening = reached("open", t_teach)
         out["teach_opening"] = opening
+        out["teach_final_opening"] = final
         current = None if taught_iri is None else smap.current_model(taught_iri)
         out["model_source"] = None if current is None else current.source
         out["taught"] = out["teach_state"] == "succeeded" and _success(kind, "open", opening)
@@ -167,6 +188,7 @@ def run_teach_repeat(
             frame = web.capture()
             clicks = truth_clicks(robot, frame, object_id)
             rep: dict[str, Any] = {"action": action}
+            t_rep = now()
             try:
                 got = web.operate(
                     {"frame": frame["frame"], "handle": clicks["handle"], "action": action}
@@ -190,8 +212,9 @@ def run_teach_repeat(
                     failure_mode=err.code,
                     message=err.message,
                 )
-            q = float(robot.run(lambda r: r.world.opening(object_id)))
+            final, q = reached(action, t_rep)
             rep["opening"] = q
+            rep["final_opening"] = final
             rep["grasped"] = rep["recalled"] and rep["failure_mode"] not in _GRASP_FAILURES
             rep["success"] = (
                 rep["recalled"] and rep["state"] == "succeeded" and _success(kind, action, q)
@@ -218,7 +241,9 @@ class TeachRepeatProtocol(EvalProtocol):
         "to the side): 12 trials in fresh worlds, 24 repetitions (Nagahama et al.). Success: "
         f"drawers opened >= {DRAWER_OPEN_M} m and closed within {DRAWER_CLOSED_M * 100:.0f} "
         f"cm; doors opened >= {DOOR_OPEN_RAD} rad ({np.degrees(DOOR_OPEN_RAD):.0f} deg) and "
-        "closed within 10 deg. The paper's bars (drawers 0.6 m, doors 90 +- 10 deg) do not "
+        "closed within 10 deg; an opening counts at its peak during the task (sampled in "
+        "the simulator: spring-loaded drawers shut again when the hand lets go), a closing "
+        "where the task left it. The paper's bars (drawers 0.6 m, doors 90 +- 10 deg) do not "
         "fit here: the kitchens' drawers run 0.45 m at most and doors are taught with a "
         "1.2 rad range (see docs/operator.md)."
     )
