@@ -31,6 +31,7 @@ from robot_iface.skills._geometry import CollisionWorld
 from robot_iface.skills._grasp import (
     _R_HANDLE_GRIPPER,
     GraspConfig,
+    GraspResult,
     grasp_handle,
 )
 from robot_iface.skills._learn import (
@@ -114,9 +115,19 @@ class EpisodeConfig:
         this much further out from the handle than its target.
     range_end_margin_m : replays stop this far (at the handle) short of the end of the
         observed range.
-    regrasp_steps_rad, regrasp_steps_m : after a base re-placement the handle is searched
-        where it was released, then this much further closed along the learned path (and,
-        for the first step, this much further open: a released door may fall open).
+    regrasp_steps_rad, regrasp_steps_m : after a base re-placement the handle is grasped
+        where the camera sees the part, else where it was released, then this much further
+        closed along the learned path (and, for the first step, this much further open: a
+        released door may fall open).
+    regrasp_attempts : at most this many grasps after a base re-placement (the camera
+        looks again before each) ...
+    regrasp_same_rad, regrasp_same_m : ... never twice within this of a configuration
+        tried before.
+    regrasp_depth_m, regrasp_backoffs_m : a re-grasp approaches up to this far beyond the
+        expected grasp (a released door yields to the fingertips instead of stopping them)
+        and closes there, then this much further out in turn.
+    locate_range_rad, locate_range_m : the camera looks for a released part from closed up
+        to this far open along the learned model.
     base_backoff_m : before driving to a new base pose the base first backs away this far
         from the handle (clear of open doors and drawers).
     replay_step_m : sampling step of the learned trajectory for joint-space replay.
@@ -153,6 +164,13 @@ class EpisodeConfig:
     range_end_margin_m: float = 0.015
     regrasp_steps_rad: tuple[float, ...] = (0.15, 0.3, 0.5)
     regrasp_steps_m: tuple[float, ...] = (0.04, 0.08, 0.15, 0.25)
+    regrasp_attempts: int = 4
+    regrasp_depth_m: float = 0.01
+    regrasp_backoffs_m: tuple[float, ...] = (0.0, 0.012, 0.025)
+    regrasp_same_rad: float = 0.04
+    regrasp_same_m: float = 0.02
+    locate_range_rad: float = 1.8
+    locate_range_m: float = 0.7
     torso_heights_m: tuple[float, ...] = (0.0, 0.2, 0.45)
     learn_only: bool = False
     final_settle_s: float = 4.0
@@ -537,6 +555,7 @@ def _explore_object(
     estimator = OnlineEstimator(noise=cfg.noise, rng=rng)
     offset = 0.0
     replacements = 0
+    opened_seen: float | None = None  # released, and seen open this far (beyond the bar)
     while True:
         res = open_while_learning(
             motion, estimator, pull_direction_world=n_world, config=cfg.open, opening_offset=offset
@@ -551,10 +570,18 @@ def _explore_object(
             break
         replacements += 1
         traj_now = np.asarray(estimator.trajectory())
-        new_base = _replace_base(robot, motion, rmap, world, traj_now, cfg, rng, prior, q_home)
-        if new_base is None:
+        moved = _replace_base(robot, motion, rmap, world, traj_now, cfg, rng, prior, q_home)
+        if moved.opened_seen is not None:
+            opened_seen = moved.opened_seen
+            res = replace(
+                res,
+                failure=None,
+                detail=f"{res.detail}; released, seen open {moved.opened_seen:.3f} from closed",
+            )
             break
-        bases.append(new_base)
+        if moved.base is None:
+            break
+        bases.append(moved.base)
         offset = res.opening if res.opening_kind == "displacement" else 0.0
     trajectory = np.asarray(estimator.trajectory())
     if replacements:
@@ -583,6 +610,10 @@ def _explore_object(
         q_stop = float(model.inverse(np.asarray(last_moving)))
         if 0.0 <= (q_open - q_stop) * np.sign(q_open - q_closed) <= 0.05:
             q_open = q_stop
+    if opened_seen is not None:
+        # let go and seen further open than the hand took it (a heavy door falls open)
+        sign_o = 1.0 if q_open >= q_closed else -1.0
+        q_open = q_closed + sign_o * max(opened_seen, abs(q_open - q_closed))
     if res.failure is not None:  # workspace limit after every re-placement: learned anyway
         phases.end("explore", res.failure, q_open, res.detail)
         return finish(res.failure, sel, trajectory, X_grasp, q_closed, q_open)
@@ -596,7 +627,7 @@ def _explore_object(
     # again; while the grasp holds and the arm reaches, without letting go, else through a
     # fresh base placement and grasp from the learned model
     learned = replace(prior, X_world_handle=handle_pose_from_gripper(X_grasp))
-    holding = True
+    holding = opened_seen is None
     # re-open to just short of the observed end (the end stop itself would be a fight)
     sign = 1.0 if q_open >= q_closed else -1.0
     speed = max(float(np.linalg.norm(np.asarray(model.tangent(q_open))[:3])), 1e-6)
@@ -620,12 +651,15 @@ def _explore_object(
         )
         return phases.end(name, rep.phase.failure, rep.phase.q_reached, rep.phase.detail)
 
-    c = close_along_model(motion, model, q_closed=q_closed, config=cfg.close)
-    if c.failure is FailureMode.WORKSPACE_LIMIT:
-        ph = via_map("close", c.q_reached, q_closed)
-        holding = False
+    if not holding:  # released where it was seen open: close it from the learned model
+        ph = via_map("close", q_open, q_closed)
     else:
-        ph = phases.end("close", c.failure, c.q_reached, c.detail)
+        c = close_along_model(motion, model, q_closed=q_closed, config=cfg.close)
+        if c.failure is FailureMode.WORKSPACE_LIMIT:
+            ph = via_map("close", c.q_reached, q_closed)
+            holding = False
+        else:
+            ph = phases.end("close", c.failure, c.q_reached, c.detail)
     if ph.failure is not None:
         return finish(ph.failure, sel, trajectory, X_grasp, q_closed, q_open)
     if holding:
@@ -687,15 +721,17 @@ def _locate_along_model(  # noqa: PLR0917
     model: ArticulationModel,
     q_lo: float,
     q_hi: float,
-    prior: ObjectPrior,
+    front_closed: FloatArray,
+    q_closed: float,
     look_at: FloatArray,
 ) -> float | None:
     """Where the part stands now along ``model``, seen by the head camera; None if unsure.
 
     The head looks at ``look_at``; every configuration in [q_lo, q_hi] (1 cm steps at the
-    handle) places the moving front (a door's leaf, a drawer's front) where the model puts
-    it, and the one with the most of its sample points near the cloud wins (at least 30 %
-    of its points within 2.5 cm).
+    handle) moves the front's points as seen closed (``front_closed`` (P, 3), world frame,
+    at ``q_closed``; ``_closed_front_points``) the way the model moves the handle, and the
+    one with the most of its points near the cloud wins (at least 30 % of its points within
+    2.5 cm).
     """
     from scipy.spatial import cKDTree
 
@@ -707,46 +743,182 @@ def _locate_along_model(  # noqa: PLR0917
     a, b = min(q_lo, q_hi), max(q_lo, q_hi)
     speed = max(float(np.linalg.norm(np.asarray(model.tangent(0.5 * (a + b)))[:3])), 1e-6)
     qs = np.linspace(a, b, max(2, int((b - a) * speed / 0.01) + 1))
+    X_closed_inv = model.forward(q_closed).inverse()
     best_q, best = None, 0.0
     for q in qs:
-        pts = _front_at(model, float(q), prior)
+        pts = (model.forward(float(q)) @ X_closed_inv).transform_points(front_closed)
         d, _ = tree.query(pts, distance_upper_bound=0.025)
         share = float(np.mean(np.isfinite(d)))
         if share > best:
             best_q, best = float(q), share
+    _log.info("part located at %s (%.0f %% of its points seen)", best_q, 100 * best)
     return best_q if best >= 0.3 else None
 
 
-def _front_at(model: ArticulationModel, q: float, prior: ObjectPrior) -> FloatArray:
-    """Sample points of the moving front at configuration ``q`` (the part between the hinge
-    and the handle, away from the edges, for a door; the front for a drawer)."""
-    p = np.asarray(model.forward(q).position)
-    if model.kind != "revolute":
-        d = np.asarray(model.tangent(q))[:3]
-        d = d / max(float(np.linalg.norm(d)), 1e-9)
-        n_out = prior.X_world_handle.rotation_matrix()[:, 0]
-        shift = float((p - prior.X_world_handle.position) @ (d if d @ n_out >= 0 else -d))
-        w, h, _ = prior.size
-        local = np.array(
-            [
-                [0.0, y, z]
-                for y in np.linspace(-0.4 * w, 0.4 * w, 7)
-                for z in np.linspace(-0.35 * h, 0.35 * h, 4)
-            ]
+def _closed_front_points(prior: ObjectPrior, cloud_world: FloatArray) -> FloatArray:
+    """(P, 3) sample points of the closed front (away from its edges), world frame.
+
+    The map's front pose is off by a few centimetres and degrees, and the handle stands
+    off the front (the gripper path is not the front): the front plane is fitted to the
+    points of ``cloud_world`` (a scan taken while it was closed) near the map's front,
+    ``x = a + b y + c z`` in the front frame by least squares, refitted once without the
+    points further than 1.5 cm from the first fit (the handle). With fewer than 30 points
+    the map's front plane is used.
+    """
+    w, h, _ = prior.size
+    ys, zs = np.linspace(-0.4 * w, 0.4 * w, 7), np.linspace(-0.35 * h, 0.35 * h, 5)
+    grid = np.array([[y, z] for y in ys for z in zs])
+    coef = np.zeros(3)
+    pts = np.asarray(cloud_world, dtype=np.float64).reshape(-1, 3)
+    if len(pts):
+        local = prior.X_world_front.inverse().transform_points(pts)
+        near = (
+            (np.abs(local[:, 0]) < 0.06)
+            & (np.abs(local[:, 1]) < 0.45 * w)
+            & (np.abs(local[:, 2]) < 0.45 * h)
         )
-        return prior.X_world_front.transform_points(local) + shift * (d if d @ n_out >= 0 else -d)
-    axis = np.asarray(model.parameters()["axis_point"])
-    u = np.asarray(model.parameters()["axis_direction"])
-    u = u / max(float(np.linalg.norm(u)), 1e-9)
-    foot = axis + u * float(np.dot(p - axis, u))
-    half = 0.35 * (prior.size[1] if abs(u[2]) > 0.7 else prior.size[0])
-    return np.array(
-        [
-            foot + t * (p - foot) + dz * u
-            for t in np.linspace(0.2, 0.9, 8)
-            for dz in np.linspace(-half, half, 5)
-        ]
+        sel = local[near]
+        for _ in range(2):
+            if len(sel) < 30:
+                break
+            A = np.column_stack([np.ones(len(sel)), sel[:, 1], sel[:, 2]])
+            coef = np.asarray(np.linalg.lstsq(A, sel[:, 0], rcond=None)[0], dtype=np.float64)
+            sel = sel[np.abs(A @ coef - sel[:, 0]) < 0.015]
+    xs = coef[0] + coef[1] * grid[:, 0] + coef[2] * grid[:, 1]
+    return prior.X_world_front.transform_points(np.column_stack([xs, grid]))
+
+
+def _grasp_open_part(
+    motion: Motion, X_world_grasp: Pose, cfg: EpisodeConfig, q_seed: FloatArray | None
+) -> GraspResult:
+    """Grasp the handle of a part left open, at the gripper pose ``X_world_grasp`` (from the
+    learned model and where the camera sees the part).
+
+    As ``grasp_handle`` (pre-grasp, straight approach, close, check the aperture), but a
+    released door swings freely and yields to the fingertips without the contact force
+    the grasp waits for: the approach ends at contact or ``regrasp_depth_m`` beyond the
+    expected grasp, and the gripper closes there, then at each of ``regrasp_backoffs_m``
+    further out (after a contact, at the grasp's own back-offs).
+    """
+    from robot_iface.skills._grasp import _solve
+
+    gcfg = cfg.grasp
+    robot = motion.robot
+    robot.open_gripper()
+    motion.released()
+    best: tuple[Pose, FloatArray, float] | None = None
+    for flip in (False, True):
+        X_g = X_world_grasp
+        if flip:
+            X_g = X_g @ Pose(np.zeros(3), Rotation.from_euler("z", np.pi).as_quat())
+        X_pre = X_g @ Pose(np.array([0.0, 0.0, -gcfg.pregrasp_distance_m]))
+        q_pre = _solve(motion, X_pre, q_seed, clear_m=motion.world.margin_m)
+        if q_pre is None:
+            continue
+        q_in = _solve(motion, X_g, q_pre)
+        if q_in is None:
+            continue
+        jump = float(np.max(np.abs(q_in - q_pre)))
+        if best is None or jump < best[2]:
+            best = (X_g, q_pre, jump)
+    if best is None:
+        return GraspResult(
+            FailureMode.IK_FAILURE, None, robot.gripper_width(), 0.0, "no IK for the re-grasp"
+        )
+    X_g, q_pre, _ = best
+    if not motion.move_joints(q_pre):
+        return GraspResult(
+            FailureMode.IK_FAILURE, None, robot.gripper_width(), 0.0, "no path to the pre-grasp"
+        )
+    motion.hold(motion.config.settle_s)
+    f0 = np.asarray(robot.wrist_wrench().force).copy()
+
+    def contact() -> bool:
+        f = np.asarray(robot.wrist_wrench().force) - f0
+        return bool(-f[2] > gcfg.contact_force_n or np.linalg.norm(f) > 2 * gcfg.contact_force_n)
+
+    X_deep = X_g @ Pose(np.array([0.0, 0.0, cfg.regrasp_depth_m]))
+    _, touched = motion.move_straight(X_deep, speed_m_s=gcfg.approach_speed_m_s, stop=contact)
+    X_end = motion.X_world_gripper() if touched else X_deep
+    width = robot.gripper_width()
+    for backoff in gcfg.backoffs_m if touched else cfg.regrasp_backoffs_m:
+        robot.open_gripper()
+        if backoff > 0 or touched:
+            motion.move_straight(X_end @ Pose(np.array([0.0, 0.0, -backoff])), speed_m_s=0.05)
+        robot.close_gripper(force_n=gcfg.grip_force_n)
+        width = robot.gripper_width()
+        if gcfg.min_aperture_m <= width <= gcfg.max_aperture_m:
+            motion.controller.reset()
+            motion.grasped()
+            return GraspResult(None, motion.X_world_gripper(), width, 0.0, "grasped (open part)")
+    return GraspResult(
+        FailureMode.GRASP_FAILED,
+        None,
+        width,
+        0.0,
+        f"aperture {width:.4f} m outside [{gcfg.min_aperture_m}, {gcfg.max_aperture_m}]",
     )
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class _Replacement:
+    """What a base re-placement did: ``base`` (grasped again from there), or ``opened_seen``
+    (released, and seen this far open from closed, metres or radians, beyond the success
+    bar), or neither (failed; ``holding``: the arm never let go)."""
+
+    base: BasePose | None
+    opened_seen: float | None
+    holding: bool = False
+
+
+def _locate_after_release(  # noqa: PLR0917
+    robot: Robot,
+    model: ArticulationModel,
+    traj: FloatArray,
+    cfg: EpisodeConfig,
+    prior: ObjectPrior,
+    world: CollisionWorld,
+    look_at: FloatArray,
+) -> float | None:
+    """Where the camera sees the released part along ``model``, searched from the closed
+    configuration (the trajectory's first pose) up to ``locate_range_*`` open."""
+    q0, q1 = float(model.inverse(traj[0])), float(model.inverse(traj[-1]))
+    sign = 1.0 if q1 >= q0 else -1.0
+    search = cfg.locate_range_rad if model.kind == "revolute" else cfg.locate_range_m
+    front_closed = _closed_front_points(prior, world.points_world)
+    return _locate_along_model(robot, model, q0, q0 + sign * search, front_closed, q0, look_at)
+
+
+def _opened(model: ArticulationModel, traj: FloatArray, q: float) -> float:
+    """How far ``q`` is open from the closed configuration (the trajectory's first pose)."""
+    q0, q1 = float(model.inverse(traj[0])), float(model.inverse(traj[-1]))
+    return (q - q0) * (1.0 if q1 >= q0 else -1.0)
+
+
+def _past_done(model: ArticulationModel, traj: FloatArray, q: float, cfg: EpisodeConfig) -> bool:
+    """Is ``q`` opened beyond the seed's success bar (``door_done_rad`` / ``drawer_done_m``)?"""
+    done = cfg.door_done_rad if model.kind == "revolute" else cfg.drawer_done_m
+    return _opened(model, traj, q) >= done
+
+
+def _release_and_look(  # noqa: PLR0917
+    robot: Robot,
+    motion: Motion,
+    model: ArticulationModel,
+    traj: FloatArray,
+    cfg: EpisodeConfig,
+    prior: ObjectPrior,
+    world: CollisionWorld,
+    q_home: FloatArray,
+) -> _Replacement:
+    """No base pose reaches further: let go (the safe state) and look where the part is."""
+    X_now = motion.X_world_gripper()
+    motion.safe_stop(q_home)
+    q_seen = _locate_after_release(robot, model, traj, cfg, prior, world, X_now.position)
+    if q_seen is not None and _past_done(model, traj, q_seen, cfg):
+        _log.info("released, the part is seen open at %.3f", q_seen)
+        return _Replacement(None, _opened(model, traj, q_seen))
+    return _Replacement(None, None)
 
 
 def _replace_base(  # noqa: PLR0917
@@ -759,14 +931,20 @@ def _replace_base(  # noqa: PLR0917
     rng: np.random.Generator,
     prior: ObjectPrior,
     q_home: FloatArray,
-) -> BasePose | None:
+) -> _Replacement:
     """Release, retreat, move the base so the rest of the opening is reachable, re-grasp.
 
     The rest of the path is predicted by the model learned so far, up to
     ``replace_goal_rad`` / ``replace_goal_m``; the base pose covering the most of it (clear
     of the part swept from closed to there) is taken if it reaches at least
-    ``min_progress_*`` further than now. None (the arm still holding) if no base pose
-    does; None after releasing if driving or re-grasping failed.
+    ``min_progress_*`` further than now. After the release the head camera looks where the
+    part stands along the learned path (``_locate_along_model``): seen open beyond
+    ``door_done_rad`` / ``drawer_done_m`` (a heavy door falls open when let go), the
+    opening is done without a re-grasp. Otherwise the base drives there and the handle is
+    grasped where the camera sees the part (looked for again before every attempt: a
+    missed approach pushes a light door), else where it was released and a few steps each
+    way, up to ``regrasp_attempts`` grasps. Without a base pose that reaches further, the
+    part is released and looked at all the same.
     """
     X_now = motion.X_world_gripper()
     X_pre = X_now @ Pose(np.array([0.0, 0.0, -cfg.grasp.pregrasp_distance_m]))
@@ -784,14 +962,20 @@ def _replace_base(  # noqa: PLR0917
         need = cfg.min_progress_rad if revolute else cfg.min_progress_m
         q_end = q0 + sign * goal
         if (q_end - q1) * sign < need:
-            return None
-        X_off = model.forward(q1).inverse() @ X_now
+            return _release_and_look(robot, motion, model, traj, cfg, prior, world, q_home)
+        # the re-grasp holds the handle as the first grasp did (square to the front), the
+        # first grasp carried along by the model to where the part stands
+        X_g0 = Pose(np.asarray(traj[0][:3]), np.asarray(traj[0][3:]))
+        X_off = model.forward(q0).inverse() @ X_g0
+        X_pre = (model.forward(q1) @ X_off) @ Pose(
+            np.array([0.0, 0.0, -cfg.grasp.pregrasp_distance_m])
+        )
         ratio = cfg.hand_turn_ratio if revolute else 1.0
         qs, targets = _rest_of_path(model, X_off, q1, q_end, cfg.hypothesis_step_m, ratio)
         hyp = PathHypothesis(
             "learned", 1.0, tuple(targets), _swept_by_model(model, q0, q_end, prior)
         )
-        chosen = _choose_base(robot, rmap, [hyp], [X_pre, X_now], world, cfg)
+        chosen = _choose_base(robot, rmap, [hyp], [X_pre, targets[0]], world, cfg)
         if chosen is not None:
             k = max(0, round(chosen.coverage[0] * len(qs)) - 1)
             gain = (float(qs[k]) - q1) * sign
@@ -812,7 +996,9 @@ def _replace_base(  # noqa: PLR0917
             chosen = None
     if chosen is None:
         _log.info("no base pose reaches the rest of the opening")
-        return None
+        if model is not None:
+            return _release_and_look(robot, motion, model, traj, cfg, prior, world, q_home)
+        return _Replacement(None, None, holding=True)
     base, q_pre = chosen.base, chosen.joints[0]
     # the open part is an obstacle now (the map's box is the closed object)
     part: FloatArray | None = None
@@ -823,37 +1009,67 @@ def _replace_base(  # noqa: PLR0917
         )
     motion.safe_stop(q_home)
     motion.world = world
-    if not _drive(robot, base, X_now.position, cfg, world, part):
-        _log.info("the base could not drive to %s", base.as_array())
-        return None
-    _set_torso(robot, chosen)
-    robot.point_head(X_now.position)
-    # a released part may have moved (a door swings, a self-closing drawer retracts): look
-    # for the handle where it was left, then along the learned path towards closed (and one
-    # step further open: a heavy door may fall open)
-    tries: list[Pose] = [X_now]
-    if model is not None:
-        q_seen = _locate_along_model(robot, model, q0, q_end, prior, X_now.position)
-        if q_seen is not None:
-            # seen: there, or where it was released (each failed try costs a grasp)
-            _log.info("the part is seen at %.3f (released at %.3f)", q_seen, q1)
-            tries.insert(0, model.forward(q_seen) @ X_off)
-            steps: tuple[float, ...] = ()
-        else:
-            steps = cfg.regrasp_steps_rad if model.kind == "revolute" else cfg.regrasp_steps_m
-        for i, dq in enumerate(steps):
-            q_try = q1 - sign * dq
-            if (q_try - q0) * sign >= 0:
-                tries.append(model.forward(q_try) @ X_off)
-            if i == 0:
-                tries.append(model.forward(q1 + sign * dq) @ X_off)
-    for X_try in tries:
-        g = grasp_handle(motion, handle_pose_from_gripper(X_try), cfg.grasp, q_seed=q_pre)
+    if model is None:
+        if not _drive(robot, base, X_now.position, cfg, world, part):
+            _log.info("the base could not drive to %s", base.as_array())
+            return _Replacement(None, None)
+        _set_torso(robot, chosen)
+        robot.point_head(X_now.position)
+        g = grasp_handle(motion, handle_pose_from_gripper(X_now), cfg.grasp, q_seed=q_pre)
         if g.failure is None:
-            return robot.base_pose()
+            return _Replacement(robot.base_pose(), None)
         _log.info("re-grasp after base re-placement failed: %s", g.detail)
         motion.safe_stop(q_home)
-    return None
+        return _Replacement(None, None)
+    # a released part may have moved (a door swings or falls open, a self-closing drawer
+    # retracts, a missed approach pushes it): the camera looks where it stands along the
+    # learned path, before driving and before every grasp attempt
+    revolute = model.kind == "revolute"
+
+    def locate() -> float | None:
+        assert model is not None
+        return _locate_after_release(robot, model, traj, cfg, prior, world, X_now.position)
+
+    q_seen = locate()
+    if q_seen is not None and _past_done(model, traj, q_seen, cfg):
+        _log.info("released, the part is seen open at %.3f (released at %.3f)", q_seen, q1)
+        return _Replacement(None, _opened(model, traj, q_seen))
+    if not _drive(robot, base, X_now.position, cfg, world, part):
+        _log.info("the base could not drive to %s", base.as_array())
+        return _Replacement(None, None)
+    _set_torso(robot, chosen)
+    steps = cfg.regrasp_steps_rad if revolute else cfg.regrasp_steps_m
+    fallback = [q1, q1 - sign * steps[0], q1 + sign * steps[0]]
+    fallback += [q1 - sign * dq for dq in steps[1:]]
+    fallback = [q for q in fallback if (q - q0) * sign >= 0]
+    tol = cfg.regrasp_same_rad if revolute else cfg.regrasp_same_m
+    tried: list[float] = []
+    for _attempt in range(cfg.regrasp_attempts):
+        q_seen = locate()
+        if q_seen is not None and _past_done(model, traj, q_seen, cfg):
+            _log.info("the part is seen open at %.3f (released at %.3f)", q_seen, q1)
+            return _Replacement(None, _opened(model, traj, q_seen))
+        if q_seen is not None and all(abs(q_seen - t) > tol for t in tried):
+            q_try = q_seen
+        else:
+            rest = [q for q in fallback if all(abs(q - t) > tol for t in tried)]
+            if not rest:
+                break
+            q_try = rest[0]
+        tried.append(q_try)
+        _log.info("re-grasp at %.3f (released at %.3f, seen at %s)", q_try, q1, q_seen)
+        X_try = model.forward(q_try) @ X_off
+        seen_part = _swept_by_model(model, q_try, q_try, prior)
+        motion.world = CollisionWorld(
+            world.boxes, np.concatenate([world.points_world, seen_part]), world.margin_m
+        )
+        g = _grasp_open_part(motion, X_try, cfg, q_pre)
+        motion.world = world
+        if g.failure is None:
+            return _Replacement(robot.base_pose(), None)
+        _log.info("re-grasp after base re-placement failed: %s", g.detail)
+        motion.safe_stop(q_home)
+    return _Replacement(None, None)
 
 
 def _drive_path(

@@ -83,6 +83,11 @@ class OpenConfig:
     turn_with_model : turn the hand's equilibrium orientation as the model predicts; off by
         default: the equilibrium orientation is the measured one, so the wrist is compliant
         in rotation and the handle turns the hand (no torque that would twist the grasp).
+    free_roll : when the next equilibrium point has no IK solution with the measured
+        orientation, the equilibria from then on are solved with the hand's roll about the
+        grasped bar (its own x axis) left free, by a local damped-least-squares solve from
+        the last equilibrium; the opening stops at the workspace limit only when that
+        fails too.
     """
 
     dt_s: float = 0.01
@@ -115,6 +120,7 @@ class OpenConfig:
     turn_with_model: bool = False
     extrapolate_m: float = 0.04
     joint_margin_rad: float = 0.05
+    free_roll: bool = True
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -187,6 +193,7 @@ def open_while_learning(
     robot = motion.robot
     ctrl = motion.controller
     ctrl.reset()
+    commander = _RollingCommander(motion, cfg)
     pull = _unit(np.asarray(pull_direction_world, dtype=np.float64))
     if pull is None:
         raise ValueError("pull_direction_world must be a non-zero vector")
@@ -388,13 +395,87 @@ def open_while_learning(
         )
         lead = float(np.clip(lead + gate * cfg.speed_m_s * cfg.dt_s, 0.0, cfg.max_lead_m))
         p_eq = X.position + lead * direction + shift
-        X_base_eq = motion.to_base(Pose(p_eq, target_rot))
-        if not ctrl.command(X_base_eq):
+        if not commander.command(p_eq, target_rot):
             return result(
                 FailureMode.WORKSPACE_LIMIT,
                 f"no IK solution for the next equilibrium point after {total:.3f} ({kind})",
             )
         robot.step(cfg.dt_s)
+
+
+def _solve_free_roll(
+    robot: Any,
+    q_start: FloatArray,
+    X_base_target: Pose,
+    margin_rad: float,
+    *,
+    iterations: int = 6,
+) -> FloatArray | None:
+    """Joints near ``q_start`` that put the hand at ``X_base_target`` with its roll about its
+    own x axis (along the grasped bar) left free; None if not within 2 mm and 0.03 rad.
+
+    Damped least squares on a numerical Jacobian from forward kinematics, kept
+    ``margin_rad`` inside the joint limits: the smallest joint motion that reaches the
+    position and the orientation but for the roll (a hand holding a bar may turn about it).
+    """
+    lower, upper = (np.asarray(v, dtype=np.float64) for v in robot.arm_joint_limits())
+    lo, hi = lower + margin_rad, upper - margin_rad
+    q = np.clip(np.asarray(q_start, dtype=np.float64), lo, hi)
+    n, eps, rot_scale = len(q), 1e-4, 0.3
+    R_t = X_base_target.rotation
+    for _ in range(iterations + 1):
+        X = robot.forward_kinematics(q)
+        axis = X.rotation.apply([1.0, 0.0, 0.0])
+        P = np.eye(3) - np.outer(axis, axis)  # the roll about the bar does not count
+        e_p = X_base_target.position - X.position
+        e_r = P @ (R_t * X.rotation.inv()).as_rotvec()
+        if float(np.linalg.norm(e_p)) < 0.002 and float(np.linalg.norm(e_r)) < 0.03:
+            return q
+        J = np.zeros((6, n))
+        for j in range(n):
+            dq = np.zeros(n)
+            dq[j] = eps
+            Xj = robot.forward_kinematics(q + dq)
+            J[:3, j] = (Xj.position - X.position) / eps
+            J[3:, j] = rot_scale * (P @ (Xj.rotation * X.rotation.inv()).as_rotvec()) / eps
+        e = np.concatenate([e_p, rot_scale * e_r])
+        step = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(6), e)
+        norm = float(np.max(np.abs(step)))
+        if norm > 0.3:
+            step *= 0.3 / norm
+        q = np.clip(q + step, lo, hi)
+    return None
+
+
+class _RollingCommander:
+    """Commands the opening's equilibrium points; where IK has no solution with the measured
+    orientation, it switches (for the rest of the opening) to joint equilibria solved with
+    the hand's roll about the grasped bar left free (``_solve_free_roll``): a turned wrist
+    reaches where the measured orientation does not, and the roll is only as large as the
+    reach needs (no runaway turning)."""
+
+    def __init__(self, motion: Motion, cfg: OpenConfig) -> None:
+        self.motion = motion
+        self.cfg = cfg
+        self.free_roll = False
+
+    def command(self, p_eq: FloatArray, quat: FloatArray) -> bool:
+        motion, cfg = self.motion, self.cfg
+        ctrl = motion.controller
+        X_base = motion.to_base(Pose(p_eq, quat))
+        if not self.free_roll:
+            if ctrl.command(X_base):
+                return True
+            if not cfg.free_roll:
+                return False
+            self.free_roll = True
+        q_eq = ctrl.q_equilibrium
+        q = _solve_free_roll(motion.robot, q_eq, X_base, cfg.joint_margin_rad)
+        if q is None:
+            return False
+        limit = ctrl.config.max_joint_step_rad
+        ctrl.command_joints(q_eq + np.clip(q - q_eq, -limit, limit))
+        return True
 
 
 def _at_workspace_limit(
