@@ -191,11 +191,18 @@ def _first_failure(results: list[TaskResult | None]) -> str | None:
 
 
 def _from_map(
-    row: _Row, smap: SemanticMap, robot: Any, iri: str, *, cfg: TaskConfig, observe: Any
+    row: _Row,
+    smap: SemanticMap,
+    robot: Any,
+    iri: str,
+    *,
+    cfg: TaskConfig,
+    observe: Any,
+    recorder: Any = None,
 ) -> tuple[TaskResult, TaskResult | None]:
     """Re-open from the map, then close (tried even after a failed re-open: it may have
     left the part partly open)."""
-    op = open(smap, robot, iri, config=cfg, on_observation=observe)
+    op = open(smap, robot, iri, config=cfg, on_observation=observe, recorder=recorder)
     row.reopen = _status(op)
     row.relearned = op.relearned
     if op.relearned:
@@ -204,7 +211,7 @@ def _from_map(
         row.part_points = op.part.point_count
     cl: TaskResult | None = None
     if smap.current_model(iri) is not None:
-        cl = close(smap, robot, iri, config=cfg)
+        cl = close(smap, robot, iri, config=cfg, recorder=recorder)
         row.close = _status(cl)
     row.attempts = len(op.episodes) + (len(cl.episodes) if cl is not None else 0)
     return op, cl
@@ -212,6 +219,7 @@ def _from_map(
 
 def run_demo(args: argparse.Namespace) -> int:
     """The demo's handler."""
+    from robot_iface.service import TaskRobot
     from robot_iface.sim import SimConfig, SimRobot
 
     cfg = TaskConfig(seed=args.seed, parts_dir=_parts_dir(args))
@@ -221,8 +229,10 @@ def run_demo(args: argparse.Namespace) -> int:
         if not smap.initialized():
             smap.init()
         rows: list[_Row] = []
-        with SimRobot(SimConfig(kitchen=args.kitchen, seed=args.seed)) as robot:
-            iris = write_prior_map(smap, robot)
+        with SimRobot(SimConfig(kitchen=args.kitchen, seed=args.seed)) as sim:
+            # the robot served tasks run on: force and camera frames go to the recording
+            robot = TaskRobot(sim, recorder=recorder)
+            iris = write_prior_map(smap, sim)
             recorder.set_time(robot.now())
             recorder.log_map(smap)
 
@@ -240,7 +250,7 @@ def run_demo(args: argparse.Namespace) -> int:
             todo: list[tuple[_Row, str, str]] = []
             for k, name in enumerate(chosen, 1):
                 iri = names[name]
-                sim_id = f"{robot.world.kitchen.name}/{name}"
+                sim_id = f"{sim.world.kitchen.name}/{name}"
                 print(f"[{k}/{len(chosen)}] {name} ...", file=sys.stderr, flush=True)
                 t0 = time.monotonic()
                 row = _Row(iri, smap.get_object(iri).kind)
@@ -248,14 +258,18 @@ def run_demo(args: argparse.Namespace) -> int:
                 results: list[TaskResult | None] = []
                 if smap.current_model(iri) is not None:
                     row.from_memory = True
-                    op, cl = _from_map(row, smap, robot, iri, cfg=cfg, observe=observe)
+                    op, cl = _from_map(
+                        row, smap, robot, iri, cfg=cfg, observe=observe, recorder=recorder
+                    )
                     row.from_memory = op.from_memory
                     row.reachable = op.reachable
                     results = [op, cl]
                     row.phase_seconds["reopen_close"] = round(time.monotonic() - t0, 1)
                 else:
                     t_start = robot.now()
-                    ex = explore(smap, robot, iri, config=cfg, on_observation=observe)
+                    ex = explore(
+                        smap, robot, iri, config=cfg, on_observation=observe, recorder=recorder
+                    )
                     if recorder.enabled and len(ex.trajectory):
                         replay_learning(recorder, iri, ex.trajectory, t0_s=t_start)
                     row.reachable = ex.reachable
@@ -271,7 +285,7 @@ def run_demo(args: argparse.Namespace) -> int:
                         todo.append((row, iri, sim_id))
                 row.failure_mode = _first_failure(results)
                 row.seconds = round(time.monotonic() - t0, 1)
-                _evaluate(row, robot, sim_id, smap, iri)
+                _evaluate(row, sim, sim_id, smap, iri)
                 recorder.set_time(robot.now())
                 recorder.log_object(
                     smap.get_object(iri), smap.handles_of(iri), smap.current_model(iri)
@@ -283,13 +297,15 @@ def run_demo(args: argparse.Namespace) -> int:
                 name = iri.rsplit("/", 1)[-1]
                 print(f"[map {k}/{len(todo)}] {name} ...", file=sys.stderr, flush=True)
                 t0 = time.monotonic()
-                op, cl = _from_map(row, smap, robot, iri, cfg=cfg, observe=observe)
+                op, cl = _from_map(
+                    row, smap, robot, iri, cfg=cfg, observe=observe, recorder=recorder
+                )
                 row.failure_mode = row.failure_mode or _first_failure([op, cl])
                 dt = time.monotonic() - t0
                 assert row.phase_seconds is not None
                 row.phase_seconds["reopen_close"] = round(dt, 1)
                 row.seconds = round(row.seconds + dt, 1)
-                _evaluate(row, robot, sim_id, smap, iri)
+                _evaluate(row, sim, sim_id, smap, iri)
                 _progress(row)
         if args.json:
             print(json.dumps({"kitchen": args.kitchen, "objects": [r.as_json() for r in rows]}))

@@ -169,7 +169,7 @@ def grasp_handle(
     robot = motion.robot
     robot.open_gripper()
     motion.released()
-    best: tuple[Pose, FloatArray] | None = None
+    best: tuple[Pose, FloatArray, float] | None = None
     for flip in (False, True):
         X_grasp = gripper_pose_for_handle(X_world_handle, flip=flip)
         X_pre = X_grasp @ Pose(np.array([0.0, 0.0, -cfg.pregrasp_distance_m]))
@@ -179,10 +179,14 @@ def grasp_handle(
         q_in = _solve(motion, X_grasp, q_pre)
         if q_in is None:
             continue
-        if best is None or float(np.max(np.abs(q_in - q_pre))) < float(
-            np.max(np.abs(best[1] - q_pre))
-        ):
-            best = (X_grasp, q_pre)
+        # the hand's turn that moves the arm least from pre-grasp to grasp; for a known
+        # handle the one nearest the placement's posture (the path was verified from it:
+        # the other turns the wrist by half a turn, towards its limit along a door's path)
+        cost = float(np.max(np.abs(q_in - q_pre)))
+        if cfg.known_pose and q_seed is not None:
+            cost = float(np.max(np.abs(q_pre - np.asarray(q_seed, dtype=np.float64))))
+        if best is None or cost < best[2]:
+            best = (X_grasp, q_pre, cost)
     if best is None:
         return GraspResult(
             FailureMode.IK_FAILURE,
@@ -191,7 +195,7 @@ def grasp_handle(
             0.0,
             "no IK solution for the pre-grasp and grasp poses",
         )
-    X_grasp, q_pre = best
+    X_grasp, q_pre, _ = best
     if not motion.move_joints(q_pre):
         return GraspResult(
             FailureMode.IK_FAILURE,

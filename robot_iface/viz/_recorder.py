@@ -34,6 +34,8 @@ from robot_iface.viz._paths import entity_name, object_path
 __all__ = ["NullRecorder", "Recorder", "RerunRecorder", "sample_model"]
 
 MODEL_KINDS = ("rigid", "prismatic", "revolute")
+#: gRPC port of a spawned viewer (rerun's default).
+SPAWN_PORT = 9876
 _AXIS_COLORS = np.array([[230, 60, 60], [60, 200, 60], [60, 100, 230]], dtype=np.uint8)
 _KIND_COLORS = {
     "drawer": (200, 170, 120),
@@ -195,7 +197,9 @@ class RerunRecorder(Recorder):
     application : the rerun application id.
     rrd : write the recording to this ``.rrd`` file.
     connect : stream to a viewer at this gRPC URL (e.g. ``rerun+http://127.0.0.1:9876/proxy``).
-    spawn : start a viewer and stream to it.
+    spawn : start a viewer (the ``rerun`` executable on the ``PATH``) listening on
+        ``spawn_port``, and stream to it.
+    spawn_port : the spawned viewer's gRPC port.
     recording_id : groups streams of one run.
     """
 
@@ -208,6 +212,7 @@ class RerunRecorder(Recorder):
         rrd: Path | None = None,
         connect: str | None = None,
         spawn: bool = False,
+        spawn_port: int = SPAWN_PORT,
         recording_id: str | None = None,
     ) -> None:
         import rerun as rr
@@ -225,8 +230,10 @@ class RerunRecorder(Recorder):
         if connect is not None:
             sinks.append(rr.GrpcSink(connect))
         if spawn:
-            rr.spawn(connect=False, recording=self.rec)
-            sinks.append(rr.GrpcSink())
+            if not 0 < int(spawn_port) < 65536:
+                raise ValueError(f"spawn_port must be a TCP port 1..65535 (got {spawn_port})")
+            rr.spawn(port=int(spawn_port), connect=False, recording=self.rec)
+            sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{int(spawn_port)}/proxy"))
         if not sinks:
             raise ValueError("a RerunRecorder needs rrd, connect or spawn")
         self.rec.set_sinks(*sinks, default_blueprint=bp)

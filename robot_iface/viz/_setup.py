@@ -6,13 +6,13 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from robot_iface.viz._recorder import NullRecorder, Recorder, RerunRecorder
+from robot_iface.viz._recorder import SPAWN_PORT, NullRecorder, Recorder, RerunRecorder
 
 __all__ = ["add_rerun_options", "recorder_from_args", "render_map"]
 
 
 def add_rerun_options(parser: argparse.ArgumentParser) -> None:
-    """Add ``--rrd FILE``, ``--rerun-connect ADDR`` and ``--rerun-spawn`` to a command
+    """Add ``--rrd FILE``, ``--rerun-connect ADDR`` and ``--rerun-spawn [PORT]`` to a command
     (``recorder_from_args`` turns them into a recorder)."""
     g = parser.add_argument_group("rerun visualisation")
     g.add_argument("--rrd", type=Path, metavar="FILE", help="record to a rerun .rrd file")
@@ -21,7 +21,15 @@ def add_rerun_options(parser: argparse.ArgumentParser) -> None:
         metavar="ADDR",
         help="stream to a running rerun viewer (e.g. rerun+http://127.0.0.1:9876/proxy)",
     )
-    g.add_argument("--rerun-spawn", action="store_true", help="start a rerun viewer and stream")
+    g.add_argument(
+        "--rerun-spawn",
+        nargs="?",
+        type=int,
+        const=SPAWN_PORT,
+        default=None,
+        metavar="PORT",
+        help=f"start a rerun viewer (listening on PORT, default {SPAWN_PORT}) and stream to it",
+    )
 
 
 def recorder_from_args(args: Any, *, application: str = "artimap") -> Recorder:
@@ -29,10 +37,11 @@ def recorder_from_args(args: Any, *, application: str = "artimap") -> Recorder:
     (attributes ``rrd``, ``rerun_connect``, ``rerun_spawn`` of ``args``); else a no-op."""
     rrd = getattr(args, "rrd", None)
     connect = getattr(args, "rerun_connect", None)
-    spawn = bool(getattr(args, "rerun_spawn", False))
+    spawn = getattr(args, "rerun_spawn", None)
     if rrd is None and connect is None and not spawn:
         return NullRecorder()
-    return RerunRecorder(application, rrd=rrd, connect=connect, spawn=spawn)
+    port = spawn if isinstance(spawn, int) and not isinstance(spawn, bool) else SPAWN_PORT
+    return RerunRecorder(application, rrd=rrd, connect=connect, spawn=bool(spawn), spawn_port=port)
 
 
 def render_map(smap: Any, rrd: Path) -> int:

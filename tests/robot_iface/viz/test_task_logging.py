@@ -1,0 +1,220 @@
+"""What the tasks record (detected handles, reconstructed parts) and the live sinks
+(``--rerun-connect``, ``--rerun-spawn``), read back with rerun's own reader.
+
+The live sinks are tested against the real ``rerun`` CLI shipped with rerun-sdk, started on
+loopback with ``--save FILE``: it hosts the gRPC proxy an SDK (or ``rr.spawn``) connects to
+and writes what it receives to a file, with no viewer window.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rerun.chunk import RrdReader
+
+from articulation import Pose
+from knowledge import ArticulatedObjectRecord, HandleRecord, SemanticMap
+from mapping import ReconstructedPart
+from robot_iface.cli import main
+from robot_iface.tasks import handles_path, log_handles, log_reconstructed_part
+from robot_iface.viz import NullRecorder, RerunRecorder
+from tests.robot_iface.fakes import KinematicRobot
+
+KITCHEN = "https://w3id.org/artimap/data/kitchen1"
+DRAWER = "https://w3id.org/artimap/data/kitchen1/drawer_a"
+Q0 = np.array([0.0, 0.0, 0.0, 1.0])
+#: the rerun CLI (viewer and server) of the installed rerun-sdk
+RERUN = Path(sys.executable).with_name("rerun")
+
+
+def _entities(rrd: Path) -> dict[str, int]:
+    """Entity path -> rows, from a finished file or one a server wrote (no footer)."""
+    out: dict[str, int] = {}
+    for chunk in RrdReader(rrd).stream().to_chunks():
+        out[str(chunk.entity_path)] = out.get(str(chunk.entity_path), 0) + chunk.num_rows
+    return out
+
+
+def _drawer_part() -> ReconstructedPart:
+    """A drawer front as seen by the camera: a 0.4 x 0.15 m plane, grasp frame."""
+    y, z = np.meshgrid(np.linspace(-0.2, 0.2, 27), np.linspace(-0.075, 0.075, 11))
+    x = np.full(y.size, 0.04)
+    return ReconstructedPart.from_points(np.column_stack([z.ravel(), y.ravel(), x]))
+
+
+def test_tasks_record_detected_handles_and_the_reconstructed_part(tmp_path: Path) -> None:
+    robot = KinematicRobot()
+    obj = ArticulatedObjectRecord(
+        DRAWER, "drawer", KITCHEN, Pose(np.array([1.0, 0.0, 0.7]), Q0), np.array([0.5, 0.2, 0.5])
+    )
+    handle = Pose(np.array([1.04, 0.0, 0.72]), Q0)
+    grasp = Pose(np.array([1.3, 0.0, 0.72]), np.array([0.5, 0.5, 0.5, 0.5]))
+    rrd = tmp_path / "task.rrd"
+    with RerunRecorder("test", rrd=rrd) as rec:
+        log_handles(rec, robot, DRAWER, [handle, handle])
+        log_reconstructed_part(rec, robot, obj, _drawer_part(), grasp)
+    ents = _entities(rrd)
+    assert handles_path(DRAWER) == "detections/handles/drawer_a"
+    assert "/detections/handles/drawer_a" in ents, sorted(ents)
+    assert "/map/kitchen1/drawer_a/part" in ents, sorted(ents)
+    assert "/map/kitchen1/drawer_a/part/mesh" in ents, sorted(ents)
+    # no recorder, or one that records nothing: nothing happens, nothing fails
+    log_handles(None, robot, DRAWER, [handle])
+    log_reconstructed_part(NullRecorder(), robot, obj, _drawer_part(), grasp)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _wait_listening(port: int, proc: subprocess.Popen[bytes], timeout_s: float = 60.0) -> None:
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        assert proc.poll() is None, proc.stderr.read() if proc.stderr else b""
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.1)
+    raise AssertionError(f"the rerun server did not listen on {port} within {timeout_s} s")
+
+
+def _stop(proc: subprocess.Popen[bytes]) -> None:
+    """Ctrl-C (the server finishes its file), then terminate, then kill."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.terminate()
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+def _gone(pid: int) -> bool:
+    """True once ``pid`` has exited (reaped here if it is a child of this process)."""
+    try:
+        done, _ = os.waitpid(pid, os.WNOHANG)
+        return done == pid
+    except ChildProcessError:  # not our child: ask the kernel
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        return Path(f"/proc/{pid}/stat").read_text().split()[2] == "Z"
+
+
+def _stop_pid(pid: int) -> None:
+    """Ctrl-C to a process started by rr.spawn, then kill it if it lingers."""
+    for sig in (signal.SIGINT, signal.SIGKILL):
+        try:
+            os.kill(pid, sig)
+        except ProcessLookupError:
+            return
+        for _ in range(50):
+            if _gone(pid):
+                return
+            time.sleep(0.1)
+
+
+def _env(tmp_path: Path) -> dict[str, str]:
+    # keep the CLI's first-run files out of the user's home
+    return {**os.environ, "HOME": str(tmp_path), "XDG_CONFIG_HOME": str(tmp_path / "cfg")}
+
+
+@pytest.fixture
+def stored_map(tmp_path: Path) -> Iterator[str]:
+    store = str(tmp_path / "map")
+    smap = SemanticMap.open(store)
+    smap.init()
+    smap.add(
+        ArticulatedObjectRecord(
+            DRAWER,
+            "drawer",
+            KITCHEN,
+            Pose(np.array([1.0, 0.0, 0.7]), Q0),
+            np.array([0.5, 0.2, 0.5]),
+        ),
+        HandleRecord(DRAWER + "/handle", DRAWER, "bar", Pose(np.array([1.04, 0.0, 0.72]), Q0)),
+    )
+    smap.close()
+    yield store
+
+
+def _wait_for(rrd: Path, path: str, timeout_s: float = 30.0) -> None:
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        if rrd.exists() and rrd.stat().st_size:
+            try:
+                if path in _entities(rrd):
+                    return
+            except (OSError, RuntimeError, ValueError):
+                pass  # caught mid-write: read again
+        time.sleep(0.2)
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")
+def test_rerun_connect_streams_to_a_running_server(
+    tmp_path: Path, stored_map: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    port = _free_port()
+    saved = tmp_path / "received.rrd"
+    server = subprocess.Popen(
+        [str(RERUN), "--bind", "127.0.0.1", "--port", str(port), "--save", str(saved)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        env=_env(tmp_path),
+    )
+    try:
+        _wait_listening(port, server)
+        url = f"rerun+http://127.0.0.1:{port}/proxy"
+        assert main(["viz", "--map", stored_map, "--rerun-connect", url]) == 0
+        assert url in capsys.readouterr().out
+        _wait_for(saved, "/map/kitchen1/drawer_a/handle")
+    finally:
+        _stop(server)
+    ents = _entities(saved)
+    assert "/map/kitchen1/drawer_a/front" in ents, sorted(ents)
+    assert "/map/kitchen1/drawer_a/handle" in ents, sorted(ents)
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")
+def test_rerun_spawn_starts_the_viewer_and_streams_to_it(
+    tmp_path: Path, stored_map: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # `rerun` on the PATH is the viewer rr.spawn starts; here it is the real CLI saving to
+    # a file instead of opening a window (no display in the tests)
+    saved = tmp_path / "spawned.rrd"
+    pid_file = tmp_path / "viewer.pid"
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    fake = bin_dir / "rerun"
+    fake.write_text(f'#!/bin/sh\necho $$ > "{pid_file}"\nexec "{RERUN}" "$@" --save "{saved}"\n')
+    fake.chmod(0o755)
+    for key, value in _env(tmp_path).items():
+        monkeypatch.setenv(key, value)
+    monkeypatch.setenv("PATH", f"{bin_dir}{os.pathsep}{os.environ['PATH']}")
+    port = _free_port()
+    try:
+        assert main(["viz", "--map", stored_map, "--rerun-spawn", str(port)]) == 0
+        _wait_for(saved, "/map/kitchen1/drawer_a/handle")
+    finally:
+        if pid_file.exists():
+            _stop_pid(int(pid_file.read_text().strip()))
+    args = pid_file.read_text() if pid_file.exists() else ""
+    assert args, "rr.spawn did not start the rerun executable on the PATH"
+    ents = _entities(saved)
+    assert "/map/kitchen1/drawer_a/handle" in ents, sorted(ents)
