@@ -8,10 +8,8 @@ degrees, the learned model of the true kind with its radius (doors) or stroke (d
 within 3 % of the truth. Ground truth (``robot.world``) is read here only, to judge.
 Deterministic: fixed world seeds, seeded generators.
 
-Not yet here (they do not pass yet, see docs/skills.md, known limits): a left-hinged door
-finished after a base re-placement (kitchen1/cabinet_door_middle stops near 57 degrees and
-the re-grasp after re-placing the base misses the released door), the fridge (36 degrees)
-and the dishwasher (54 degrees).
+The left-hinged door, the fridge, the dishwasher and the door finished after a base
+re-placement are in ``test_explore_doors.py`` (same trials, same bar).
 """
 
 from __future__ import annotations
