@@ -154,19 +154,29 @@ def serve(args: argparse.Namespace) -> int:
         zenoh_connect=(args.connect,) if args.connect else (),
         http=f"127.0.0.1:{args.http_port}" if args.http_port else None,
         config=load_config(Path(args.config)),
+        query_process=args.query_process,
     )
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    gap: dict[str, Any] = {"n": 0, "late": []}
+    gap: dict[str, Any] = {"n": 0, "late": [], "late_plain": []}
 
-    def control_loop() -> None:
+    def control_loop(priority: bool) -> None:
+        """100 Hz; with ``priority`` it sleeps through ``CONTROL_PRIORITY`` (the query
+        threads step aside when it is due), else with a plain ``time.sleep``."""
+        from robot_iface.service import CONTROL_PRIORITY
+
+        late = gap["late"] if priority else gap["late_plain"]
         last = time.monotonic()
         while not stop.is_set():
-            time.sleep(0.01)
+            if priority:
+                CONTROL_PRIORITY.sleep_until(last + 0.01)
+            else:
+                time.sleep(0.01)
             now = time.monotonic()
             if now - last > 0.02:  # (wall time, gap) of every late iteration
-                gap["late"].append((time.time(), now - last))
-            gap["n"] += 1
+                late.append((time.time(), now - last))
+            if priority:
+                gap["n"] += 1
             last = now
 
     with Service(options, smap=smap) as service:
@@ -177,15 +187,27 @@ def serve(args: argparse.Namespace) -> int:
                 return {"time_robot": time.time(), "base": {"x": 0.1 * r, "y": 0.0, "yaw": 0.0}}
 
             service.add_robot(rid, executor=Executor() if r == 0 else None, state=state)
-        loop = threading.Thread(target=control_loop, daemon=True)
+        loop = threading.Thread(target=control_loop, args=(True,), daemon=True)
         loop.start()
+        plain = threading.Thread(target=control_loop, args=(False,), daemon=True)
+        plain.start()
         http = None if service.http is None else service.http.url
         print(json.dumps({"ready": True, "http": http}), flush=True)
         stop.wait()
         loop.join(timeout=5)
+        plain.join(timeout=5)
+        from robot_iface.service import CONTROL_PRIORITY
+
         print(
             json.dumps(
-                {"late": gap["late"], "loop_iterations": gap["n"], "tasks_run": Executor.runs}
+                {
+                    "late": gap["late"],
+                    "late_plain": gap["late_plain"],
+                    "loop_iterations": gap["n"],
+                    "tasks_run": Executor.runs,
+                    "pauses": CONTROL_PRIORITY.pauses,
+                    "paused_s": CONTROL_PRIORITY.paused_s,
+                }
             ),
             flush=True,
         )
@@ -352,6 +374,7 @@ def run(
     idle_s: float = 5.0,
     concurrent: int = 4,
     split: bool = False,
+    query_process: bool = False,
 ) -> dict[str, Any]:
     """One bounded load run; the figures (see the module docstring)."""
     import zenoh
@@ -366,6 +389,8 @@ def run(
     cfg.write_text(CONFIG.format(concurrent=concurrent, token=TOKEN), encoding="utf-8")
     me = str(Path(__file__).resolve())
     base = [sys.executable, me, "--serve", "--config", str(cfg), "--objects", str(objects)]
+    if query_process and not split:
+        base.append("--query-process")
     procs: list[subprocess.Popen[str]] = []
     helpers: list[subprocess.Popen[Any]] = []  # router, oxigraph, map service (split)
     result: dict[str, Any] = {"complete": False}
@@ -543,7 +568,9 @@ def run(
             "robots": robots,
             "objects": objects,
             "max_concurrent_queries": concurrent,
-            "layout": "split" if split else "one process",
+            "layout": "split"
+            if split
+            else ("one process, queries in a child" if query_process else "one process"),
             "elapsed_s": elapsed,
             "baseline_small_p50_ms": base_p50 * 1000,
             "rows": table,
@@ -553,6 +580,12 @@ def run(
             "loop_gap_idle_max_ms": gap_max(*t_idle),
             "loop_time_in_gaps_over_100ms": late_share(t_load0, t_load1, 0.1),
             "loop_time_in_gaps_over_100ms_idle": late_share(*t_idle, 0.1),
+            "plain_loop_gap_max_ms": gap_max(t_load0, t_load1, stats["late_plain"]),
+            "plain_loop_time_in_gaps_over_100ms": late_share(
+                t_load0, t_load1, 0.1, stats["late_plain"]
+            ),
+            "query_pauses": stats["pauses"],
+            "query_paused_s": stats["paused_s"],
             "bystander_gap_max_ms": gap_max(t_load0, t_load1, noise["late"]),
             "bystander_time_in_gaps_over_100ms": late_share(t_load0, t_load1, 0.1, noise["late"]),
             "loop_iterations": stats["loop_iterations"],
@@ -615,6 +648,12 @@ def print_table(res: dict[str, Any]) -> None:
         f"{100 * res['loop_time_in_gaps_over_100ms_idle']:.1f} % idle"
     )
     print(
+        f"the same loop without priority (plain time.sleep, same process, same time): largest "
+        f"gap {res['plain_loop_gap_max_ms']:.1f} ms, time in gaps > 100 ms "
+        f"{100 * res['plain_loop_time_in_gaps_over_100ms']:.1f} %; query threads paused for "
+        f"the loop {res['query_pauses']} times, {res['query_paused_s']:.2f} s in all"
+    )
+    print(
         f"a 100 Hz loop alone in its own process during the load (the machine's noise): "
         f"largest gap {res['bystander_gap_max_ms']:.1f} ms, time in gaps > 100 ms "
         f"{100 * res['bystander_time_in_gaps_over_100ms']:.1f} %"
@@ -657,6 +696,11 @@ def main() -> int:
         help="building layout: robots in their own process, the map in oxigraph serve, "
         "all through a zenoh router (default: one process serves the map and the robots)",
     )
+    p.add_argument(
+        "--query-process",
+        action="store_true",
+        help="the service answers queries in a separate process (ServeOptions.query_process)",
+    )
     p.add_argument("--http-port", type=int, help=argparse.SUPPRESS)
     p.add_argument("--config", help=argparse.SUPPRESS)
     p.add_argument("--transport", help=argparse.SUPPRESS)
@@ -682,6 +726,7 @@ def main() -> int:
         idle_s=3.0 if args.quick else 10.0,
         concurrent=args.max_concurrent,
         split=args.split,
+        query_process=args.query_process,
     )
     print_table(res)
     if args.json:

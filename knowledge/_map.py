@@ -85,6 +85,7 @@ from knowledge._store import (
     OxigraphBackend,
     Quad,
     check_iri,
+    data_update,
     json_to_node,
     open_backend,
     to_turtle,
@@ -205,6 +206,7 @@ class SemanticMap:
         # writes read, validate, then apply: one at a time per process
         self._lock = threading.RLock()
         self._listeners: list[ChangeListener] = []
+        self._replicas: list[Callable[[str], None]] = []
         self._episode_idx: EpisodeIndex | None = None
 
     # lifecycle ------------------------------------------------------------------------------
@@ -285,7 +287,7 @@ class SemanticMap:
         """Write the artimap ontology into its named graph (idempotent)."""
         onto = Graph().parse(path_of("artimap.ttl"), format="turtle")
         onto = _skolemize_graph(onto)
-        self._backend.apply([], [(s, p, o, ONTOLOGY_GRAPH) for s, p, o in onto])
+        self._apply([], [(s, p, o, ONTOLOGY_GRAPH) for s, p, o in onto])
 
     # writes ---------------------------------------------------------------------------------
     def add(self, *records: Record, robot: str | None = None) -> None:
@@ -503,7 +505,7 @@ class SemanticMap:
             winner = model_preference(*(self._evidence(m) for m in links))
             losers = [m for m in links if str(m) != winner.iri]
             _log.info("%s had %d current models; %s stays current", obj, len(links), winner.iri)
-            self._backend.apply([(obj, AM.hasModel, m, None) for m in losers], [])
+            self._apply([(obj, AM.hasModel, m, None) for m in losers], [])
             self._after_write({obj})
             self._notify({obj})
 
@@ -677,12 +679,56 @@ class SemanticMap:
         if violations:
             raise ShapeViolationError(_violation_message(violations))
         # (store order is irrelevant: no sorting, which costs seconds on bulk writes)
-        self._backend.apply(
+        self._apply(
             [(s, p, o, None) for s, p, o in d_del] + list(n_del),
             [(s, p, o, None) for s, p, o in d_ins] + list(n_ins),
         )
         self._after_write(changed)
         self._notify(changed)
+
+    def _apply(self, delete: Sequence[Quad], insert: Sequence[Quad]) -> None:
+        """Apply one write to the store, then hand it to the replicas (commit order)."""
+        self._backend.apply(delete, insert)
+        if self._replicas and (delete or insert):
+            text = data_update(delete, insert)
+            for replica in list(self._replicas):
+                try:
+                    replica(text)
+                except Exception:
+                    _log.exception("a map replica failed to take a write")
+
+    def replicate(self, replica: Callable[[str], None]) -> tuple[bytes, Callable[[], None]]:
+        """Keep a copy of this map elsewhere (another process's store) in step with it.
+
+        Returns the whole store now as N-Quads and, from then on, calls ``replica`` with
+        every write as one SPARQL update (``DELETE DATA``/``INSERT DATA`` of ground quads,
+        in commit order, in the writing thread, under the write lock): a store loaded with
+        the dump that applies these updates in order holds what this map holds. Only for
+        embedded and memory maps (``oxigraph_store``).
+
+        Returns
+        -------
+        (N-Quads of the store, a function that stops the replication)
+
+        Raises
+        ------
+        InvalidInputError
+            A remote map (its store is elsewhere already).
+        """
+        if not callable(replica):
+            raise InvalidInputError(f"a replica must be callable (got {replica!r})")
+        store = self.oxigraph_store
+        if store is None:
+            raise InvalidInputError("only an embedded or memory map can be replicated")
+        with self._lock:
+            dump = store.dump(format=ox.RdfFormat.N_QUADS)
+            self._replicas.append(replica)
+
+        def stop() -> None:
+            with self._lock, contextlib.suppress(ValueError):
+                self._replicas.remove(replica)
+
+        return bytes(dump or b""), stop
 
     # change subscription --------------------------------------------------------------------
     def subscribe(self, listener: ChangeListener) -> Callable[[], None]:
@@ -793,6 +839,7 @@ class SemanticMap:
         timeout_s: float | None = None,
         max_rows: int | None = None,
         cancel: threading.Event | None = None,
+        pause: Callable[[], None] | None = None,
     ) -> QueryResult:
         """Run a SPARQL 1.1 query within a time limit and a result-size limit.
 
@@ -802,7 +849,8 @@ class SemanticMap:
         deadline is checked between solutions: a query that computes long before its first
         solution, e.g. a big ORDER BY, stops only then). On a remote store the endpoint's
         answer is read whole (``RemoteBackend`` has its own HTTP time-out) and then held
-        to the same limits.
+        to the same limits. ``pause`` is called between slices of streamed solutions (see
+        ``knowledge._results.evaluate_limited``).
 
         Returns
         -------
@@ -824,7 +872,7 @@ class SemanticMap:
         store = self.oxigraph_store
         if store is not None:
             return evaluate_limited(
-                store, sparql, timeout_s=timeout_s, max_rows=max_rows, cancel=cancel
+                store, sparql, timeout_s=timeout_s, max_rows=max_rows, cancel=cancel, pause=pause
             )
         t0 = time.monotonic()
         result = result_from_json(self.query(sparql), max_rows=max_rows)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -36,6 +36,8 @@ XSD_STRING = "http://www.w3.org/2001/XMLSchema#string"
 
 #: How many solutions are read between two checks of the deadline and the cancel flag.
 CHECK_EVERY = 64
+#: Solutions between two calls of ``evaluate_limited``'s ``pause`` (a slice of work).
+PAUSE_EVERY = 16
 
 
 class QueryLimitError(ArtimapError):
@@ -142,11 +144,21 @@ def result_from_json(res: dict[str, Any] | Graph, *, max_rows: int | None = None
 
 
 def _drain(
-    res: Any, deadline: float, max_rows: int | None, cancel: threading.Event | None
+    res: Any,
+    deadline: float,
+    max_rows: int | None,
+    cancel: threading.Event | None,
+    pause: Callable[[], None] | None = None,
 ) -> QueryResult | str:
-    """Read ``res`` within the limits; the reason (a string) where a limit stopped it."""
+    """Read ``res`` within the limits; the reason (a string) where a limit stopped it.
+
+    ``pause`` is called between slices of ``PAUSE_EVERY`` solutions (it may sleep: it lets
+    a control loop of the same process take the interpreter, see ``evaluate_limited``).
+    """
 
     def stop(n: int) -> bool:
+        if pause is not None and n % PAUSE_EVERY == 0:
+            pause()
         return n % CHECK_EVERY == 0 and (
             (cancel is not None and cancel.is_set()) or time.monotonic() > deadline
         )
@@ -185,11 +197,15 @@ def evaluate_limited(
     timeout_s: float | None = None,
     max_rows: int | None = None,
     cancel: threading.Event | None = None,
+    pause: Callable[[], None] | None = None,
 ) -> QueryResult:
     """Evaluate ``sparql`` on ``store``, streaming its solutions, within the limits.
 
     The deadline and ``cancel`` are checked every ``CHECK_EVERY`` solutions (the store's
     engine cannot be interrupted before its first solution, e.g. inside a sort).
+    ``pause`` (if given) is called every ``PAUSE_EVERY`` solutions: reading solutions
+    into Python holds the interpreter lock, and a service that shares its process with a
+    control loop yields to the loop there (``robot_iface.service.ControlPriority``).
 
     Raises
     ------
@@ -213,7 +229,7 @@ def evaluate_limited(
         problem = StoreError(f"query failed: {exc}")
     else:
         try:
-            outcome = _drain(res, deadline, max_rows, cancel)
+            outcome = _drain(res, deadline, max_rows, cancel, pause)
         except (OSError, RuntimeError) as exc:
             problem = StoreError(f"query failed: {exc}")
         del res

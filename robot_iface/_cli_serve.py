@@ -60,6 +60,14 @@ def register(subparsers: Any) -> None:
         help="do not answer the map's zenoh keys (kb/sparql, kb/update): for robot processes "
         "on a map that one map service serves (each answerer would apply an update)",
     )
+    p.add_argument(
+        "--query-process",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="answer SPARQL queries in a separate process from a replica of the map (embedded "
+        "or memory maps), so a saturating query load cannot stall the robot's threads here "
+        "(default: on with --sim)",
+    )
     p.add_argument("--sim", metavar="KITCHEN", help="serve a simulated robot in this kitchen")
     p.add_argument("--robot-id", default="sim_robot", metavar="ID", help="default: sim_robot")
     p.add_argument("--seed", type=int, default=0, help="simulator seed (default 0)")
@@ -92,6 +100,7 @@ def run_serve(args: argparse.Namespace) -> int:
         robot_id=args.robot_id,
         config=config,
         serve_map=not args.robot_only,
+        query_process=bool(args.sim) if args.query_process is None else args.query_process,
     )
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

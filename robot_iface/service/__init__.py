@@ -9,6 +9,7 @@ from robot_iface.service._config import SCOPES, Credential, Limits, ServiceConfi
 from robot_iface.service._events import classify_changes, watch_map
 from robot_iface.service._guard import FAULT_FAILURE_MODE, RobotFault, TaskCancelled, TaskRobot
 from robot_iface.service._http import SparqlHttpServer, parse_host_port
+from robot_iface.service._priority import CONTROL_PRIORITY, ControlPriority
 from robot_iface.service._results import QueryAnswer
 from robot_iface.service._serve import (
     SERVICE_FILE,
@@ -34,6 +35,8 @@ from robot_iface.service._tasks import (
 from robot_iface.service._zenoh import ZenohService, bearer, zenoh_config
 
 __all__ = [  # noqa: RUF022 (plain sorted(), like the other packages)
+    "CONTROL_PRIORITY",
+    "ControlPriority",
     "Credential",
     "FAULT_FAILURE_MODE",
     "Limits",

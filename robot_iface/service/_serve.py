@@ -26,6 +26,7 @@ from knowledge import SemanticMap
 from robot_iface.service._config import ServiceConfig
 from robot_iface.service._events import watch_map
 from robot_iface.service._http import SparqlHttpServer, parse_host_port
+from robot_iface.service._query_process import QueryProcess
 from robot_iface.service._sparql import SparqlEngine
 from robot_iface.service._tasks import TaskExecutor, TaskQueue
 from robot_iface.service._zenoh import ZenohService, zenoh_config
@@ -58,6 +59,7 @@ class ServeOptions:
     robot_id: str = "sim_robot"
     config: ServiceConfig = field(default_factory=ServiceConfig)
     serve_map: bool = True
+    query_process: bool = False
 
 
 def _pid_alive(pid: int) -> bool:
@@ -257,7 +259,12 @@ class Service:
         self._service_file: Path | None = None
         self._listeners: list[Callable[[list[dict[str, Any]]], None]] = []
         try:
-            self.engine = SparqlEngine(self.map, limits=options.config.limits)
+            self.query_process: QueryProcess | None = None
+            if options.query_process and options.serve_map and self.map.oxigraph_store is not None:
+                self.query_process = QueryProcess(self.map, options.config.limits)
+            self.engine = SparqlEngine(
+                self.map, limits=options.config.limits, query_process=self.query_process
+            )
             watch_map(self.map, self._on_events)
             if options.http:
                 host, port = parse_host_port(options.http)
@@ -334,6 +341,10 @@ class Service:
         engine = getattr(self, "engine", None)
         if engine is not None:
             engine.close()
+        process = getattr(self, "query_process", None)
+        if process is not None:
+            process.close()
+            self.query_process = None
         if self._service_file is not None:
             with contextlib.suppress(OSError):
                 self._service_file.unlink()

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 from articulation.errors import ArtimapError, InvalidInputError, ShapeViolationError, StoreError
 from knowledge import QueryLimitError, SemanticMap
 from robot_iface.service._config import Limits
+from robot_iface.service._priority import CONTROL_PRIORITY, ControlPriority
+from robot_iface.service._query_process import QueryProcess
 from robot_iface.service._results import (
     GRAPH_FORMATS,
     RESULT_FORMATS,
@@ -81,6 +83,12 @@ class SparqlEngine:
     smap : the map served (held open by the caller).
     limits : time, size and concurrency bounds for queries.
     on_update : called after each committed update with the update text (events).
+    priority : control loops of this process that query evaluation steps aside for
+        between slices of solutions (default: the process's ``CONTROL_PRIORITY``; None:
+        none).
+    query_process : a ``QueryProcess``: ``query`` (what the HTTP and zenoh endpoints call)
+        is then answered there, out of this process's interpreter lock; ``run`` and
+        updates stay here.
     """
 
     def __init__(
@@ -89,8 +97,13 @@ class SparqlEngine:
         *,
         limits: Limits | None = None,
         on_update: Callable[[str], None] | None = None,
+        priority: ControlPriority | None = CONTROL_PRIORITY,
+        query_process: QueryProcess | None = None,
     ) -> None:
         self.map = smap
+        self.priority = priority
+        #: answers ``query`` in a separate process (from a replica of the map), if set
+        self.query_process = query_process
         self.limits = limits or Limits()
         self._on_update = on_update
         self._slots = threading.BoundedSemaphore(self.limits.max_concurrent_queries)
@@ -171,6 +184,7 @@ class SparqlEngine:
                 timeout_s=max(1e-3, deadline - time.monotonic()),
                 max_rows=self.limits.max_results,
                 cancel=cancel,
+                pause=None if self.priority is None else self.priority.pause,
             )
         except QueryLimitError as exc:
             if exc.reason == "too_many_results":
@@ -200,6 +214,10 @@ class SparqlEngine:
         ServiceError
             As ``run``, and ``not_acceptable`` (406) if no offered format is acceptable.
         """
+        if self.query_process is not None:
+            answered = self.query_process.query(text, accept)
+            self.queries_served += 1
+            return Reply(*answered)
         answer = self.run(text)
         offered = GRAPH_FORMATS if answer.form == "graph" else RESULT_FORMATS
         media = negotiate(accept, offered)

@@ -122,3 +122,26 @@ def test_limited_query_from_another_thread(smap: SemanticMap) -> None:
     for t in threads:
         t.join(30)
     assert len(errors) == 4
+
+
+def test_limited_query_calls_pause_between_slices_of_solutions(smap: SemanticMap) -> None:
+    from knowledge._results import PAUSE_EVERY
+
+    _fill(smap, 50)
+    calls: list[int] = []
+    res = smap.query_limited(
+        "SELECT ?o WHERE { ?o a <https://w3id.org/artimap#Drawer> }",
+        max_rows=100,
+        pause=lambda: calls.append(1),
+    )
+    assert res.size == 50
+    # before solution 0, 16, 32, 48 (one slice of PAUSE_EVERY solutions each)
+    assert PAUSE_EVERY == 16 and len(calls) == 4
+    graph_calls: list[int] = []
+    smap.query_limited(
+        "CONSTRUCT { ?o a <https://w3id.org/artimap#Drawer> } "
+        "WHERE { ?o a <https://w3id.org/artimap#Drawer> }",
+        max_rows=100,
+        pause=lambda: graph_calls.append(1),
+    )
+    assert len(graph_calls) == 4
