@@ -8,6 +8,12 @@ with the error against the simulator's ground truth (evaluation only: the skills
 it). The map persists, so a second run on the same store re-opens from memory without
 learning.
 
+An exploration that stopped short but learned a model and left the part open is closed
+along that model right away (JSON ``tidy_close``): an open part stands in the way of the
+next objects. The demo's robot is the one served tasks run on (``TaskRobot``): with a
+recording (``--rrd``, ``--rerun-connect``, ``--rerun-spawn``) it logs the pulling force and
+camera frames, and the tasks log the handles they grasped and the parts they reconstructed.
+
 Columns: ``explore`` the learning episode; ``in-episode`` its own re-open / close in joint
 space while still holding; ``reopen`` and ``close`` the later tasks from the map alone;
 ``failure`` the first failure mode of any phase.
@@ -26,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from knowledge import DEFAULT_STORE, ArticulatedObjectRecord, HandleRecord, SemanticMap
-from robot_iface.tasks import TaskConfig, TaskResult, close, explore, open
+from robot_iface.tasks import TaskConfig, TaskResult, close, explore, left_open, open
 from robot_iface.viz import add_rerun_options, recorder_from_args, replay_learning
 
 __all__ = ["register", "run_demo", "write_prior_map"]
@@ -137,6 +143,7 @@ class _Row:
     explore_reopen: str = "skipped"
     explore_close: str = "skipped"
     part_points: int | None = None
+    tidy_close: str = "skipped"
     phase_seconds: dict[str, float] | None = None
     attempts: int = 0
 
@@ -280,6 +287,12 @@ def run_demo(args: argparse.Namespace) -> int:
                     row.explore_close = closes[-1].outcome if closes else "skipped"
                     row.opening = ex.episode.configuration_reached
                     results = [ex]
+                    if left_open(smap, iri, config=cfg) is not None:
+                        # an exploration that stopped short left the part open, in the way
+                        # of the next ones: close it along what it learned
+                        tidy = close(smap, robot, iri, config=cfg, recorder=recorder)
+                        row.tidy_close = _status(tidy)
+                        results.append(tidy)
                     row.phase_seconds["explore"] = round(time.monotonic() - t0, 1)
                     if smap.current_model(iri) is not None:
                         todo.append((row, iri, sim_id))

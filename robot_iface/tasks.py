@@ -66,7 +66,7 @@ from robot_iface.skills._grasp import gripper_pose_for_handle
 from robot_iface.skills._replay import Observation, ObservationHook
 from robot_iface.viz import Recorder, entity_name
 
-__all__ = ["TaskConfig", "TaskResult", "close", "explore", "open"]
+__all__ = ["TaskConfig", "TaskResult", "close", "explore", "left_open", "open"]
 
 _DOOR_KINDS = ("cabinet_door", "refrigerator", "dishwasher", "oven", "room_door")
 
@@ -547,6 +547,24 @@ def close(
     return _operate_retrying(
         smap, robot, obj, rec, q_from, rec.range[0], "close", cfg, None, recorder
     )
+
+
+def left_open(smap: SemanticMap, obj: str, *, config: TaskConfig | None = None) -> float | None:
+    """How far open (metres at the handle) the map says ``obj`` was left, if further than
+    the closing tolerance (``CloseConfig.closed_tolerance_m``); None if it was left closed
+    or the map holds no model of it."""
+    cfg = config or TaskConfig()
+    rec = smap.current_model(obj)
+    if rec is None or rec.range is None or rec.parameters is None:
+        return None
+    try:
+        model = record_to_model(rec)
+    except InvalidInputError:
+        return None
+    q = _current(smap, obj, rec)
+    speed = float(np.linalg.norm(np.asarray(model.tangent(rec.range[0]))[:3]))
+    out = abs(q - rec.range[0]) * speed
+    return out if out > cfg.episode.close.closed_tolerance_m else None
 
 
 def _current(smap: SemanticMap, obj: str, rec: ModelRecord) -> float:
