@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Literal
 
 import numpy as np
@@ -42,6 +43,8 @@ class HandleDetection:
     points_world : (N, 3) float64, metres, world frame; the cluster (geometric) or the ROI
         points on the front plane inside the hole's convex hull (specular).
     front : the front plane the handle was found on.
+    ends : how the low and high end of the line (along z) are fixed to the front
+        (:func:`handle_end_states`); ``("unknown", "unknown")`` for specular handles.
     """
 
     X_world_handle: Pose
@@ -52,6 +55,7 @@ class HandleDetection:
     score: float
     points_world: FloatArray = field(repr=False)
     front: ScenePlane = field(repr=False)
+    ends: tuple[EndState, EndState] = ("unknown", "unknown")
 
     def __post_init__(self) -> None:
         object.__setattr__(
@@ -69,8 +73,16 @@ class HandleDetection:
         return self.X_world_handle.rotation_matrix()[:, 2]
 
 
+EndState = Literal["attached", "free", "unknown"]
+
+
 def classify_handle_kind(
-    along: FloatArray, across: FloatArray, *, knob_max_length_m: float = 0.06
+    along: FloatArray,
+    across: FloatArray,
+    *,
+    knob_max_length_m: float = 0.06,
+    ends: tuple[EndState, EndState] | None = None,
+    min_rose_m: float = 0.03,
 ) -> HandleKind:
     """Classify a handle from its points in the front plane, in line coordinates.
 
@@ -78,10 +90,15 @@ def classify_handle_kind(
     ----------
     along, across : (N,) metres; coordinates of the handle's points along its line and
         across it (both in the front plane, centred).
+    ends : how each end of the line is fixed to the front, from depth
+        (:func:`handle_end_states`); ``None`` when unknown (a specular handle).
+    min_rose_m : smallest width of a lever's rose, metres.
 
     Rules: short and round (length < ``knob_max_length_m`` and length / width < 1.8) is a
-    knob; otherwise, a width profile much wider at one end than at the other (the rose of a
-    lever, 1.6 x) on a handle shorter than 0.25 m is a lever; else a bar.
+    knob. A handle shorter than 0.25 m is a lever when it is attached at one end only (one
+    end seen free of a post, the other not: a lever turns about its one fixing), or when
+    one end is much wider than the other (the rose of a lever: at least 1.6 x and
+    ``min_rose_m`` wide). Everything else is a bar (fixed at both ends, or not seen).
     """
     lo, hi = np.percentile(along, [2, 98])
     length = float(hi - lo)
@@ -89,15 +106,117 @@ def classify_handle_kind(
     width = max(float(w_hi - w_lo), 1e-3)
     if length < knob_max_length_m and length / width < 1.8:
         return "knob"
-    if length < 0.25 and len(along) >= 9:
+    if length >= 0.25:
+        return "bar"
+    if ends is not None and ends.count("free") == 1:
+        return "lever"
+    if len(along) >= 9:
         edges = np.linspace(lo, hi, 4)
         widths = []
         for a, b in ((edges[0], edges[1]), (edges[2], edges[3])):
             sel = across[(along >= a) & (along <= b)]
             widths.append(float(np.ptp(sel)) if len(sel) >= 3 else 0.0)
         small, large = min(widths), max(widths)
-        if large > 1.6 * max(small, 1e-3):
+        if large > 1.6 * max(small, 1e-3) and large >= min_rose_m:
             return "lever"
+    return "bar"
+
+
+def handle_end_states(
+    along: FloatArray,
+    protrusion: FloatArray,
+    front_along: FloatArray,
+    *,
+    post_gap_m: float = 0.003,
+    post_fraction: float = 0.42,
+    min_post_points: int = 3,
+    min_seen_points: int = 8,
+) -> tuple[EndState, EndState]:
+    """How each end of a handle is fixed to its front: ``"attached"``, ``"free"``, ``"unknown"``.
+
+    A bar stands on a post at each end, a lever on one post at its pivot. A post is the
+    part of the handle between the front and the grip: points more than ``post_gap_m``
+    closer to the front than the grip's back (the 5th percentile of the protrusion of the
+    middle half of the line, where no post stands; ``post_fraction`` of the grip's 90th
+    percentile when too few points lie there). An end is attached when at least
+    ``min_post_points`` such points lie 5 to 25 mm inside it (not at the end itself:
+    the grip's end face, seen from above, reaches down to the front too); it is free
+    when (almost) none do there (at most 1, or 0.4 x the other end's) while the front
+    itself is seen behind the grip where a post would stand (at least
+    ``min_seen_points`` front points 5 to 19 mm inside the end): the camera looks through
+    the gap between grip and front there. Otherwise (hidden behind the grip) unknown.
+
+    Parameters
+    ----------
+    along : (N,) metres; the handle's points along its line (centred).
+    protrusion : (N,) metres; their distances out of the front.
+    front_along : (M,) metres; points on the front within the handle's footprint (across
+        the line within half its width), along the same line.
+
+    Returns
+    -------
+    (state at the low end of ``along``, state at the high end).
+    """
+    a = np.asarray(along, dtype=np.float64)
+    d = np.asarray(protrusion, dtype=np.float64)
+    fa = np.asarray(front_along, dtype=np.float64)
+    if len(a) < 3:
+        return ("unknown", "unknown")
+    lo, hi = np.percentile(a, [2, 98])
+    # the grip's back as seen: the lowest points in the middle of the line (no post there)
+    middle = np.abs(a - (lo + hi) / 2) < 0.25 * (hi - lo)
+    grip = float(np.percentile(d, 90))
+    if np.count_nonzero(middle) >= 3:
+        back = float(np.percentile(d[middle], 5)) - post_gap_m
+    else:
+        back = post_fraction * grip
+    post = d < back
+    counts = []
+    for sign, end in ((1.0, float(lo)), (-1.0, float(hi))):
+        inner = sign * (a - end)
+        n_post = int(np.count_nonzero(post & (inner > 0.005) & (inner < 0.025)))
+        f_inner = sign * (fa - end)
+        n_seen = int(np.count_nonzero((f_inner > 0.005) & (f_inner < 0.019)))
+        counts.append((n_post, n_seen))
+    states: list[EndState] = []
+    for (n_post, n_seen), (other, _) in zip(counts, counts[::-1], strict=True):
+        if n_post <= max(1.0, min(2.0, 0.4 * other)) and n_seen >= min_seen_points:
+            states.append("free")
+        elif n_post >= min_post_points:
+            states.append("attached")
+        else:
+            states.append("unknown")
+    return states[0], states[1]
+
+
+def combine_handle_kind(detections: Sequence[HandleDetection]) -> HandleKind:
+    """One kind for several detections of the same handle (frames from other viewpoints).
+
+    Each end of the line (the poses' low and high end along z, which all detections of a
+    handle share) takes the majority of its attached / free votes (a tie: unknown); the
+    handle is a lever when exactly one end is free. Without end evidence (every detection
+    specular, or every end hidden) the kind of the first detection (the best) is kept;
+    a knob stays a knob when most detections call it one.
+
+    Raises
+    ------
+    InvalidInputError
+        If ``detections`` is empty.
+    """
+    if not detections:
+        raise InvalidInputError("combine_handle_kind needs at least one detection (got none)")
+    kinds = [d.kind for d in detections]
+    if kinds.count("knob") * 2 > len(kinds):
+        return "knob"
+    states = []
+    for end in (0, 1):
+        votes = [d.ends[end] for d in detections if not d.specular]
+        attached, free = votes.count("attached"), votes.count("free")
+        states.append("free" if free > attached else "attached" if attached > free else "unknown")
+    if all(d.specular for d in detections) or states == ["unknown", "unknown"]:
+        return detections[0].kind
+    if states.count("free") == 1:
+        return "lever"
     return "bar"
 
 
@@ -118,19 +237,56 @@ def _handle_pose(front: ScenePlane, centre_world: FloatArray, dir_plane: FloatAr
 
 
 def _line_frame(
-    yz: FloatArray, tolerance: float, rng: np.random.Generator, knob_max_length_m: float
-) -> tuple[FloatArray, float, float, HandleKind]:
-    """(direction (2,), length, width, kind) of a handle's in-plane points."""
+    yz: FloatArray,
+    tolerance: float,
+    rng: np.random.Generator,
+    knob_max_length_m: float,
+    ends: Callable[[FloatArray, FloatArray, FloatArray], tuple[EndState, EndState]] | None = None,
+) -> tuple[FloatArray, float, float, HandleKind, tuple[EndState, EndState]]:
+    """(direction (2,), length, width, kind, end states) of a handle's in-plane points.
+
+    ``ends(centre, direction, width)`` gives the end states (low, high along the
+    direction) when the handle has depth.
+    """
     centre, direction, _ = fit_line_ransac(yz, tolerance=tolerance, rng=rng)
     rel = yz - centre
     along = rel @ direction
     across = rel @ np.array([-direction[1], direction[0]])
     lo, hi = np.percentile(along, [2, 98])
     w_lo, w_hi = np.percentile(across, [5, 95])
-    kind = classify_handle_kind(along, across, knob_max_length_m=knob_max_length_m)
+    states: tuple[EndState, EndState] = ("unknown", "unknown")
+    if ends is not None:
+        states = ends(centre, direction, np.array(float(w_hi - w_lo)))
+    kind = classify_handle_kind(
+        along, across, knob_max_length_m=knob_max_length_m, ends=None if ends is None else states
+    )
     if kind == "knob":
         direction = np.array([0.0, 1.0])  # a knob has no line: use up in the plane
-    return direction, float(hi - lo), float(w_hi - w_lo), kind
+    return direction, float(hi - lo), float(w_hi - w_lo), kind, states
+
+
+class _FrontPoints:
+    """A front's own points in one cloud, in plane coordinates (computed on first use)."""
+
+    def __init__(self, front: ScenePlane, points_world: FloatArray) -> None:
+        self._front, self._points = front, points_world
+        self._yz: FloatArray | None = None
+
+    def states(
+        self,
+        yz: FloatArray,
+        protrusion: FloatArray,
+        centre: FloatArray,
+        direction: FloatArray,
+        width: FloatArray,
+    ) -> tuple[EndState, EndState]:
+        """End states (:func:`handle_end_states`) of a cluster (in-plane ``yz``) on its line."""
+        if self._yz is None:
+            self._yz = self._front.to_plane(self._points)[:, 1:]
+        rel_f = np.asarray(self._yz) - centre
+        perp = np.array([-direction[1], direction[0]])
+        foot = np.abs(rel_f @ perp) < max(float(width) / 2, 0.005)
+        return handle_end_states((yz - centre) @ direction, protrusion, rel_f[foot] @ direction)
 
 
 def detect_handles_geometric(
@@ -198,6 +354,7 @@ def detect_handles_geometric(
         if len(idx) < min_points:
             continue
         cand = local
+        on_front = _FrontPoints(front, pts[np.abs(dist) < min_offset_m * 0.8])
         pairs = cKDTree(cand).query_pairs(cluster_radius_m, output_type="ndarray")
         graph = coo_matrix(
             (np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(cand), len(cand))
@@ -208,7 +365,9 @@ def detect_handles_geometric(
             if len(members) < min_points:
                 continue
             yz = cand[members, 1:]
-            direction, length, width, kind = _line_frame(yz, line_tolerance_m, gen, 0.06)
+            direction, length, width, kind, ends = _line_frame(
+                yz, line_tolerance_m, gen, 0.06, partial(on_front.states, yz, dist[idx[members]])
+            )
             if not (min_length_m <= length <= max_length_m and width <= max_width_m):
                 continue
             if kind == "bar" and width > max_bar_width_m:
@@ -218,9 +377,12 @@ def detect_handles_geometric(
                 continue
             cluster_world = pts[idx[members]]
             pose = _handle_pose(front, cluster_world.mean(axis=0), direction)
+            z_plane = front.X_world_plane.rotation_matrix()[:, 1:].T @ pose.rotation_matrix()[:, 2]
+            if float(z_plane @ direction) < 0:  # the pose's line points the other way
+                ends = (ends[1], ends[0])
             score = min(1.0, len(members) / 60.0)
             out.append(
-                HandleDetection(pose, kind, length, width, False, score, cluster_world, front)
+                HandleDetection(pose, kind, length, width, False, score, cluster_world, front, ends)
             )
     out.sort(key=lambda h: -h.score)
     return out
@@ -236,6 +398,12 @@ def detect_handles_specular(
     roi_margin_m: float = 0.015,
     standoff_m: float = 0.03,
     closing_px: int = 2,
+    opening_px: int = 1,
+    max_outside: float = 0.2,
+    handle_depth_m: float = 0.06,
+    proud_m: float = 0.012,
+    max_proud_ring: float = 0.2,
+    min_on_plane: float = 0.1,
     min_length_m: float = 0.02,
     max_length_m: float = 0.6,
     max_width_m: float = 0.085,
@@ -245,9 +413,16 @@ def detect_handles_specular(
     """Find shiny handles as holes (no depth) inside projected front planes.
 
     Two masks in the image: invalid depth and the front's projection (the ROI, shrunk by
-    ``roi_margin_m`` so the front's border is ignored). The invalid mask is closed by
-    ``closing_px`` (to fill speckle) and ANDed with the ROI; connected components of handle
-    size that do not touch the ROI's outline are kept. For each, the convex hull in the plane, the ROI points on the front plane
+    ``roi_margin_m`` so the front's border is ignored: pixels whose ray meets the polygon
+    on the front plane or on the plane ``handle_depth_m`` in front of it, where a handle
+    near the edge hides the front; at least ``min_on_plane`` of a hole must lie in the
+    first). The invalid mask is closed by ``closing_px`` (to fill
+    speckle), ANDed with the ROI and opened by ``opening_px`` (thin invalid lines along
+    depth edges would join a hole to the invalid region beyond the front); connected
+    components of handle size are kept unless their invalid region continues beyond the
+    ROI by more than ``max_outside`` of their size, or more than ``max_proud_ring`` of the
+    valid pixels around them stand more than ``proud_m`` out of the front (the hole is then
+    the depth shadow of something standing out, e.g. a non-shiny handle). For each, the convex hull in the plane, the ROI points on the front plane
     inside it and their centroid give the position; Canny edges of the colour image around
     the hole and a RANSAC line give the orientation.
 
@@ -277,10 +452,24 @@ def detect_handles_specular(
     R = X_world_camera.rotation_matrix()
     origin = X_world_camera.position
     invalid = ~np.isfinite(d)
+    holes_full = invalid
+    if closing_px > 0:
+        st = np.ones((2 * closing_px + 1,) * 2, dtype=bool)
+        holes_full = ndimage.binary_closing(np.pad(invalid, closing_px), structure=st)[
+            closing_px:-closing_px, closing_px:-closing_px
+        ]
+    if opening_px > 0:
+        # thin lines of invalid depth (the shadow along a depth edge) must not join a
+        # handle's hole to the invalid region beyond the front
+        holes_full = ndimage.binary_opening(
+            holes_full, structure=np.ones((2 * opening_px + 1,) * 2, dtype=bool)
+        )
+    whole_full, _ = ndimage.label(holes_full, structure=np.ones((3, 3)))  # before any ROI
+    whole_sizes = np.bincount(whole_full.ravel())
     gray: FloatArray | None = None
     out: list[HandleDetection] = []
     for front in fronts:
-        box = _projected_bbox(front, k, X_world_camera, d.shape)
+        box = _projected_bbox(front, k, X_world_camera, d.shape, lift_m=handle_depth_m)
         if box is None:
             continue
         v0, v1, u0, u1 = box
@@ -298,20 +487,30 @@ def detect_handles_specular(
         # the same rays on the plane standoff_m in front: where the handle itself is
         t_h = np.where(facing, t + standoff_m / np.where(facing, denom, -1.0), 0.0)
         yz = base + t_h[:, None] * (rays @ axes)
+        # a handle near the front's edge, seen obliquely, hides pixels whose rays meet the
+        # front plane beyond the edge: the ROI also holds the rays that meet the polygon
+        # on the plane ``handle_depth_m`` in front (the grip's face)
+        t_f = np.where(facing, t + handle_depth_m / np.where(facing, denom, -1.0), 0.0)
+        yz_f = base + t_f[:, None] * (rays @ axes)
+        on_plane = roi.reshape(v1 - v0, u1 - u0)
+        roi = roi | facing & polygon_contains(front.polygon_plane, yz_f, margin_m=roi_margin_m)
         shape = (v1 - v0, u1 - u0)
         roi_img = roi.reshape(shape)
         if not np.any(roi_img):
             continue
-        holes = invalid[v0:v1, u0:u1]
-        if closing_px > 0:
-            st = np.ones((2 * closing_px + 1,) * 2, dtype=bool)
-            holes = ndimage.binary_closing(np.pad(holes, closing_px), structure=st)[
-                closing_px:-closing_px, closing_px:-closing_px
-            ]
+        holes = holes_full[v0:v1, u0:u1]
+        whole = whole_full[v0:v1, u0:u1]
         holes = holes & roi_img
         labels, count = ndimage.label(holes, structure=np.ones((3, 3)))
         if count == 0:
             continue
+        # pixels standing out of the front (a non-shiny handle, its posts): a hole next to
+        # them is their shadow (the projector's offset), not a shiny handle
+        z_crop = d[v0:v1, u0:u1].reshape(-1)
+        with np.errstate(invalid="ignore"):
+            sd = ((z_crop - np.where(facing, t, np.nan)) * denom).reshape(shape)
+            proud = (sd > proud_m) & (sd < 0.15)
+        valid_crop = np.isfinite(sd)
         yz_img = yz.reshape(*shape, 2)
         slices = ndimage.find_objects(labels)
         for lab, sl in enumerate(slices, start=1):
@@ -343,20 +542,38 @@ def detect_handles_specular(
             edges = canny(gray[v0:v1, u0:u1][vs, us], mask=near)
             edge_yz = yz_img[vs, us][edges & roi_img[vs, us]]
             pts_2d = edge_yz if len(edge_yz) >= 6 else on_hull
-            direction, length, width, kind = _line_frame(pts_2d, 0.006, gen, 0.06)
-            # size from the hull (edges may lie on the handle's outline only)
+            direction, length, width, kind, _ = _line_frame(pts_2d, 0.006, gen, 0.06)
+            # size from the hull (edges may lie on the handle's outline only); the hull's own
+            # main axis when it is the narrower fit (a long hole's edges may tilt the line)
             rel = on_hull - centre_yz
+            _, _, vt = np.linalg.svd(rel, full_matrices=False)
+            if kind != "knob" and np.ptp(rel @ vt[1]) < np.ptp(
+                rel @ np.array([-direction[1], direction[0]])
+            ):
+                direction = vt[0]
             along = rel @ direction
             across = rel @ np.array([-direction[1], direction[0]])
             length = float(np.ptp(along))
-            width = float(np.ptp(across))
+            w_lo, w_hi = np.percentile(across, [5, 95])  # posts widen a hole at its ends
+            width = float(w_hi - w_lo)
             if kind == "knob" or length < width:
                 kind = classify_handle_kind(along, across)
             if not (min_length_m <= length <= max_length_m and width <= max_width_m):
                 continue
-            # a hole cut by the ROI's outline continues beyond the front: not a handle
-            grown = ndimage.binary_dilation(labels[vs, us] == lab)
-            if np.any(grown & ~roi_img[vs, us]) or vs.start == 0 or us.start == 0:
+            if np.count_nonzero(on_plane[sl] & comp) < min_on_plane * np.count_nonzero(comp):
+                continue  # wholly beyond the front's edge (its shadow), not in front of it
+            ring = ndimage.binary_dilation(labels[vs, us] == lab, iterations=2)
+            ring &= valid_crop[vs, us]
+            n_ring = int(np.count_nonzero(ring))
+            if n_ring and np.count_nonzero(ring & proud[vs, us]) > max_proud_ring * n_ring:
+                continue
+            # a hole cut by the ROI's outline that continues well beyond it is no handle (the
+            # invalid region around the front); one that only grazes it is (a handle near
+            # the front's edge, seen obliquely)
+            n_in = int(np.count_nonzero(comp))
+            outer = np.unique(whole[sl][comp])
+            n_whole = int(whole_sizes[outer[outer > 0]].sum())
+            if n_whole - n_in > max_outside * n_in or vs.start == 0 or us.start == 0:
                 continue
             if vs.stop == shape[0] or us.stop == shape[1]:
                 continue
@@ -371,10 +588,22 @@ def detect_handles_specular(
 
 
 def _projected_bbox(
-    front: ScenePlane, K: FloatArray, X_world_camera: Pose, shape: tuple[int, int]
+    front: ScenePlane,
+    K: FloatArray,
+    X_world_camera: Pose,
+    shape: tuple[int, int],
+    *,
+    lift_m: float = 0.0,
 ) -> tuple[int, int, int, int] | None:
-    """Pixel box (v0, v1, u0, u1) covering the front's polygon, or None if not in view."""
-    corners_cam = transform(X_world_camera.inverse(), front.polygon_world)
+    """Pixel box (v0, v1, u0, u1) covering the front's polygon, or None if not in view.
+
+    ``lift_m`` > 0: the box also covers the polygon moved that far out of the front (what
+    stands in front of it, e.g. a handle).
+    """
+    corners = front.polygon_world
+    if lift_m > 0.0:
+        corners = np.vstack([corners, corners + lift_m * front.normal])
+    corners_cam = transform(X_world_camera.inverse(), corners)
     z = corners_cam[:, 2]
     h, w = shape
     if np.all(z <= 0.05):
