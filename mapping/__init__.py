@@ -27,12 +27,15 @@ from mapping._doors import (
 )
 from mapping._fronts import split_front, split_fronts
 from mapping._handles import (
+    EndState,
     HandleDetection,
     classify_handle_kind,
     closest_to,
+    combine_handle_kind,
     detect_handles,
     detect_handles_geometric,
     detect_handles_specular,
+    handle_end_states,
 )
 from mapping._planes import (
     FrontPlane,
@@ -65,6 +68,7 @@ __all__ = [
     "DoorCandidate",
     "DoorFeatures",
     "DoorRecall",
+    "EndState",
     "FrontPlane",
     "HandleDetection",
     "LinkBox",
@@ -82,6 +86,7 @@ __all__ = [
     "classify_planes",
     "classify_static_moving",
     "closest_to",
+    "combine_handle_kind",
     "depth_to_points_camera",
     "depth_to_points_world",
     "detect_door_candidates",
@@ -93,6 +98,7 @@ __all__ = [
     "estimate_normals",
     "estimate_opening",
     "fuse_frames",
+    "handle_end_states",
     "link_shape_filter",
     "load_part",
     "mesh_part",
