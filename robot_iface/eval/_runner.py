@@ -15,10 +15,13 @@ import json
 import math
 import multiprocessing as mp
 import os
+import signal
 import sys
+import threading
 import time
 import traceback
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from pathlib import Path
@@ -217,6 +220,24 @@ def _context() -> Any:
     return mp.get_context("forkserver" if "forkserver" in methods else "spawn")
 
 
+@contextmanager
+def _terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM raises ``KeyboardInterrupt`` here, so a terminated run still kills its trial
+    processes (the pool's ``finally``) instead of leaving them running unsupervised."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, _frame: Any) -> None:
+        raise KeyboardInterrupt(f"terminated by signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def _run_pool(  # noqa: PLR0917
     protocol: EvalProtocol,
     todo: Sequence[TrialSpec],
@@ -385,7 +406,8 @@ def run_protocol(
         _prepare(proto)
         progress.draw()
         try:
-            _run_pool(proto, todo, workers, trials_path, log_dir, progress)
+            with _terminate_as_interrupt():
+                _run_pool(proto, todo, workers, trials_path, log_dir, progress)
         finally:
             progress.close()
     summary, files = write_outputs(proto, out, seed=seed, wanted=wanted)

@@ -193,3 +193,82 @@ def test_spread_order_and_report_only(tmp_path: Path, capsys) -> None:
         == 2
     )
     assert "nothing to report" in capsys.readouterr().err
+
+
+_SLOW_RUN = """
+import os, sys, time
+from pathlib import Path
+from robot_iface.eval import EvalProtocol, TrialSpec, rate_row, run_protocol
+
+
+class Slow(EvalProtocol):
+    name = "slow"
+    title = "Slow toy protocol"
+    targets = ()
+    trial_timeout_s = 120.0
+
+    def trial_specs(self, seed):
+        return [TrialSpec(f"t{i}", i, i, {"i": i}) for i in range(4)]
+
+    def run_trial(self, spec):
+        Path(sys.argv[2], f"pid-{os.getpid()}").write_text("")
+        time.sleep(60)
+        return {"success": True}
+
+    def tables(self, records):
+        return {"overall": rate_row(len(records), len(records))}
+
+
+if __name__ == "__main__":
+    run_protocol(Slow(), Path(sys.argv[1]), workers=2)
+"""
+
+
+def test_a_terminated_run_leaves_no_trial_process_behind(tmp_path: Path) -> None:
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = tmp_path / "slow_run.py"
+    script.write_text(_SLOW_RUN)
+    pids_dir = tmp_path / "pids"
+    pids_dir.mkdir()
+    repo = Path(__file__).resolve().parents[3]
+    env = {**os.environ, "PYTHONPATH": str(repo)}
+    proc = subprocess.Popen(
+        [sys.executable, str(script), str(tmp_path / "run"), str(pids_dir)],
+        env=env,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while len(list(pids_dir.iterdir())) < 2 and time.monotonic() < deadline:
+            assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+            time.sleep(0.2)
+        pids = [int(p.name.split("-")[1]) for p in pids_dir.iterdir()]
+        assert len(pids) == 2, "two trials should be running"
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+    def alive(pid: int) -> bool:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        # a zombie (exited, not yet reaped by its forkserver) counts as gone
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(")")[-1].split()[0] != "Z"
+
+    deadline = time.monotonic() + 30
+    while any(alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not any(alive(p) for p in pids), "trial processes outlived the terminated run"
+    # nothing was recorded for the killed trials: --resume runs them again
+    trials = tmp_path / "run" / "trials.jsonl"
+    assert not trials.exists() or not trials.read_text().strip()
