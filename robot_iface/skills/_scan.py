@@ -105,6 +105,12 @@ def _same_handle(a: mapping.HandleDetection, b: mapping.HandleDetection, radius_
     return False
 
 
+def _parallel(a: mapping.HandleDetection, b: mapping.HandleDetection) -> bool:
+    """The two poses' lines point the same way (their end states then compare)."""
+    za, zb = a.X_world_handle.rotation_matrix()[:, 2], b.X_world_handle.rotation_matrix()[:, 2]
+    return float(za @ zb) > 0.9
+
+
 def _merge(
     detections: Sequence[mapping.HandleDetection], radius_m: float
 ) -> list[mapping.HandleDetection]:
@@ -256,6 +262,13 @@ def scan_room(
     merged.sort(key=lambda d: tuple(np.round(d.X_world_handle.position, 3)))
     objects: list[ScannedObject] = []
     for i, det in enumerate(merged):
+        # the kind from every view of this handle (a post is seen from some sides only)
+        views = [det] + [
+            d
+            for d in interior
+            if d is not det and _same_handle(det, d, merge_radius_m) and _parallel(det, d)
+        ]
+        handle_kind = mapping.combine_handle_kind(views)
         cand = _bounding_candidate(det, candidates)
         own = _own_front(det, single)
         normal = det.front.normal
@@ -287,7 +300,7 @@ def scan_room(
         handle = HandleRecord(
             obj_iri + "/handle",
             obj_iri,
-            det.kind,
+            handle_kind,
             _grasp_pose(det),
             specular=bool(det.specular),
             length=float(det.length_m),

@@ -11,10 +11,12 @@ from mapping import (
     HandleDetection,
     classify_handle_kind,
     closest_to,
+    combine_handle_kind,
     depth_to_points_world,
     detect_handles,
     detect_handles_geometric,
     detect_handles_specular,
+    handle_end_states,
 )
 from tests.mapping.conftest import Scan
 from tests.mapping.synthetic import (
@@ -191,3 +193,60 @@ def test_detectors_validate_their_inputs(kitchen_scan: Scan) -> None:
         detect_handles_specular(
             depth, np.zeros((48, 64), np.uint8), np.eye(3), Pose.identity(), fronts
         )
+
+
+def _grip_points(rng: np.random.Generator, length: float, posts: tuple[float, ...]):
+    """A grip 0.027-0.053 m out of the front (the simulator's bar) plus post points.
+
+    Returns (along, protrusion) of the handle and the along-coordinates of front points
+    seen behind the grip (everywhere but under the posts).
+    """
+    along = rng.uniform(-length / 2, length / 2, 300)
+    prot = rng.uniform(0.027, 0.053, 300)
+    for p in posts:  # a 12 mm post 6-18 mm inside an end, 12-27 mm out (the seen part)
+        along = np.concatenate([along, p + rng.uniform(-0.006, 0.006, 8)])
+        prot = np.concatenate([prot, rng.uniform(0.013, 0.024, 8)])
+    front = rng.uniform(-length / 2, length / 2, 400)
+    for p in posts:
+        front = front[np.abs(front - p) > 0.006]
+    return along, prot, front
+
+
+def test_end_states_tell_a_bar_from_a_lever(rng: np.random.Generator) -> None:
+    L = 0.14
+    lo_post, hi_post = -L / 2 + 0.012, L / 2 - 0.012
+    a, d, f = _grip_points(rng, L, (lo_post, hi_post))
+    assert handle_end_states(a, d, f) == ("attached", "attached")
+    a, d, f = _grip_points(rng, L, (lo_post,))
+    assert handle_end_states(a, d, f) == ("attached", "free")
+    # the free end hidden behind the grip (no front seen there): unknown, not free
+    assert handle_end_states(a, d, f[f < 0.0]) == ("attached", "unknown")
+    across = rng.uniform(-0.007, 0.007, len(a))
+    assert classify_handle_kind(a, across, ends=("attached", "free")) == "lever"
+    assert classify_handle_kind(a, across, ends=("attached", "attached")) == "bar"
+    assert classify_handle_kind(a, across, ends=("unknown", "unknown")) == "bar"
+    # a long bar is never a lever; a narrow one-sided profile is no rose
+    long_a = rng.uniform(-0.15, 0.15, 400)
+    assert (
+        classify_handle_kind(long_a, rng.uniform(-0.007, 0.007, 400), ends=("attached", "free"))
+        == "bar"
+    )
+
+
+def test_combined_kind_is_the_majority_of_the_views(kitchen_scan: Scan) -> None:
+    front = kitchen_scan.layout.fronts[0]
+
+    def det(ends, kind="bar", specular=False):
+        return HandleDetection(
+            Pose.identity(), kind, 0.12, 0.014, specular, 1.0, np.zeros((0, 3)), front, ends
+        )
+
+    # a vertical lever seen from above: the free top end in two views, a stray post in one
+    views = [det(("unknown", "attached")), det(("unknown", "free")), det(("unknown", "free"))]
+    assert combine_handle_kind(views) == "lever"
+    # a bar: one view sees a post at each end, another misses the lower one
+    assert combine_handle_kind([det(("attached", "attached")), det(("free", "attached"))]) == "bar"
+    assert combine_handle_kind([det(("unknown", "unknown"), "knob")] * 2) == "knob"
+    assert combine_handle_kind([det(("unknown", "unknown"), "lever", True)]) == "lever"
+    with pytest.raises(InvalidInputError, match="at least one"):
+        combine_handle_kind([])

@@ -283,10 +283,17 @@ def test_handle_precision_and_recall_over_the_seed_kitchens(kitchen_scans) -> No
     print(
         f"handles: precision {precision:.3f} ({tp}/{tp + fp}), recall {recall:.3f} ({found}/{total})"
     )
-    # measured: 28/28 and 28/29 (before the protrusion/width limits and the line merge:
+    # measured: 29/29 and 29/29 (before the edge-aware specular ROI: 28/28 and 28/29, the
+    # fridge's shiny bar missed; before the protrusion/width limits and the line merge:
     # 28/31 and 28/29)
     assert precision >= 0.95
-    assert recall >= 0.93
+    assert recall >= 0.96
+    # kitchen2's fridge bar: shiny, 5 cm from the fridge's edge, seen obliquely from the
+    # left end of the run (its hole reaches past the front's edge and met the edge's shadow)
+    result, truth = kitchen_scans["kitchen2"]
+    fridge = truth["handles"]["fridge"]
+    errs = [np.linalg.norm(o.handle.pose.position - fridge) for o in result.objects]  # type: ignore[union-attr]
+    assert min(errs) <= 0.03
     # kitchen1: the five reachable handles within 2 cm
     result, truth = kitchen_scans["kitchen1"]
     for n in REACHABLE:
@@ -294,6 +301,25 @@ def test_handle_precision_and_recall_over_the_seed_kitchens(kitchen_scans) -> No
             np.linalg.norm(o.handle.pose.position - truth["handles"][n]) for o in result.objects
         ]  # type: ignore[union-attr]
         assert min(errs) <= 0.02, n
+
+
+def test_handle_kinds_over_the_seed_kitchens(kitchen_scans) -> None:
+    # bar / knob / lever from geometry, every view of a handle combined: a lever stands on
+    # one post (seen free at its other end), a bar on two, a knob is short and round
+    kinds = {"bar": "bar", "round_bar": "bar", "knob": "knob", "lever": "lever"}
+    right, wrong = 0, []
+    for name, (result, truth) in kitchen_scans.items():
+        for o in result.objects:
+            for obj_name, p in truth["handles"].items():
+                if np.linalg.norm(o.handle.pose.position - p) <= 0.03:  # type: ignore[union-attr]
+                    want = kinds[truth["objects"][obj_name].handle.kind]
+                    if o.handle.kind == want:
+                        right += 1
+                    else:
+                        wrong.append((name, obj_name, o.handle.kind, want))
+    print(f"handle kinds right: {right} / {right + len(wrong)}", wrong)
+    # measured: 28 / 28 (the three levers among them; before: 25 / 28, levers called bars)
+    assert right >= 10 and not wrong, wrong
 
 
 # --- the reconstruction hook with simulator frames ------------------------------------------
