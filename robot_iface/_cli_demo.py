@@ -333,7 +333,9 @@ def run_demo(args: argparse.Namespace) -> int:
 def _progress(row: _Row) -> None:
     print(
         f"    explore {row.explore} ({row.explore_reopen}/{row.explore_close}) "
-        f"map {row.reopen}/{row.close} {row.failure_mode or ''}",
+        f"map {row.reopen}/{row.close} "
+        + (f"(left open: closed {row.tidy_close}) " if row.tidy_close != "skipped" else "")
+        + f"{row.failure_mode or ''}",
         file=sys.stderr,
         flush=True,
     )

@@ -42,16 +42,26 @@ def test_demo_learns_then_reopens_from_the_map_and_records(
     # after exploring, the learned object is re-opened and closed from the map alone
     assert row["explore_reopen"] == "succeeded", row
     assert row["reopen"] == "succeeded", row
-    # the close from the map still fails at times (the released drawer was moved; see
-    # docs/arm-motion.md, known limits): then it names its failure mode
-    assert row["close"] in {"succeeded", "failed"}, row
-    assert (row["failure_mode"] is None) == (row["close"] == "succeeded"), row
+    assert row["close"] == "succeeded", row
+    assert row["failure_mode"] is None, row
     assert row["relearned"] is False
     assert set(row["phase_seconds"]) == {"explore", "reopen_close"}
 
     ents = _entities(rrd)
     assert any(e.startswith("/map/") for e in ents), sorted(ents)
     assert any("sim_time" in tl for tl in ents.values())
+    # the tasks recorded the handle where they grasped it and the part the re-open
+    # reconstructed (points and mesh); the robot (TaskRobot) its force and camera
+    for path in (
+        f"/detections/handles/{OBJECT}",
+        f"/map/kitchen1/{OBJECT}/part",
+        f"/map/kitchen1/{OBJECT}/part/mesh",
+        "/plots/force",
+        "/robot/camera/rgb",
+        "/robot/cloud",
+    ):
+        assert path in ents, (path, sorted(ents))
+        assert "sim_time" in ents[path], path
 
     # The map persisted: a second run on the same store re-opens from memory, no learning.
     assert main([*args, "--seed", "1"]) == 0
@@ -64,10 +74,9 @@ def test_demo_learns_then_reopens_from_the_map_and_records(
     # the first run's re-open reconstructed the drawer from the head camera (next to the
     # store)
     assert any((tmp_path / "map.parts").glob("*.cloud.ply"))
-    if again["reopen"] == "succeeded":
-        assert again["part_points"] is not None and again["part_points"] >= 30, again
-    else:  # after a failed close of the first run (known limit): the failure is named
-        assert again["failure_mode"] is not None, again
+    assert again["reopen"] == "succeeded", again
+    assert again["close"] == "succeeded", again
+    assert again["part_points"] is not None and again["part_points"] >= 30, again
 
 
 def test_demo_unknown_object_is_a_clear_error(
