@@ -57,7 +57,8 @@ class ReplayConfig:
     max_joint_jump_rad : consecutive IK solutions further apart than this are an IK branch
         flip: the replay is refused before moving.
     force_limit_n : a wrist force above this ...
-    force_time_s : ... for this long stops the replay (too heavy / the model disagrees).
+    force_time_s : ... for this long stops the replay (too heavy / the model disagrees);
+        within ``reach_tolerance_m`` of the goal it is the end stop there (reached).
     slip_aperture_m : a gripper closing below this has lost the handle.
     disagreement_m : the hand further than this from the model's path (after the grasp
         offset) means execution disagrees with the model: the replay stops at once
@@ -348,6 +349,9 @@ def _follow_segment(  # noqa: PLR0917
             f"execution disagrees with the model: the hand left its path by "
             f"{deviation[0]:.3f} m (> {cfg.disagreement_m} m)"
         )
+    elif res.stop_reason == "force" and short <= cfg.reach_tolerance_m:
+        # pushed against the end stop (a part closed a little before the model's q = 0)
+        detail = f"stopped at an end stop {short:.3f} m short of the goal (force above limit)"
     elif res.stop_reason == "force":
         failure = (
             FailureMode.TOO_HEAVY_AT_START if moved < 0.01 else FailureMode.TOO_HEAVY_DURING_MOTION
