@@ -37,16 +37,28 @@ def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServedSim]:
         s.close()
 
 
-def _explore_with(served: ServedSim, fault: Any) -> tuple[dict[str, Any], FaultInjector]:
+def _explore_with(
+    served: ServedSim, fault: Any, seen: dict[str, Any]
+) -> tuple[dict[str, Any], FaultInjector]:
+    """Explore the drawer with ``fault`` armed; ``seen`` gets the robot's joints and base
+    in the physics step after the fault struck."""
     inj: FaultInjector = served.in_robot(
         lambda raw: FaultInjector(raw, fault, opened=(SIM_OBJECT, 0.05))
     )
+
+    def note(raw: Any) -> None:
+        if inj.fired and "q" not in seen:
+            seen["q"] = raw.arm_state().positions.copy()
+            seen["base"] = raw.base_pose().as_array()
+
+    served.in_robot(lambda raw: raw.add_step_hook(note))
     try:
         acc = served.client.task(served.robot_id, {"action": "explore", "object": OBJECT})
         assert acc["status"] == "accepted", acc
         final = served.client.wait(served.robot_id, acc["task"], timeout_s=600)
         return final, inj
     finally:
+        served.in_robot(lambda raw: raw.remove_step_hook(note))
         served.in_robot(lambda _raw: inj.clear())
 
 
@@ -80,7 +92,8 @@ def _reset_drawer(served: ServedSim) -> None:
 
 
 def test_grasp_loss_mid_pull_fails_slipped_during_motion_safely(served: ServedSim) -> None:
-    final, inj = _explore_with(served, GraspLoss())
+    seen: dict[str, Any] = {}
+    final, inj = _explore_with(served, GraspLoss(), seen)
     print(final)
     assert inj.fired, "the drawer never opened 5 cm: the fault was never injected"
     assert final["status"] == "failed", final
@@ -92,6 +105,7 @@ def test_grasp_loss_mid_pull_fails_slipped_during_motion_safely(served: ServedSi
     # the skills' safe state: gripper open, no contact, arm still
     assert after["width"] > 0.07 and after["force"] < 1.0 and after["dq"] < 0.2, after
     assert after["opening"] >= 0.05  # it failed in the middle, after the drawer moved
+    assert np.allclose(after["base"][:2], seen["base"][:2], atol=0.03)  # the base stayed
     assert served.map.validate() == []
     _reset_drawer(served)
 
@@ -99,19 +113,8 @@ def test_grasp_loss_mid_pull_fails_slipped_during_motion_safely(served: ServedSi
 def test_joint_fault_mid_pull_fails_with_the_fault_and_the_arm_is_not_moved(
     served: ServedSim,
 ) -> None:
-    fault = JointFault(joint="panda_joint4")
     seen: dict[str, Any] = {}
-
-    def note_fault(raw: Any) -> None:
-        if raw.arm_errors() and "q" not in seen:
-            seen["q"] = raw.arm_state().positions.copy()
-            seen["base"] = raw.base_pose().as_array()
-
-    served.in_robot(lambda raw: raw.add_step_hook(note_fault))
-    try:
-        final, inj = _explore_with(served, fault)
-    finally:
-        served.in_robot(lambda raw: raw.remove_step_hook(note_fault))
+    final, inj = _explore_with(served, JointFault(joint="panda_joint4"), seen)
     print(final)
     assert inj.fired and "q" in seen, "the drawer never opened 5 cm"
     assert final["status"] == "failed", final
