@@ -82,8 +82,12 @@ class QueryProcess:
             self._conn.send(msg)
 
     def _on_write(self, update: str) -> None:
-        if not self._closed:
+        if self._closed or not self._proc.is_alive():
+            return
+        try:
             self._send(("update", update))
+        except (OSError, ValueError):  # the child is gone: queries are answered in-process
+            return
 
     def _read(self) -> None:
         while True:

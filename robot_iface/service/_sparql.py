@@ -88,7 +88,7 @@ class SparqlEngine:
         none).
     query_process : a ``QueryProcess``: ``query`` (what the HTTP and zenoh endpoints call)
         is then answered there, out of this process's interpreter lock; ``run`` and
-        updates stay here.
+        updates stay here. If the child has stopped, queries are answered here again.
     """
 
     def __init__(
@@ -214,7 +214,7 @@ class SparqlEngine:
         ServiceError
             As ``run``, and ``not_acceptable`` (406) if no offered format is acceptable.
         """
-        if self.query_process is not None:
+        if self.query_process is not None and self.query_process.alive:
             answered = self.query_process.query(text, accept)
             self.queries_served += 1
             return Reply(*answered)

@@ -119,3 +119,22 @@ def test_a_bad_replica_is_refused() -> None:
     with pytest.raises(InvalidInputError):
         smap.replicate(42)  # type: ignore[arg-type]
     smap.close()
+
+
+def test_if_the_query_process_dies_queries_are_answered_in_process() -> None:
+    smap = SemanticMap.open("memory:")
+    smap.init()
+    fill_map(smap, 3)
+    process = QueryProcess(smap, LIMITS)
+    engine = SparqlEngine(smap, limits=LIMITS, query_process=process)
+    try:
+        assert _count(engine) == 3
+        process._proc.kill()
+        process._proc.join(10)
+        assert not process.alive
+        fill_map_one(smap, 7)  # the replica is gone: the write still commits
+        assert _count(engine) == 4  # answered in-process
+    finally:
+        engine.close()
+        process.close()
+        smap.close()
