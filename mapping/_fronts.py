@@ -35,6 +35,7 @@ def _check_fraction(value: float, name: str) -> float:
 
 BoolArray = npt.NDArray[np.bool_]
 IntArray = npt.NDArray[np.int64]
+FloatArray = npt.NDArray[np.float64]
 
 #: A frame for :func:`split_front`: depth (H, W) metres, rgb (H, W, 3) uint8 or None,
 #: K (3, 3), X_world_camera.
@@ -51,6 +52,8 @@ class _Evidence:
     n_on: IntArray  # pixels on the plane
     n_seam: IntArray  # seam pixels (behind the plane, or a colour edge on it)
     n_busy: IntArray  # pixels in front of the plane or without depth (handles, holes)
+    n_near: IntArray  # pixels within 3 cm of the plane (either side)
+    s_near: FloatArray  # sum of their signed distances (> 0: in front), metres
 
 
 def _accumulate(
@@ -69,6 +72,8 @@ def _accumulate(
     n_on = np.zeros(shape[0] * shape[1], dtype=np.int64)
     n_seam = np.zeros_like(n_on)
     n_busy = np.zeros_like(n_on)
+    n_near = np.zeros_like(n_on)
+    s_near = np.zeros(n_on.size, dtype=np.float64)
     Rp = front.X_world_plane.rotation_matrix()
     for index, (depth, rgb, K, X_world_camera) in enumerate(frames):
         d_full = check_depth(depth)
@@ -123,6 +128,9 @@ def _accumulate(
         n_on += np.bincount(flat[on], minlength=n_on.size)
         n_seam += np.bincount(flat[seam], minlength=n_on.size)
         n_busy += np.bincount(flat[busy], minlength=n_on.size)
+        near = inside & valid & (np.abs(sd) < 0.03)
+        n_near += np.bincount(flat[near], minlength=n_on.size)
+        s_near += np.bincount(flat[near], weights=sd[near], minlength=n_on.size)
     return _Evidence(
         float(lo[0]),
         float(lo[1]),
@@ -130,25 +138,46 @@ def _accumulate(
         n_on.reshape(shape),
         n_seam.reshape(shape),
         n_busy.reshape(shape),
+        n_near.reshape(shape),
+        s_near.reshape(shape),
     )
 
 
-def _best_cut(
-    seam: BoolArray, valid: BoolArray, axis: int, *, min_side: int, min_score: float
-) -> tuple[int, float] | None:
-    """Best cut (index along ``axis``, score): a line of cells across the other axis."""
-    # cut perpendicular to ``axis``: a cut at index j separates [:j] and [j+1:] along axis
+def _line_scores(seam: BoolArray, valid: BoolArray, axis: int) -> FloatArray:
+    """Per line across ``axis``: the fraction of its valid cells that are seams (+-2 lines).
+
+    Lines with fewer than half the valid cells of the fullest line score 0.
+    """
     s = np.moveaxis(seam, axis, 0)
     v = np.moveaxis(valid, axis, 0)
     s_near = ndimage.maximum_filter1d(s.astype(np.uint8), size=5, axis=0).astype(bool)
     den = np.count_nonzero(v, axis=1)
     num = np.count_nonzero(s_near & v, axis=1)
     if den.max(initial=0) == 0:
-        return None
-    score = np.where(den >= 0.5 * den.max(), num / np.maximum(den, 1), 0.0)
-    occupied = np.count_nonzero(v, axis=1) > 0
+        return np.zeros(len(den))
+    return np.where(den >= 0.5 * den.max(), num / np.maximum(den, 1), 0.0)
+
+
+def _best_cut(
+    seam: BoolArray,
+    valid: BoolArray,
+    axis: int,
+    *,
+    min_side: int,
+    min_score: float,
+    allowed: BoolArray | None = None,
+) -> tuple[int, float] | None:
+    """Best cut (index along ``axis``, score): a line of cells across the other axis.
+
+    ``allowed``: optional mask of the indices a cut may take.
+    """
+    # cut perpendicular to ``axis``: a cut at index j separates [:j] and [j+1:] along axis
+    score = _line_scores(seam, valid, axis)
+    if allowed is not None:
+        score = np.where(allowed, score, 0.0)
+    occupied = np.count_nonzero(np.moveaxis(valid, axis, 0), axis=1) > 0
     cum = np.cumsum(occupied)
-    total = int(cum[-1])
+    total = int(cum[-1]) if len(cum) else 0
     best: tuple[int, float] | None = None
     for j in np.argsort(-score):
         if score[j] < min_score:
@@ -161,6 +190,70 @@ def _best_cut(
     return best
 
 
+def _between_handles(
+    handles: Sequence[tuple[int, int]], box: tuple[int, int, int, int], axis: int, margin: int
+) -> BoolArray | None:
+    """Cut indices (along ``axis``, box-relative) with handles of the box on both sides."""
+    r0, r1, c0, c1 = box
+    inside = [(r - r0, c - c0) for r, c in handles if r0 <= r < r1 and c0 <= c < c1]
+    if len(inside) < 2:
+        return None
+    size = (r1 - r0) if axis == 0 else (c1 - c0)
+    pos = np.array(sorted(h[axis] for h in inside))
+    j = np.arange(size)
+    below = np.searchsorted(pos, j - margin, side="left")  # handles at < j - margin
+    above = len(pos) - np.searchsorted(pos, j + margin, side="right")  # handles at > j + margin
+    near = np.any(np.abs(pos[None, :] - j[:, None]) <= margin, axis=1)
+    ok: BoolArray = (below > 0) & (above > 0) & ~near
+    return ok if ok.any() else None
+
+
+def _trim_depth(off: BoolArray, ok: BoolArray, limit: int) -> int:
+    """How many border lines to trim: the deepest line k (<= ``limit``) from the border
+    that is off the plane, with at least 60 % of the lines up to it off or unobserved (a
+    mixed line may sit between the border and the strip)."""
+    for k in range(limit, 0, -1):
+        if off[k - 1] and float(np.mean(off[:k] | ~ok[:k])) >= 0.6:
+            return k
+    return 0
+
+
+def _trim_off_plane(
+    ev: _Evidence, box: tuple[int, int, int, int], *, step_m: float, max_fraction: float = 0.4
+) -> tuple[int, int, int, int]:
+    """Shrink a leaf box by its border rows / columns that stand off the leaf's own plane.
+
+    A counter top's lip just above a drawer front (1 cm proud of it) or a plinth recessed
+    below it is coplanar within the cut's tolerance, but the mean signed distance of a
+    whole grid line (hundreds of pixels) tells it apart at the sensor's noise. Border
+    lines whose mean lies more than ``step_m`` from the leaf's median are removed, up to
+    ``max_fraction`` of the box per side.
+    """
+    r0, r1, c0, c1 = box
+    n, sm = ev.n_near[r0:r1, c0:c1], ev.s_near[r0:r1, c0:c1]
+    for axis in (0, 1):  # 0: per row (y lines), 1: per column (z lines)
+        counts = n.sum(axis=1 - axis)
+        sums = sm.sum(axis=1 - axis)
+        ok = counts >= 20
+        if np.count_nonzero(ok) < 4:
+            continue
+        means = np.where(ok, sums / np.maximum(counts, 1), np.nan)
+        ref = float(np.nanmedian(means))
+        off = ok & (np.abs(means - ref) > step_m)
+        size = len(means)
+        limit = int(max_fraction * size)
+
+        lo = _trim_depth(off, ok, limit)
+        hi = size - _trim_depth(off[::-1], ok[::-1], limit)
+        if axis == 0:
+            r0, r1 = r0 + lo, r0 + hi
+            n, sm = n[lo:hi], sm[lo:hi]
+        else:
+            c0, c1 = c0 + lo, c0 + hi
+            n, sm = n[:, lo:hi], sm[:, lo:hi]
+    return r0, r1, c0, c1
+
+
 def _cut(
     seam: BoolArray,
     valid: BoolArray,
@@ -169,9 +262,17 @@ def _cut(
     *,
     min_side: int,
     min_score: float,
+    handles: Sequence[tuple[int, int]] = (),
+    handle_score: float = 0.3,
+    handle_margin: int = 8,
     depth: int = 0,
 ) -> list[tuple[int, int, int, int]]:
-    """Recursive guillotine cut of ``box`` = (r0, r1, c0, c1) into leaf boxes."""
+    """Recursive guillotine cut of ``box`` = (r0, r1, c0, c1) into leaf boxes.
+
+    A box holding two handles (grid cells) must hold two fronts: it is cut between them
+    along the best line scoring at least ``handle_score`` (a weaker seam than
+    ``min_score``), at least ``handle_margin`` cells from either handle.
+    """
     r0, r1, c0, c1 = box
     obs = observed[r0:r1, c0:c1]
     if not obs.any():
@@ -187,6 +288,16 @@ def _cut(
         found = _best_cut(s, v, axis, min_side=min_side, min_score=min_score)
         if found is not None:
             options.append((found[1], axis, found[0]))
+    if not options and handles:
+        for axis in (0, 1):
+            allowed = _between_handles(handles, (r0, r1, c0, c1), axis, handle_margin)
+            if allowed is None:
+                continue
+            found = _best_cut(
+                s, v, axis, min_side=min_side, min_score=handle_score, allowed=allowed
+            )
+            if found is not None:
+                options.append((found[1], axis, found[0]))
     if not options:
         return [(r0, r1, c0, c1)]
     _, axis, j = max(options)
@@ -198,7 +309,16 @@ def _cut(
         leaf
         for part in (first, second)
         for leaf in _cut(
-            seam, valid, observed, part, min_side=min_side, min_score=min_score, depth=depth + 1
+            seam,
+            valid,
+            observed,
+            part,
+            min_side=min_side,
+            min_score=min_score,
+            handles=handles,
+            handle_score=handle_score,
+            handle_margin=handle_margin,
+            depth=depth + 1,
         )
     ]
 
@@ -214,6 +334,9 @@ def split_front(
     min_score: float = 0.6,
     min_front_m: float = 0.08,
     max_depth_m: float = 3.0,
+    off_plane_m: float = 0.005,
+    handles_world: npt.ArrayLike | None = None,
+    handle_score: float = 0.3,
     _edge_cache: dict[int, BoolArray] | None = None,
 ) -> list[FrontPlane]:
     """Split one front plane into the fronts separated by seams (gaps between fronts).
@@ -228,7 +351,14 @@ def split_front(
     whose valid cells (observed, not within 3 cm of busy cells) are seams (within +-2
     cells) in at least ``min_score`` of the rows / columns; the best-scoring cut first,
     each side shrunk to its observed cells. Cuts may leave thin strips (a counter lip
-    above the fronts): leaves narrower or lower than ``min_front_m`` are dropped.
+    above the fronts): leaves narrower or lower than ``min_front_m`` are dropped. Each leaf
+    loses the border rows / columns whose mean signed distance lies more than
+    ``off_plane_m`` from the leaf's (a counter lip 1 cm proud; 0 disables it).
+
+    ``handles_world`` (optional (N, 3) detected handle centres, metres, world frame): one
+    front holds one handle, so a region holding two is cut between them along its best
+    line even when that line's seam score is only ``handle_score`` (the seam between two
+    fronts is often only partly seen).
 
     Parameters
     ----------
@@ -271,6 +401,15 @@ def split_front(
         ndimage.binary_dilation(on_cells, iterations=3)
     )
     valid = (on_cells | seam) & observed & ~near_busy
+    handle_cells: list[tuple[int, int]] = []
+    if handles_world is not None:
+        hw = np.asarray(handles_world, dtype=np.float64).reshape(-1, 3)
+        near = np.abs(front.signed_distance(hw)) < 0.1
+        yz = front.to_plane(hw[near])[:, 1:]
+        cells = np.floor((yz - [ev.y0, ev.z0]) / cell).astype(np.int64)
+        handle_cells = [
+            (int(r), int(c)) for r, c in cells if 0 <= r < seam.shape[0] and 0 <= c < seam.shape[1]
+        ]
     leaves = _cut(
         seam,
         valid,
@@ -278,10 +417,13 @@ def split_front(
         (0, seam.shape[0], 0, seam.shape[1]),
         min_side=2,
         min_score=min_score,
+        handles=handle_cells,
+        handle_score=handle_score,
     )
     out: list[FrontPlane] = []
     min_cells = max(2, round(min_front_m / cell))
-    for r0, r1, c0, c1 in leaves:
+    for leaf in leaves:
+        r0, r1, c0, c1 = _trim_off_plane(ev, leaf, step_m=off_plane_m) if off_plane_m else leaf
         if r1 - r0 < min_cells or c1 - c0 < min_cells:
             continue
         sub = observed[r0:r1, c0:c1]
@@ -312,18 +454,26 @@ def split_fronts(
     frames: Sequence[Frame],
     *,
     min_height_m: float = 0.1,
+    handles_world: npt.ArrayLike | None = None,
     **kwargs: float,
 ) -> SceneLayout:
     """The layout with every front split into individual fronts (:func:`split_front`).
 
     Fronts lower than ``min_height_m`` after the split (a plinth's face, a counter top's
-    lip) are dropped: no drawer or door is that low. ``kwargs`` go to :func:`split_front`.
+    lip) are dropped: no drawer or door is that low. ``handles_world`` ((N, 3) detected
+    handle centres, optional) and ``kwargs`` go to :func:`split_front`.
     """
     check_positive(min_height_m, "min_height_m")
     cache: dict[int, BoolArray] = {}  # colour edges of each frame, computed once
     fronts: list[FrontPlane] = []
     for f in layout.fronts:
-        parts = split_front(f, frames, _edge_cache=cache, **kwargs)  # type: ignore[arg-type]
+        parts = split_front(
+            f,
+            frames,
+            handles_world=handles_world,
+            _edge_cache=cache,
+            **kwargs,  # type: ignore[arg-type]
+        )
         fronts.extend(p for p in parts if p.extent[1] >= min_height_m)
     return SceneLayout(
         floor=layout.floor,

@@ -238,11 +238,6 @@ def scan_room(
     layout = mapping.scan_layout(
         [(f.depth_m, f.intrinsics.matrix(), f.X_world_camera) for f in frames]
     )
-    single: tuple[mapping.FrontPlane, ...] = ()
-    if split_fronts:
-        single = mapping.split_fronts(
-            layout, [(f.depth_m, f.rgb, f.intrinsics.matrix(), f.X_world_camera) for f in frames]
-        ).fronts
     fronts = list(layout.fronts)
     detections: list[mapping.HandleDetection] = []
     candidates: list[mapping.DoorCandidate] = []
@@ -260,6 +255,14 @@ def scan_room(
     ]
     merged = _merge(interior, merge_radius_m)
     merged.sort(key=lambda d: tuple(np.round(d.X_world_handle.position, 3)))
+    single: tuple[mapping.FrontPlane, ...] = ()
+    if split_fronts:
+        # one handle per front: a region holding two handles is cut between them
+        single = mapping.split_fronts(
+            layout,
+            [(f.depth_m, f.rgb, f.intrinsics.matrix(), f.X_world_camera) for f in frames],
+            handles_world=np.array([d.X_world_handle.position for d in merged]).reshape(-1, 3),
+        ).fronts
     objects: list[ScannedObject] = []
     for i, det in enumerate(merged):
         # the kind from every view of this handle (a post is seen from some sides only)

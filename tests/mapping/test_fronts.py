@@ -76,3 +76,32 @@ def test_bad_parameters_are_rejected(kitchen_scan: Scan) -> None:
         split_front(front, _frames(kitchen_scan), min_score=1.5)
     with pytest.raises(InvalidInputError, match="cell_m"):
         split_front(front, _frames(kitchen_scan), cell_m=0.0)
+
+
+def test_two_handles_on_one_region_force_a_cut_between_them(kitchen_scan: Scan) -> None:
+    # the seams alone are made too weak to cut (depth only, every line must be all seams);
+    # the handles force the cuts
+    frames = _frames(kitchen_scan, colour=False)
+    handles = np.array([h.position_world for h in kitchen_scan.scene.handles])
+    weak = split_fronts(kitchen_scan.layout, frames, min_score=1.0)
+    forced = split_fronts(
+        kitchen_scan.layout, frames, min_score=1.0, handles_world=handles, handle_score=0.1
+    )
+
+    def holding(fronts) -> list[int]:
+        return [int(np.count_nonzero(f.contains(handles))) for f in fronts]
+
+    print(
+        "handles per front, seams only:",
+        holding(weak.fronts),
+        "with handles:",
+        holding(forced.fronts),
+    )
+    assert max(holding(weak.fronts)) >= 2  # without the handles, fronts stay merged
+    assert max(holding(forced.fronts)) == 1  # one handle per front
+    assert sum(holding(forced.fronts)) == len(handles)
+    # a handle far off the plane is ignored
+    away = handles + np.array([-0.5, 0.0, 0.0])
+    assert len(
+        split_fronts(kitchen_scan.layout, frames, min_score=1.0, handles_world=away).fronts
+    ) == len(weak.fronts)
