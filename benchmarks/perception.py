@@ -10,8 +10,10 @@ depth noise 0.0012 z^2 quantised, NaN on shiny handles). Rendering is not timed.
    back-projection), the specular detector, both merged (``detect_handles``), door
    candidates, reconstruction of a part from 12 clouds, and opening estimation from one
    cloud, splitting the scan's front into its fronts, and recording one frame for the
-   reconstruction hook, as wall-clock and process-CPU time (median and p95) (on a shared, loaded machine the CPU time is
-   the better estimate of the unloaded wall time; targets are checked against it). The
+   reconstruction hook, as wall-clock and process-CPU time (median, p95 and the fastest
+   repeat) (on a shared, loaded machine the CPU time is the better estimate of the
+   unloaded wall time, the fastest repeat the least disturbed; targets are checked against
+   the CPU median and against the fastest repeat). The
    baseline measured in the same run is the bare back-projection of one depth frame
    (``depth_to_points_world``): every per-frame method touches every pixel at least once,
    so "x baseline" (CPU) says how many such passes a method costs. Targets: each handle
@@ -32,7 +34,13 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-import numpy as np
+# One BLAS / OpenMP thread (unless set): on a shared 2-core machine BLAS worker threads
+# spin against the other processes, which inflated every per-frame time 2-5 x (the
+# baseline back-projection: 80 ms CPU median with the default threads, 18 ms with one).
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
@@ -66,11 +74,14 @@ TARGETS_MS = {
 }
 
 
-def median_ms(fn: Callable[[], object], repeats: int) -> tuple[float, float, float, float]:
+def median_ms(
+    fn: Callable[[], object], repeats: int
+) -> tuple[float, float, float, float, float, float]:
     """Wall-clock and process-CPU milliseconds of ``fn`` after one warm-up call.
 
-    Returns (wall median, wall p95, CPU median, CPU p95). On a loaded machine the CPU time
-    is the better estimate of the unloaded wall time.
+    Returns (wall median, wall p95, CPU median, CPU p95, wall min, CPU min). On a loaded
+    machine the CPU time is the better estimate of the unloaded wall time, and the fastest
+    repeat (min) the least disturbed one.
     """
     fn()  # warm-up (caches, lazy imports)
     wall, cpu = [], []
@@ -84,6 +95,8 @@ def median_ms(fn: Callable[[], object], repeats: int) -> tuple[float, float, flo
         float(np.percentile(wall, 95)),
         statistics.median(cpu),
         float(np.percentile(cpu, 95)),
+        min(wall),
+        min(cpu),
     )
 
 
@@ -152,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
     baseline = median_ms(
         lambda: depth_to_points_world(plain.depth, plain.K, plain.X_world_camera), repeats
     )
-    rows: list[tuple[str, tuple[float, float, float, float]]] = [
+    rows: list[tuple[str, tuple[float, float, float, float, float, float]]] = [
         (
             "geometric handles",
             median_ms(
@@ -205,25 +218,30 @@ def main(argv: list[str] | None = None) -> int:
     print(f"perception latency, 640 x 480 frames ({'quick' if args.quick else 'full'} run)")
     print(
         f"baseline: back-projection of one depth frame = {baseline[0]:.1f} ms wall "
-        f"(p95 {baseline[1]:.1f}), {baseline[2]:.1f} ms CPU (p95 {baseline[3]:.1f})"
+        f"(p95 {baseline[1]:.1f}, min {baseline[4]:.1f}), {baseline[2]:.1f} ms CPU "
+        f"(p95 {baseline[3]:.1f}, min {baseline[5]:.1f})"
     )
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    print(f"BLAS threads: OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}")
     print(
         f"machine: {os.cpu_count()} cores, load average {load_before:.1f} at start, "
-        f"{load:.1f} now (wall ms scale with load)"
+        f"{load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} (1 / 5 / 15 min) now "
+        "(wall ms scale with load)"
     )
     print(
-        f"{'method':<30}{'wall med':>10}{'wall p95':>10}{'CPU med':>10}{'CPU p95':>10}"
-        f"{'x baseline':>12}{'target ms':>11}{'met (CPU)':>11}"
+        f"{'method':<30}{'wall med':>10}{'wall p95':>10}{'wall min':>10}{'CPU med':>10}"
+        f"{'CPU p95':>10}{'CPU min':>10}{'x baseline':>12}{'target ms':>11}"
+        f"{'met (CPU med)':>15}{'met (min)':>11}"
     )
-    for name, (wall, wall95, cpu, cpu95) in rows:
+    for name, (wall, wall95, cpu, cpu95, wall_min, cpu_min) in rows:
         target = TARGETS_MS.get(name)
         met = "" if target is None else ("yes" if cpu <= target else "NO")
+        met_min = "" if target is None else ("yes" if min(wall_min, cpu_min) <= target else "NO")
         tgt = "" if target is None else f"{target:.0f}"
         ratio = cpu / max(baseline[2], 1e-3)
         print(
-            f"{name:<30}{wall:>10.1f}{wall95:>10.1f}{cpu:>10.1f}{cpu95:>10.1f}"
-            f"{ratio:>12.1f}{tgt:>11}{met:>11}"
+            f"{name:<30}{wall:>10.1f}{wall95:>10.1f}{wall_min:>10.1f}{cpu:>10.1f}{cpu95:>10.1f}"
+            f"{cpu_min:>10.1f}{ratio:>12.1f}{tgt:>11}{met:>15}{met_min:>11}"
         )
     if args.no_grid:
         return 0
