@@ -473,6 +473,7 @@ def open(
     config: TaskConfig | None = None,
     on_observation: ObservationHook | None = None,
     recorder: Recorder | None = None,
+    q_from: float | None = None,
 ) -> TaskResult:
     """Open ``obj`` from its stored model, in joint space, to ``to``.
 
@@ -481,7 +482,9 @@ def open(
     instead. If execution disagrees with the model (force limit, the hand leaving the
     path), the object is explored again and the new model stored (the old one stays as
     history). With a ``recorder``, the handles as grasped and the reconstructed part are
-    recorded (``log_handles``, ``log_reconstructed_part``).
+    recorded (``log_handles``, ``log_reconstructed_part``). ``q_from``: where the caller
+    saw the part (configuration of the stored model, clipped to its range), instead of where
+    the last episode left it (a spring-loaded drawer shuts when released).
     """
     cfg = config or TaskConfig()
     rec = smap.current_model(obj)
@@ -498,7 +501,7 @@ def open(
     # never into the end stop: stay range_end_margin_m (at the handle) short of the end
     speed = max(float(np.linalg.norm(np.asarray(record_to_model(rec).tangent(hi))[:3])), 1e-6)
     q_to = min(q_to, hi - min(cfg.episode.range_end_margin_m / speed, 0.5 * (hi - lo)))
-    q_from = _current(smap, obj, rec)
+    q_from = _current(smap, obj, rec, q_from)
     result = _operate_retrying(
         smap, robot, obj, rec, q_from, q_to, "open", cfg, on_observation, recorder
     )
@@ -535,15 +538,17 @@ def close(
     *,
     config: TaskConfig | None = None,
     recorder: Recorder | None = None,
+    q_from: float | None = None,
 ) -> TaskResult:
-    """Close ``obj`` along its stored model (joint space), from where it was left.
+    """Close ``obj`` along its stored model (joint space), from where it was left (or from
+    ``q_from``, where the caller saw it).
 
     With a ``recorder``, the handles as grasped are recorded (``log_handles``)."""
     cfg = config or TaskConfig()
     rec = smap.current_model(obj)
     if rec is None or rec.range is None or rec.parameters is None:
         raise NotFoundError(f"object {obj} has no stored model to close along")
-    q_from = _current(smap, obj, rec)
+    q_from = _current(smap, obj, rec, q_from)
     return _operate_retrying(
         smap, robot, obj, rec, q_from, rec.range[0], "close", cfg, None, recorder
     )
@@ -567,10 +572,13 @@ def left_open(smap: SemanticMap, obj: str, *, config: TaskConfig | None = None) 
     return out if out > cfg.episode.close.closed_tolerance_m else None
 
 
-def _current(smap: SemanticMap, obj: str, rec: ModelRecord) -> float:
-    """Where the object was left: the last episode's configuration, within the range."""
+def _current(smap: SemanticMap, obj: str, rec: ModelRecord, seen: float | None = None) -> float:
+    """Where the object is: ``seen`` if given, else where the last episode left it; within
+    the range."""
     assert rec.range is not None
-    q = _last_configuration(smap, obj)
+    if seen is not None and not np.isfinite(seen):
+        raise InvalidInputError(f"q_from must be finite (got {seen})")
+    q = _last_configuration(smap, obj) if seen is None else float(seen)
     lo, hi = rec.range
     return float(np.clip(q if q is not None else lo, lo, hi))
 
