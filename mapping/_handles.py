@@ -283,7 +283,12 @@ class _FrontPoints:
         """End states (:func:`handle_end_states`) of a cluster (in-plane ``yz``) on its line."""
         if self._yz is None:
             self._yz = self._front.to_plane(self._points)[:, 1:]
-        rel_f = np.asarray(self._yz) - centre
+        # only front points near the cluster can lie where its posts would stand
+        reach = float(np.max(np.linalg.norm(yz - centre, axis=1), initial=0.0))
+        reach += 0.03 + max(float(width) / 2, 0.005)
+        fyz = np.asarray(self._yz)
+        box = (np.abs(fyz[:, 0] - centre[0]) < reach) & (np.abs(fyz[:, 1] - centre[1]) < reach)
+        rel_f = fyz[box] - centre
         perp = np.array([-direction[1], direction[0]])
         foot = np.abs(rel_f @ perp) < max(float(width) / 2, 0.005)
         return handle_end_states((yz - centre) @ direction, protrusion, rel_f[foot] @ direction)
@@ -453,17 +458,22 @@ def detect_handles_specular(
     origin = X_world_camera.position
     invalid = ~np.isfinite(d)
     holes_full = invalid
+    # square structuring elements: binary closing / opening as separable min / max filters
+    # (the same result, border value 0, much faster than scipy's binary morphology)
     if closing_px > 0:
-        st = np.ones((2 * closing_px + 1,) * 2, dtype=bool)
-        holes_full = ndimage.binary_closing(np.pad(invalid, closing_px), structure=st)[
-            closing_px:-closing_px, closing_px:-closing_px
-        ]
+        size = 2 * closing_px + 1
+        padded = np.pad(invalid, closing_px).astype(np.uint8)
+        dilated = ndimage.maximum_filter(padded, size=size, mode="constant", cval=0)
+        closed = ndimage.minimum_filter(dilated, size=size, mode="constant", cval=0)
+        holes_full = closed[closing_px:-closing_px, closing_px:-closing_px].astype(bool)
     if opening_px > 0:
         # thin lines of invalid depth (the shadow along a depth edge) must not join a
         # handle's hole to the invalid region beyond the front
-        holes_full = ndimage.binary_opening(
-            holes_full, structure=np.ones((2 * opening_px + 1,) * 2, dtype=bool)
+        size = 2 * opening_px + 1
+        eroded = ndimage.minimum_filter(
+            holes_full.astype(np.uint8), size=size, mode="constant", cval=0
         )
+        holes_full = ndimage.maximum_filter(eroded, size=size, mode="constant", cval=0).astype(bool)
     whole_full, _ = ndimage.label(holes_full, structure=np.ones((3, 3)))  # before any ROI
     whole_sizes = np.bincount(whole_full.ravel())
     gray: FloatArray | None = None
@@ -493,7 +503,9 @@ def detect_handles_specular(
         t_f = np.where(facing, t + handle_depth_m / np.where(facing, denom, -1.0), 0.0)
         yz_f = base + t_f[:, None] * (rays @ axes)
         on_plane = roi.reshape(v1 - v0, u1 - u0)
-        roi = roi | facing & polygon_contains(front.polygon_plane, yz_f, margin_m=roi_margin_m)
+        rest = np.flatnonzero(facing & ~roi)
+        roi = roi.copy()
+        roi[rest] = polygon_contains(front.polygon_plane, yz_f[rest], margin_m=roi_margin_m)
         shape = (v1 - v0, u1 - u0)
         roi_img = roi.reshape(shape)
         if not np.any(roi_img):

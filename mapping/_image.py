@@ -94,19 +94,22 @@ def fit_line_ransac(
     pts = np.asarray(points_2d, dtype=np.float64)
     n = len(pts)
     best = np.ones(n, dtype=bool)
-    best_count = -1
     if n > 2:
-        for _ in range(iterations):
-            i, j = rng.choice(n, 2, replace=False)
-            d = pts[j] - pts[i]
-            length = float(np.hypot(*d))
-            if length < 1e-9:
-                continue
-            normal = np.array([-d[1], d[0]]) / length
-            inl = np.abs((pts - pts[i]) @ normal) < tolerance
-            count = int(np.count_nonzero(inl))
-            if count > best_count:
-                best, best_count = inl, count
+        # the minimal samples are drawn one by one (the generator's stream as before), the
+        # hypotheses scored together; the first best one wins, as in a sequential loop
+        pairs = np.array([rng.choice(n, 2, replace=False) for _ in range(iterations)])
+        d = pts[pairs[:, 1]] - pts[pairs[:, 0]]  # (I, 2)
+        length = np.hypot(d[:, 0], d[:, 1])
+        usable = length >= 1e-9
+        if np.any(usable):
+            i0 = pairs[usable, 0]
+            normals = np.column_stack([-d[usable, 1], d[usable, 0]]) / length[usable, None]
+            rel = pts[None, :, :] - pts[i0][:, None, :]  # (I, N, 2)
+            dist = np.abs(rel[:, :, 0] * normals[:, None, 0] + rel[:, :, 1] * normals[:, None, 1])
+            inliers = dist < tolerance
+            counts = np.count_nonzero(inliers, axis=1)
+            k = int(np.argmax(counts))
+            best = inliers[k]
     centre = pts[best].mean(axis=0)
     _, _, vt = np.linalg.svd(pts[best] - centre, full_matrices=False)
     return centre, vt[0], best
