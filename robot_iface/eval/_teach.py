@@ -198,6 +198,7 @@ def run_teach_repeat(
                 rep["visual_recall"] = rep["recalled"] and recalled["similarity"] is not None
                 rep["similarity"] = recalled["similarity"]
                 rep["recall_note"] = recalled.get("note")
+                rep["q_seen"] = recalled.get("q_seen")
                 view = web.wait()
                 assert view is not None
                 rep["state"] = view.state

@@ -88,6 +88,11 @@ _KEEP_FRAMES = 6
 MIN_HANDLE_STANDOFF_M = 0.012
 #: Nominal standoff of a handle whose pixels have no depth (shiny), metres.
 SPECULAR_STANDOFF_M = 0.03
+#: A clicked handle point this close to a known handle's path (metres) shows where the part
+#: is now; when that is more than ``SEEN_MOVED_M`` from where the map left the handle, the
+#: task starts from the configuration seen.
+SEEN_ON_PATH_M = 0.04
+SEEN_MOVED_M = 0.05
 #: Handle clicks farther than this from the door plane do not belong to it, metres.
 MAX_HANDLE_STANDOFF_M = 0.12
 
@@ -817,13 +822,14 @@ class OperatorWeb:
                 raise ServiceError(
                     "unknown_door", "no door has been taught yet: teach it first", status=404
                 )
-            _p, obj, similarity, shape, note = self._recall(fr, u, v, stored)
+            p, obj, similarity, shape, note = self._recall(fr, u, v, stored)
             rec = self.map.current_model(obj)
             if rec is None or rec.range is None:
                 raise ServiceError(
                     "no_model", f"the door {obj} has no stored model to {action} along", status=409
                 )
             q_to = rec.range[1]
+            q_from, moved = self._start_configuration(obj, p)
             view = TaskView(
                 f"t{uuid.uuid4().hex[:8]}",
                 str(action),
@@ -832,7 +838,13 @@ class OperatorWeb:
                 + (
                     f"(similarity {similarity:.2f})"
                     if similarity is not None
-                    else "(by its stored model: the hand is where it left it)"
+                    else "(by its stored model: the click is on its handle's path)"
+                )
+                + (
+                    f"; the handle is {moved * 100:.0f} cm from where the map left it: "
+                    f"starting from q = {q_from:.3f} as seen"
+                    if q_from is not None and moved is not None
+                    else ""
                 ),
                 shape_px=shape,
             )
@@ -847,14 +859,39 @@ class OperatorWeb:
                         obj,
                         config=self.task_config,
                         on_observation=self._hook(view, q_to),
+                        q_from=q_from,
                     )
                 else:
-                    result = tasks.close(self.map, robot, obj, config=self.task_config)
+                    result = tasks.close(
+                        self.map, robot, obj, config=self.task_config, q_from=q_from
+                    )
                 self._finish(view, result, str(action))
 
             out = self._start(data, view, work)
-            out["recalled"] = {"object": obj, "similarity": similarity, "note": note}
+            out["recalled"] = {
+                "object": obj,
+                "similarity": similarity,
+                "note": note,
+                "q_seen": q_from,
+            }
             return out
+
+    def _start_configuration(self, obj: str, p: Any) -> tuple[float | None, float | None]:
+        """(q to start from, how far the handle moved, metres) when the clicked handle point
+        ``p`` shows the part elsewhere than the map left it; (None, None) otherwise."""
+        seen = self._seen_at(obj, p)
+        path = self._handle_path(obj)
+        if seen is None or path is None:
+            return None, None
+        q_seen, q_map = seen
+        qs, points, _ = path
+        moved = float(
+            np.linalg.norm(
+                points[int(np.argmin(np.abs(qs - q_seen)))]
+                - points[int(np.argmin(np.abs(qs - q_map)))]
+            )
+        )
+        return (q_seen, moved) if moved > SEEN_MOVED_M else (None, None)
 
     def _label(self, obj: str) -> str:
         with contextlib.suppress(Exception):
@@ -870,7 +907,8 @@ class OperatorWeb:
 
         By door features and the click first (``mapping.recall``); a door left open is
         often no detected rectangle, so then by the stored model: the click within 8 cm of
-        a known door's handle where its last episode left it.
+        a known door's handle path (where its last episode left it, or anywhere it may have
+        gone since along its model).
         """
         from mapping import recall
 
@@ -900,14 +938,17 @@ class OperatorWeb:
         o = f.X_world_camera.position
         best: tuple[float, str, Any] | None = None
         for obj in stored:
-            h = self._handle_now(obj)
-            if h is None:
+            path = self._handle_path(obj)
+            if path is None:
                 continue
-            d = h - o
-            t = max(float(d @ ray), 0.0)
-            off = float(np.linalg.norm(d - t * ray))
+            # anywhere along the handle's path: where the map left it, or where it went since
+            d = path[1] - o
+            t = np.maximum(d @ ray, 0.0)
+            offs = np.linalg.norm(d - t[:, None] * ray, axis=1)
             if p is not None:
-                off = max(off, float(np.linalg.norm(p - h)) - 0.03)
+                offs = np.maximum(offs, np.linalg.norm(path[1] - p, axis=1) - 0.03)
+            i = int(np.argmin(offs))
+            off, h = float(offs[i]), path[1][i]
             if off <= 0.08 and (best is None or off < best[0]):
                 best = (off, obj, h)
         if best is None:
@@ -917,6 +958,15 @@ class OperatorWeb:
 
     def _handle_now(self, obj: str) -> Any:
         """Where the handle of ``obj`` is now by its model and last episode (None if unknown)."""
+        path = self._handle_path(obj)
+        if path is None:
+            return None
+        qs, points, q_map = path
+        return points[int(np.argmin(np.abs(qs - q_map)))]
+
+    def _handle_path(self, obj: str, samples: int = 241) -> Any:
+        """(q (S,), handle positions (S, 3) over the stored range, q where the last episode
+        left it) of ``obj`` by its current model; None without a model or handle."""
         from robot_iface.tasks import record_to_model
 
         try:
@@ -928,12 +978,25 @@ class OperatorWeb:
             return None
         eps = [e for e in self.map.episodes(obj) if e.configuration_reached is not None]
         last = eps[-1].configuration_reached if eps else None
-        q = rec.range[0] if last is None else float(np.clip(last, *rec.range))
+        q_map = rec.range[0] if last is None else float(np.clip(last, *rec.range))
         model = record_to_model(rec)
-        X0 = model.forward(rec.range[0])
-        Xq = model.forward(q)
+        X_grasp_handle = model.forward(rec.range[0]).inverse() @ handle.pose
+        qs = np.unique(np.append(np.linspace(rec.range[0], rec.range[1], samples), q_map))
         # the handle moves with the model's grasp frame
-        return (Xq @ (X0.inverse() @ handle.pose)).position
+        points = np.array([(model.forward(float(q)) @ X_grasp_handle).position for q in qs])
+        return qs, points, q_map
+
+    def _seen_at(self, obj: str, p: Any) -> tuple[float, float] | None:
+        """(q, q where the map left it) when the clicked handle point ``p`` lies on the
+        handle's path within ``SEEN_ON_PATH_M``: the click shows where the part is now (a
+        spring-loaded drawer shuts when released, a person may have moved a door)."""
+        path = self._handle_path(obj)
+        if path is None or p is None:
+            return None
+        qs, points, q_map = path
+        d = np.linalg.norm(points - np.asarray(p, dtype=np.float64), axis=1)
+        i = int(np.argmin(d))
+        return (float(qs[i]), float(q_map)) if d[i] <= SEEN_ON_PATH_M else None
 
     def _recall_point(self, fr: _Frame, u: float, v: float) -> Any:
         """A handle click's point for recall: its depth, else the nearest candidate's plane
