@@ -44,6 +44,9 @@ TRIALS_PER_DOOR = 5
 LOCATE_TOLERANCE_M = 0.05
 #: The base counts as through the doorway this far beyond the door plane, metres.
 THROUGH_M = 0.3
+#: A pull door counts as opened at this true opening, radians (the behaviour pulls to
+#: ``DoorConfig.pull_open_rad``, 0.35 rad; pull doors are not driven through).
+PULL_OPEN_RAD = 0.3
 #: The sub-skills, in order, as summary keys.
 SUB_SKILLS = ("locate_handle", "decide_locked", "twist", "decide_pushable", "open_and_traverse")
 
@@ -190,6 +193,9 @@ class RoomDoorsProtocol(EvalProtocol):
                 "traversed": bool(result.traversed and bx < -THROUGH_M),
                 "base_beyond_m": float(-bx),
                 "opening_rad": float(st.opening),
+                "pull_opened": bool(
+                    d.opens == "pull" and result.opens == "pull" and st.opening >= PULL_OPEN_RAD
+                ),
                 "max_force_n": float(result.max_force_n),
                 "raw_peak_n": float(result.raw_peak_n),
                 "limit_n": float(cfg.limit_n),
@@ -236,7 +242,7 @@ class RoomDoorsProtocol(EvalProtocol):
         }
         modes: dict[str, int] = {}
         for r in records:
-            key = "crashed" if r.crashed else str(res(r).get("failure_mode") or "none")
+            key = _mode(r)
             modes[key] = modes.get(key, 0) + 1
         per_door: dict[str, Any] = {}
         for r in records:
@@ -244,8 +250,9 @@ class RoomDoorsProtocol(EvalProtocol):
             row = per_door.setdefault(name, {"trials": 0, "successes": 0, "modes": {}})
             row["trials"] += 1
             row["successes"] += int(_trial_succeeded(r))
-            m = "crashed" if r.crashed else str(res(r).get("failure_mode") or "none")
+            m = _mode(r)
             row["modes"][m] = row["modes"].get(m, 0) + 1
+        pull = [r for r in free if r.params.get("opens") == "pull"]
         within = [
             r
             for r in done
@@ -257,6 +264,7 @@ class RoomDoorsProtocol(EvalProtocol):
                 len(locked), sum(bool(res(r).get("locked_decided")) for r in locked)
             ),
             "traversed": rate_row(len(free), sum(bool(res(r).get("traversed")) for r in free)),
+            "pull_opened": rate_row(len(pull), sum(bool(res(r).get("pull_opened")) for r in pull)),
             "blocked_stopped": rate_row(
                 len(blocked), sum(res(r).get("failure_mode") == "blocked" for r in blocked)
             ),
@@ -322,6 +330,11 @@ class RoomDoorsProtocol(EvalProtocol):
                 [
                     ["locked door detected", *_row(summary["locked_detected"]), "6/6"],
                     ["unlocked doors traversed", *_row(summary["traversed"]), "21/24"],
+                    [
+                        f"pull doors opened >= {PULL_OPEN_RAD} rad (not driven through)",
+                        *_row(summary["pull_opened"]),
+                        "n/a",
+                    ],
                     ["blocked door stopped (blocked)", *_row(summary["blocked_stopped"]), "n/a"],
                     ["overall (expected outcome)", *_row(summary["overall"]), "n/a"],
                 ],
@@ -364,11 +377,34 @@ class RoomDoorsProtocol(EvalProtocol):
         modes = ", ".join(
             f"{k} {v}" for k, v in summary["failure_modes"].items() if k not in ("none",)
         )
-        return f"failure modes over all trials: {modes or 'none'}"
+        text = f"failure modes over all trials: {modes or 'none'}"
+        pulled = summary.get("pull_opened", {})
+        if target.path[0] == "traversed" and pulled.get("trials"):
+            text += (
+                f"; the {pulled['trials']} pull-door trials count as not traversed: the "
+                f"behaviour pulls a pull door open by its lever ({pulled['successes']} opened "
+                f"past {PULL_OPEN_RAD} rad) but does not drive through it "
+                "(`opened_not_traversed`)"
+            )
+        return text
 
 
 def _row(r: Mapping[str, Any]) -> list[Any]:
     return [r["trials"], r["successes"], pct(r["rate"])]
+
+
+def _mode(r: TrialRecord) -> str:
+    """A trial's failure mode for the tables; a pull door opened but not driven through is
+    ``opened_not_traversed``."""
+    if r.crashed:
+        return "crashed"
+    x = r.result or {}
+    mode = x.get("failure_mode")
+    if mode:
+        return str(mode)
+    if x.get("opens") == "pull" and not x.get("traversed"):
+        return "opened_not_traversed"
+    return "none"
 
 
 def _trial_succeeded(r: TrialRecord) -> bool:

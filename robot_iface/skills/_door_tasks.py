@@ -324,7 +324,8 @@ def traverse_door(
         result,
         robot_id=robot.robot_id,
         start=start,
-        action="traverse" if traverse else "open",
+        # a pull door is opened, not driven through: the episode says what was done
+        action="traverse" if traverse and (result.traversed or result.opens != "pull") else "open",
         kitchen=kitchen,
     )
     return result, episode

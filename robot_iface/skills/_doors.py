@@ -12,17 +12,21 @@ The sequence (``open_room_door``):
    exceeds ``contact_n``: the door surface's distance, measured by touch.
 3. ``find_lever``: at the depth of a lever bar, sweep down over a small grid around the
    point until the bar pushes back.
-4. ``probe_lever_ends``: press down on either side of the contact; the end that moves under
-   ``limit_n`` is the free end (the lever direction). Both rigid: locked. Both move: not a
-   lever.
-5. ``twist_lever``: press the free end down along the direction opposite the contact force,
-   re-estimated every ``direction_step_m``; done when the force exceeds ``limit_n`` (the
-   lever's end stop), failed when it falls below ``lost_n`` (contact lost).
+4. ``probe_lever_ends``: press down on either side of the contact (the fingers closed);
+   the end that goes down before the force exceeds ``probe_rigid_n`` is the free end
+   (the lever direction). Both rigid: locked. Both move alike: not a lever.
+5. ``twist_lever``: find the bar's free end by touch, press the bar down inside it along
+   the direction opposite the contact force, re-estimated every ``direction_step_m``;
+   done when the hand is held at ``twist_done_n`` (the lever's end stop), failed when the
+   force falls below ``lost_n`` (contact lost).
 6. ``push_test``: keep the lever down and push ``push_test_m`` into the door. Pushable if
-   the door surface moves away in the depth data and the force stays under ``limit_n``.
-7. ``push_through``: push the leaf open with the hand, then drive through the doorway in
-   steps while the arm holds the leaf aside. Stop (blocked) when the door needs more than
-   ``limit_n``.
+   the door surface moves away in the depth data and the force stays under ``stop_n``.
+7. ``push_through``: push the leaf open along its arc about the hinge (a stall at
+   ``stop_n`` short of ``push_open_rad``: blocked), then drive through the doorway in
+   short base steps while the arm holds the leaf aside; the force guard stops (blocked)
+   above ``traverse_stop_n``.
+8. ``pull``: not pushable: twist again and drag the pressed lever along the hinge arc,
+   pulling the leaf open to ``pull_open_rad`` (pull doors are opened, not driven through).
 """
 
 from __future__ import annotations
@@ -76,8 +80,11 @@ class DoorConfig:
     search_above_m, search_below_m : the vertical sweep of the search, from above the point.
     lever_depth_m : distance in front of the door surface at which the search sweeps
         (the bar of a lever stands off the leaf by 4-7 cm).
+    probe_touch_n : a probe's first touch of the bar (light: a free end gives way at ~2.5 N).
     probe_offset_m : how far either side of the contact the ends are probed.
-    probe_travel_m : a probed end that goes down this far under ``limit_n`` moves.
+    probe_travel_m, probe_rigid_n : a probed end that goes down this far before the force
+        exceeds ``probe_rigid_n`` moves, else it is rigid (a free end goes down under
+        ~2-5 N; a light rigid press does not make a locked lever's hold creep).
     lever_force_ratio : when both probed points go down, the free end is the one that took
         less force at 1 cm down; if the other took less than this ratio
         times more, the part is not a lever.
@@ -89,7 +96,13 @@ class DoorConfig:
         the hand presses this far from the lever's contact towards its free end.
     push_test_m : depth of the pushability test; door_moved_m : the surface must move away by
         at least this much in the depth data.
+    push_open_rad : the hand pushes the leaf this far along its arc about the hinge (from
+        the hinge side and the leaf's extent); stalled (no progress at ``stop_n``) more than
+        0.05 rad short: blocked; at the arm's reach the drive through goes on.
     traverse_beyond_m : the base ends this far beyond the door plane.
+    base_step_m, base_contact_step_m : base steps of the drive through (and the slide to
+        the doorway's centre line) in free space and while the hand feels the leaf; the
+        force guard checks the hand after each.
     pass_offset_m : the base passes this far off the doorway's centre line, towards the
         free edge (the open leaf fills the hinge side).
     torso_height_m : torso lift while working at the handle.
@@ -100,6 +113,17 @@ class DoorConfig:
     probe_speed_m_s, press_speed_m_s : speeds of the end probes' touch and press (the
         free end is told by the force 1 cm down, which depends on them).
     push_speed_m_s : speed of the hand pushing the leaf open.
+    finger_close_n : the fingers are closed with this force before any contact (the
+        closed fingertips are the probe).
+    tip_search_m, twist_inset_m : the bar's free end is searched by touch from this far
+        beyond the contact; the twist presses this far inside it.
+    pull_press_n : a door that is not pushable is pulled open by its lever: the hand keeps
+        the twisted lever down with this force (friction drags the lever along) ...
+    pull_speed_m_s : ... moving along the arc about the hinge (from the hinge side and the
+        leaf's extent) at this speed; the pull stops above ``stop_n`` along the arc.
+    pull_open_rad : the pull ends (opened) at this opening of the leaf, radians; it
+        counts as opened from 0.05 rad less (the hand lags its equilibrium).
+    pull_moved_rad : the leaf counts as pulled (a pull door) once it opened this far.
     """
 
     limit_n: float = 20.0
@@ -116,8 +140,10 @@ class DoorConfig:
     search_above_m: float = 0.06
     search_below_m: float = 0.12
     lever_depth_m: float = 0.06
+    probe_touch_n: float = 1.5
     probe_offset_m: float = 0.06
     probe_travel_m: float = 0.025
+    probe_rigid_n: float = 9.0
     lever_force_ratio: float = 1.15
     drift_m: float = 0.005
     direction_step_m: float = 0.02
@@ -127,8 +153,11 @@ class DoorConfig:
     twist_speed_m_s: float = 0.02
     push_test_m: float = 0.05
     door_moved_m: float = 0.02
+    push_open_rad: float = 0.3
     traverse_beyond_m: float = 0.6
     pass_offset_m: float = 0.08
+    base_step_m: float = 0.005
+    base_contact_step_m: float = 0.0025
     torso_height_m: float = 0.45
     speed_m_s: float = 0.06
     touch_speed_m_s: float = 0.01
@@ -136,6 +165,13 @@ class DoorConfig:
     probe_speed_m_s: float = 0.03
     press_speed_m_s: float = 0.02
     push_speed_m_s: float = 0.025
+    finger_close_n: float = 20.0
+    tip_search_m: float = 0.12
+    twist_inset_m: float = 0.045
+    pull_press_n: float = 8.0
+    pull_speed_m_s: float = 0.02
+    pull_open_rad: float = 0.35
+    pull_moved_rad: float = 0.05
     motion: MotionConfig = field(default_factory=lambda: MotionConfig(settle_s=0.15))
 
 
@@ -165,14 +201,15 @@ class DoorResult:
 
     Attributes
     ----------
-    outcome : succeeded (through the doorway), or failed with ``failure_mode``.
-    phase : the last phase reached (align, touch, find_lever, probe, twist, push_test,
+    outcome : succeeded (a push door: through the doorway, or open without ``traverse``;
+        a pull door: pulled open), or failed with ``failure_mode``.
+    phase : the last phase reached (align, touch, find_lever, probe, twist, push_test, pull,
         push, traverse, done).
     lever_direction : ``"clockwise"`` | ``"counter_clockwise"`` seen from the robot, or None.
     locked : True if both lever ends were rigid.
     pushable : True / False once tested, else None.
-    opens : ``"push"`` once the push test moved the door, else None (pull doors are
-        recognised only as not pushable).
+    opens : ``"push"`` once the push test moved the door, ``"pull"`` once pulling by the
+        lever opened it, else None.
     hinge : ``"left"`` | ``"right"`` as seen from the robot, or None.
     doorway_width_m : the leaf's width measured in the depth data, or None.
     X_world_handle : the lever's grasp frame found by touch (x out of the door), or None.
@@ -183,6 +220,8 @@ class DoorResult:
     phase_times_s : robot-clock time spent per phase (phase, seconds), the safe stop
         counted in the phase that failed.
     traversed : the base ended beyond the door plane.
+    opening_rad : a pulled door's opening reached by the pull, measured from the hand on
+        the hinge arc (radians), or None.
     """
 
     outcome: SkillOutcome
@@ -201,6 +240,7 @@ class DoorResult:
     raw_peak_n: float = 0.0
     phase_times_s: tuple[tuple[str, float], ...] = ()
     traversed: bool = False
+    opening_rad: float | None = None
     start_s: float = 0.0
     end_s: float = 0.0
     notes: tuple[str, ...] = ()
@@ -501,6 +541,7 @@ class _Session:
         self.learned: dict[str, object] = {}
         self.arm: _DoorArm | None = None
         self.start_s = robot.now()
+        self.learned_twist_at = np.zeros(3)
 
     @property
     def phase(self) -> str:
@@ -592,7 +633,7 @@ def _press(
     hit: list[bool] = []
 
     def touch(f: FloatArray) -> bool:
-        if float(f[2]) > cfg.contact_n:
+        if float(f[2]) > cfg.probe_touch_n:
             hit.append(True)
             return True
         return False
@@ -604,11 +645,18 @@ def _press(
     contact = arm.position()
     z0 = float(contact[2])
     samples: list[float] = []
+    went: list[bool] = []
 
     def stop(f: FloatArray) -> bool:
-        if not samples and z0 - float(arm.position()[2]) >= 0.01:
+        down = z0 - float(arm.position()[2])
+        if not samples and down >= 0.01:
             samples.append(float(f[2]))
-        return float(np.linalg.norm(f)) > cfg.stop_n
+        # gone down far enough (it moves; pressing on would drive a free end into its
+        # stop), or rigid
+        if down >= cfg.probe_travel_m:
+            went.append(True)
+            return True
+        return float(np.linalg.norm(f)) > cfg.probe_rigid_n
 
     arm.straight(contact - (cfg.probe_travel_m + 0.02) * up, stop=stop, speed=cfg.press_speed_m_s)
     travel = z0 - float(arm.position()[2])
@@ -622,9 +670,40 @@ def _press(
         force,
         drift,
     )
-    arm.line(contact + 0.04 * up)
-    moved = travel >= cfg.probe_travel_m
+    # out first, then up: a press near the free end may have slipped off the bar's tip,
+    # and the returning lever is then above the hand
+    n = np.array([t[1], -t[0], 0.0])
+    arm.line(arm.position() + 0.005 * up)  # off the bar (a pressed lever stays put)
+    arm.line(arm.position() + 0.05 * n)
+    arm.line(contact + 0.04 * up + 0.05 * n)
+    moved = bool(went) or travel >= cfg.probe_travel_m
     return ("moves" if moved else "rigid"), force, drift
+
+
+def _bar_tip(
+    arm: _DoorArm, found: FloatArray, side: int, surface: DoorSurface, cfg: DoorConfig
+) -> FloatArray | None:
+    """The lever bar's free end by touch: from ``tip_search_m`` beyond the contact on the
+    free side, 1 cm below the bar's top, move along the door towards the contact until the
+    bar's end face pushes back (along the bar: the lever does not turn). The end's position
+    (world), or None."""
+    n, t = surface.normal, surface.tangent
+    up = np.array([0.0, 0.0, 1.0])
+    d = float(side) * t
+    start = found + cfg.tip_search_m * d - 0.01 * up
+    arm.line(arm.position() + 0.06 * n)
+    arm.line(start + 0.06 * n + 0.04 * up)
+    arm.line(start + 0.04 * up)
+    hit = _touch_along(arm, start, -d, cfg.tip_search_m, d, cfg.contact_n)
+    arm.line(arm.position() + 0.03 * d)
+    arm.line(arm.position() + 0.04 * up)
+    if hit is None:
+        return None
+    return np.asarray(hit - _PAD_HALF_WIDTH_M * d)
+
+
+#: Half the width of the closed fingertips along the door (the pads), metres.
+_PAD_HALF_WIDTH_M = 0.009
 
 
 def _twist(
@@ -707,6 +786,28 @@ def _depth_change(
     return pts, float(np.median(s[sel]))
 
 
+def _leaf_depth(
+    robot: Robot, look_at: FloatArray, surface: DoorSurface, span_u: tuple[float, float]
+) -> tuple[float, int]:
+    """Median depth (metres, along -normal) behind the closed face of the leaf's points
+    around ``look_at`` above the lever (those up to 0.4 m behind), and how many there are
+    (few: the leaf swung out of view)."""
+    pts, _ = _band_points(robot, look_at, lateral_m=0.8)
+    n, t = surface.normal, surface.tangent
+    u = (pts - look_at) @ t
+    s = -((pts - surface.point) @ n)
+    sel = (
+        (u > span_u[0])
+        & (u < span_u[1])
+        & (s > -0.03)
+        & (s < 0.4)
+        & (pts[:, 2] > look_at[2] + 0.15)
+    )
+    if sel.sum() == 0:
+        return math.inf, 0
+    return float(np.median(s[sel])), int(sel.sum())
+
+
 def open_room_door(
     robot: Robot,
     point_world: FloatArray,
@@ -756,8 +857,10 @@ def _run(sess: _Session, point: FloatArray, traverse: bool) -> DoorResult:
     n, t = surface.normal, surface.tangent
     on = point - float((point - surface.point) @ n) * n
     arm = sess.arm = _DoorArm(robot, surface, cfg, sess.rng)
-    # 2. touch the door above the point
+    # 2. touch the door above the point, the fingers closed: an open gripper's fingers
+    # stand 4 cm either side of the hand's centre and would touch the bar there
     sess.phase = "touch"
+    robot.close_gripper(force_n=cfg.finger_close_n)
     pre = on + 0.14 * n - 0.14 * up  # below the lever: its own reach is better there
     if not arm.go(pre):
         return _fail(sess, FailureMode.IK_FAILURE)
@@ -792,10 +895,13 @@ def _run(sess: _Session, point: FloatArray, traverse: bool) -> DoorResult:
     sess.phase = "probe"
     sess.learned["X_world_handle"] = Pose(found - 0.01 * up, arm.quat)
     ends: dict[int, tuple[str, float, float]] = {}
+    offsets: dict[int, float] = {}
     for sd in (-1, 1):
+        offsets[sd] = cfg.probe_offset_m
         ends[sd] = _press(arm, found + sd * cfg.probe_offset_m * t, cfg, t)
         if ends[sd][0] == "none":  # beyond the bar's end: probe half as far out
-            ends[sd] = _press(arm, found + sd * cfg.probe_offset_m / 2 * t, cfg, t)
+            offsets[sd] = cfg.probe_offset_m / 2
+            ends[sd] = _press(arm, found + sd * offsets[sd] * t, cfg, t)
     sess.notes.append(
         f"lever ends: left {ends[-1][0]} ({ends[-1][1]:.1f} N, drift {ends[-1][2]:+.3f} m), "
         f"right {ends[1][0]} ({ends[1][1]:.1f} N, drift {ends[1][2]:+.3f} m)"
@@ -830,7 +936,16 @@ def _run(sess: _Session, point: FloatArray, traverse: bool) -> DoorResult:
     # 5. twist
     sess.phase = "twist"
     arm.line(arm.position() + 0.03 * up)
-    how, travel = _twist(arm, found + side * cfg.twist_offset_m * t, surface, cfg)
+    # press on the bar ``twist_inset_m`` inside its free end, found by touch (the turned bar
+    # reaches less far out); without the end, at most 1 cm inside the free end's probe
+    tip = _bar_tip(arm, found, side, surface, cfg)
+    if tip is not None:
+        sess.notes.append(f"lever tip {float((tip - found) @ t):+.3f} m from the contact")
+        twist_at = found + (float((tip - found) @ t) - side * cfg.twist_inset_m) * t
+    else:
+        twist_at = found + side * min(cfg.twist_offset_m, offsets[side] - 0.01) * t
+    sess.learned_twist_at = twist_at
+    how, travel = _twist(arm, twist_at, surface, cfg)
     sess.notes.append(f"twist {how} after {travel:.3f} m")
     if how != "done":
         return _fail(sess, FailureMode.CONTACT_LOST if how == "lost" else FailureMode.LOCKED)
@@ -856,7 +971,7 @@ def _run(sess: _Session, point: FloatArray, traverse: bool) -> DoorResult:
     sess.notes.append(f"push test: door surface moved {moved:.3f} m")
     if moved < cfg.door_moved_m:
         sess.learned["pushable"] = False
-        return _fail(sess, FailureMode.NOT_PUSHABLE)
+        return _pull(sess, found, side, face, span, point)
     sess.learned["pushable"] = True
     sess.learned["opens"] = "push"
     # 7. push the leaf open with the hand (above the lever), then drive through
@@ -874,10 +989,31 @@ def _run(sess: _Session, point: FloatArray, traverse: bool) -> DoorResult:
             return True
         return False
 
-    reach = here - 0.34 * n - 0.12 * up
-    arm.line(reach, stop=leaf_stop, speed=cfg.push_speed_m_s)
-    if blocked or arm.stalled:  # the leaf needs more than stop_n
-        return _fail(sess, FailureMode.BLOCKED)
+    # below the twist point (where the hand was on the bar, not where the push test let it
+    # slide to), 12 cm in front of the closed face
+    below = sess.learned_twist_at - 0.12 * up
+    start = below + (float((face - below) @ n) + 0.12) * n
+    axis = _hinge_axis(sess, surface, span, point)
+    arm.line(start)
+    contact = _touch_along(arm, start, -n, 0.4, n, cfg.probe_touch_n)
+    if contact is not None and axis is not None:
+        # push the leaf along its arc about the hinge: a leaf that stops early (blocked)
+        # stalls the hand at stop_n instead of letting it slide off its free edge
+        turned, how = _arc(
+            arm, axis, surface, cfg, out=-1.0, target_rad=cfg.push_open_rad,
+            speed=cfg.push_speed_m_s, press_n=None,
+        )  # fmt: skip
+        sess.notes.append(f"push: leaf turned {turned:.3f} rad more by the hand ({how})")
+        # held back at the cap short of the goal: blocked (at the arm's reach the drive
+        # through pushes on, its force guard watching)
+        if how == "stalled" and turned < cfg.push_open_rad - 0.05:
+            return _fail(sess, FailureMode.BLOCKED)
+    elif contact is None:
+        sess.notes.append("push: the leaf is not in front of the hand (swung open)")
+    else:
+        arm.line(start - 0.34 * n, stop=leaf_stop, speed=cfg.push_speed_m_s)
+        if blocked or arm.stalled:  # the leaf needs more than stop_n
+            return _fail(sess, FailureMode.BLOCKED)
     if not traverse:
         sess.phase = "done"
         return _succeed(sess)
@@ -902,23 +1038,27 @@ def _traverse(
     here = np.array([start.x, start.y, 0.0])
     lateral = float((centre - here) @ t)
     # slide sideways to the doorway's centre line, holding the arm (it keeps the leaf pushed)
-    steps = max(1, int(abs(lateral) / 0.05))
+    steps = max(1, math.ceil(abs(lateral) / cfg.base_step_m))
     for i in range(1, steps + 1):
         p = here + (i / steps) * lateral * t
         if not robot.move_base(BasePose(float(p[0]), float(p[1]), yaw)):
             return _fail(sess, FailureMode.BLOCKED)
-        if float(arm.force_world() @ n) > cfg.stop_n:
+        arm.step(0.05)
+        if float(np.linalg.norm(arm.force_world())) > cfg.traverse_stop_n:
             return _fail(sess, FailureMode.BLOCKED)
     # drive through in steps; the arm, stiff in the base frame, pushes the leaf aside
     base0 = robot.base_pose()
     b0 = np.array([base0.x, base0.y, 0.0])
     distance = float((b0 - centre) @ n) + cfg.traverse_beyond_m
-    # 1 cm steps in free space, 5 mm steps while the hand feels the leaf (the stiff arm
-    # turns each step into force, ~8 N per cm against a blocked leaf)
+    # short steps in free space, shorter ones while the hand feels the leaf (the stiff arm
+    # turns each step into force, ~8 N per cm against a blocked leaf): the force guard
+    # stops the base before one step can carry the force past the limit
     done_m = 0.0
     force = arm.force_world()
     while done_m < distance - 1e-9:
-        step = 0.01 if float(np.linalg.norm(force)) < cfg.contact_n else 0.005
+        step = cfg.base_step_m
+        if float(np.linalg.norm(force)) >= cfg.contact_n:
+            step = cfg.base_contact_step_m
         done_m = min(distance, done_m + step)
         p = b0 - done_m * n
         ok = robot.move_base(BasePose(float(p[0]), float(p[1]), yaw))
@@ -931,6 +1071,169 @@ def _traverse(
     sess.learned["traversed"] = True
     arm.motion.controller.reset()
     return _succeed(sess)
+
+
+def _hinge_axis(
+    sess: _Session, surface: DoorSurface, span: tuple[float, float] | None, point: FloatArray
+) -> FloatArray | None:
+    """The hinge on the door's face line (world), from the leaf's extent and the hinge
+    side, or None if either is unknown."""
+    hinge = sess.learned.get("hinge")
+    if span is None or hinge is None:
+        return None
+    lo, hi = span
+    n, t = surface.normal, surface.tangent
+    on = point - float((point - surface.point) @ n) * n
+    return np.asarray(on + (lo if hinge == "left" else hi) * t)
+
+
+def _pull(  # noqa: PLR0917
+    sess: _Session,
+    found: FloatArray,
+    side: int,
+    face: FloatArray,
+    span: tuple[float, float] | None,
+    point: FloatArray,
+) -> DoorResult:
+    """A door that did not move when pushed: twist the lever again and pull the leaf open
+    by it, the hand pressing the lever down (friction drags it) along the arc about the
+    hinge from the hinge side and the leaf's extent. Opened past ``pull_open_rad``: the
+    door opens by pulling (``opens = "pull"``); not moved: ``not_pushable``."""
+    cfg, arm = sess.cfg, sess.arm
+    assert arm is not None
+    surface: DoorSurface = sess.learned["surface"]  # type: ignore[assignment]
+    n = surface.normal
+    up = np.array([0.0, 0.0, 1.0])
+    if _hinge_axis(sess, surface, span, point) is None:
+        return _fail(sess, FailureMode.NOT_PUSHABLE)
+    sess.phase = "pull"
+    # back out of the push test slowly (the lever returns under the hand), then twist again
+    here = arm.position()
+    arm.line(here + 0.06 * up, speed=cfg.touch_speed_m_s)
+    arm.line(here + 0.06 * up + (float((face - here) @ n) + 0.12) * n)
+    how, travel = _twist(arm, sess.learned_twist_at, surface, cfg)
+    sess.notes.append(f"pull: twist {how} after {travel:.3f} m")
+    if how != "done":
+        return _fail(sess, FailureMode.NOT_PUSHABLE)
+    axis = _hinge_axis(sess, surface, span, point)
+    if axis is None:
+        return _fail(sess, FailureMode.NOT_PUSHABLE)
+    opened, how = _arc(
+        arm, axis, surface, cfg, out=1.0, target_rad=cfg.pull_open_rad,
+        speed=cfg.pull_speed_m_s, press_n=cfg.pull_press_n,
+    )  # fmt: skip
+    sess.notes.append(f"pull: leaf opened {opened:.3f} rad by the lever ({how})")
+    sess.learned["opening_rad"] = opened
+    if opened < cfg.pull_moved_rad:
+        return _fail(sess, FailureMode.NOT_PUSHABLE)
+    sess.learned["opens"] = "pull"
+    # let the lever go: lift slowly (it returns under the hand), then back off square to
+    # the turned leaf and aside towards its free edge, clear of the leaf's sweep
+    here = arm.position()
+    arm.line(here + 0.06 * up, speed=cfg.touch_speed_m_s)
+    along = here - axis  # along the turned leaf, hinge to lever
+    along[2] = 0.0
+    along = along / max(float(np.linalg.norm(along)), 1e-6)
+    n_leaf = n - float(n @ along) * along  # the turned leaf's front normal
+    n_leaf = n_leaf / max(float(np.linalg.norm(n_leaf)), 1e-6)
+    arm.line(arm.position() + 0.12 * n_leaf + 0.02 * up)
+    arm.line(arm.position() + 0.08 * along)
+    if opened < cfg.pull_open_rad - 0.05:  # the hand lags its equilibrium a little
+        return _fail(sess, FailureMode.BLOCKED)
+    sess.phase = "done"
+    sess.safe_stop()
+    return _succeed(sess)
+
+
+def _arc(
+    arm: _DoorArm,
+    axis: FloatArray,
+    surface: DoorSurface,
+    cfg: DoorConfig,
+    *,
+    out: float,
+    target_rad: float,
+    speed: float,
+    press_n: float | None,
+) -> tuple[float, str]:
+    """Move the hand along the arc about ``axis`` (a vertical hinge through it), the leaf
+    with it, until it turned ``target_rad``: (the angle reached, radians from the hand;
+    how it ended: ``"done"``, ``"stalled"``, ``"lost"``, ``"reach"`` (no IK solution for
+    the next point) or ``"timeout"``).
+
+    ``out`` = +1 swings the hand out of the door (a pull), -1 into it (a push). Each
+    control cycle the equilibrium advances along the arc at ``speed`` unless the force
+    against the motion, or the horizontal force, exceeds ``stop_n`` (then it goes back to
+    3 mm behind the hand); no progress for ``stall_s`` + 0.6 s ends the motion (a hand
+    pressed at the cap chatters around it, so the stall is told by progress, not force). With ``press_n`` the hand also keeps pressing a twisted lever down
+    with that force (it sinks or rises), and contact lost (below ``lost_n`` for 10
+    cycles) ends the motion.
+    """
+    robot, ctrl = arm.robot, arm.motion.controller
+    dt = cfg.motion.dt_s
+    n = surface.normal
+    z = np.array([0.0, 0.0, 1.0])
+    p0 = arm.position()
+    r0 = p0 - axis
+    r0[2] = 0.0
+    radius = float(np.linalg.norm(r0))
+    if radius < 0.2:
+        return 0.0, "reach"
+    # the sign of the turn that moves the hand along out * n
+    sign = 1.0 if out * float(np.cross(z, r0) @ n) > 0 else -1.0
+    d_theta = speed * dt / radius
+    theta, press = 0.0, 0.005
+    low = 0
+    back = 0.003 / radius  # over the cap the equilibrium goes 3 mm behind the hand
+    best, t_best = 0.0, robot.now()
+    ctrl.reset()
+    t_end = robot.now() + 2.0 * target_rad * radius / speed + 5.0
+    height = float(p0[2])
+
+    def turned() -> float:
+        r = arm.position() - axis
+        return math.atan2(float(np.cross(r0, r)[2]) * sign, float(r[:2] @ r0[:2]))
+
+    how = "done"
+    while theta < target_rad:
+        if robot.now() > t_end:
+            how = "timeout"
+            break
+        f = arm.force_world()
+        c, s_ = math.cos(sign * theta), math.sin(sign * theta)
+        tangent = sign * np.array([-s_ * r0[0] - c * r0[1], c * r0[0] - s_ * r0[1], 0.0]) / radius
+        if press_n is not None:
+            if float(f[2]) < cfg.lost_n:
+                low += 1
+                if low > 10:
+                    how = "lost"
+                    break
+            else:
+                low = 0
+            press = float(np.clip(press + 1e-4 * (press_n - float(f[2])), 0.0, 0.012))
+        # the force guard: the leaf (or the lever) pushing back harder than stop_n in the
+        # horizontal puts the equilibrium back where the hand is (a step behind it), so the
+        # force cannot build up while the hand waits for the stall
+        now = robot.now()
+        here = turned()
+        if here > best + 0.005:  # progress: the hand turned on
+            best, t_best = here, now
+        elif now - t_best > cfg.stall_s + 0.6:  # no progress (pressed at the cap): end here
+            how = "stalled"
+            break
+        if -float(f @ tangent) > cfg.stop_n or float(np.hypot(f[0], f[1])) > cfg.stop_n:
+            theta = max(0.0, min(theta, here) - back)
+        else:
+            theta += d_theta
+        c, s_ = math.cos(sign * theta), math.sin(sign * theta)
+        r = np.array([c * r0[0] - s_ * r0[1], s_ * r0[0] + c * r0[1], 0.0])
+        eq = axis + r
+        eq[2] = float(arm.position()[2]) - press if press_n is not None else height
+        if not ctrl.command(arm.motion.to_base(arm.pose(eq))):
+            how = "reach"
+            break
+        robot.step(dt)
+    return max(0.0, turned()), how
 
 
 def _fail(sess: _Session, mode: FailureMode) -> DoorResult:

@@ -80,18 +80,44 @@ def test_push_door_clockwise_lever_is_opened_and_traversed() -> None:
         _force_bounded(result)
 
 
-def test_counter_clockwise_lever_not_told_apart_stops_safely() -> None:
-    # Not yet done (issue 10): on a counter-clockwise lever both probed ends go down under
-    # the same force, so the free end is not told apart and the lever is not released
-    # (docs/doors.md). What must hold meanwhile: the door is not forced, the hand is clear,
-    # and the attempt is an episode with its failure named.
-    result, robot, smap, door = _attempt("door_pull_left", traverse=False)
+def test_push_door_counter_clockwise_lever_is_released_and_traversed() -> None:
+    result, robot, smap, door = _attempt("door_push_left", traverse=True)
     with robot:
-        assert result.failure_mode is not None
-        assert robot.world.doors.state("door_pull_left").opening < 0.05
+        st = robot.world.doors.state("door_push_left")
+        assert result.lever_direction == "counter_clockwise", result.notes
+        assert result.hinge == "left"
+        assert result.pushable is True
+        assert result.outcome is SkillOutcome.SUCCEEDED, result
+        assert result.traversed and robot.base_pose().x > 3.3
+        assert st.opening > 0.3
+        facts = door_facts_of(smap, door)
+        assert (facts.lever_direction, facts.hinge, facts.opens) == (
+            "counter_clockwise", "left", "push",
+        )  # fmt: skip
+        _force_bounded(result)
+
+
+def test_pull_door_is_pulled_open_by_its_lever() -> None:
+    # a pull door does not move when pushed; the twisted lever is pressed down and dragged
+    # along the hinge arc: the leaf opens past pull_open_rad (0.35 rad), towards the robot
+    cfg = DoorConfig()
+    result, robot, smap, door = _attempt("door_pull_left", traverse=True)
+    with robot:
+        st = robot.world.doors.state("door_pull_left")
+        assert result.lever_direction == "counter_clockwise", result.notes
+        assert result.pushable is False and result.opens == "pull", result.notes
+        assert result.outcome is SkillOutcome.SUCCEEDED, result
+        assert not result.traversed  # pull doors are opened, not driven through
+        # opened past 0.3 rad (pulled to 0.35; the hand lags and the leaf may settle back)
+        assert result.opening_rad is not None
+        assert st.opening >= 0.3 and result.opening_rad >= cfg.pull_open_rad - 0.05, st
+        assert result.opening_rad == pytest.approx(st.opening, abs=0.05)
         assert _hand_clear_of(robot, "door_pull_left")
-        outcome, mode, _note = _episode_note(smap, door)
-        assert (outcome, mode) == ("failed", result.failure_mode.value)
+        (ep,) = smap.episodes(door)
+        assert (ep.action, ep.outcome) == ("open", "succeeded")
+        facts = door_facts_of(smap, door)
+        assert (facts.opens, facts.hinge) == ("pull", "left")
+        _force_bounded(result)
 
 
 def test_locked_door_is_reported_locked_and_nothing_is_forced() -> None:
@@ -118,3 +144,6 @@ def test_blocked_door_stops_at_the_force_limit() -> None:
         assert _hand_clear_of(robot, "door_blocked")
         outcome, mode, _ = _episode_note(smap, door)
         assert (outcome, mode) == ("failed", "blocked")
+        # stopped while pushing the leaf along its arc, before any base motion
+        assert result.phase == "push", result.notes
+        assert robot.base_pose().x < 2.5

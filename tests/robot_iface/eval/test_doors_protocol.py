@@ -45,6 +45,7 @@ def _record(door: str, locked: bool, blocked: bool, opens: str, **res: Any) -> T
         "raw_peak_n": 30.0,
         "limit_n": 20.0,
     }
+    base["opens"] = res.pop("opens_decided", None)
     base.update(res)
     params = {"door": door, "locked": locked, "blocked": blocked, "opens": opens}
     return TrialRecord(door, 0, 0, params, "completed", base, None, 1.0)
@@ -75,6 +76,22 @@ def test_tables_are_computed_from_the_records() -> None:
     assert t2["traversed"]["successes"] == 1
     assert t2["sub_skills"]["decide_pushable"]["successes"] == 2
     assert t2["failure_modes"]["not_pushable"] == 1
+
+
+def test_pull_doors_opened_count_as_not_traversed() -> None:
+    proto = RoomDoorsProtocol()
+    records = [
+        _record("door_push_right", False, False, "push"),
+        _record("door_pull_left", False, False, "pull", opens_decided="pull", pull_opened=True),
+        _record("door_pull_right", False, False, "pull", opens_decided="pull", pull_opened=False),
+    ]
+    t = proto.tables(records)
+    assert t["pull_opened"] == {"trials": 2, "successes": 1, "rate": 0.5}
+    assert t["traversed"] == {"trials": 3, "successes": 1, "rate": pytest.approx(1 / 3)}
+    assert t["failure_modes"] == {"none": 1, "opened_not_traversed": 2}
+    assert t["sub_skills"]["decide_pushable"]["successes"] == 3
+    (target,) = [x for x in proto.targets if x.path[0] == "traversed"]
+    assert "not traversed" in proto.failure_explanation(target, t, records)
 
 
 @pytest.mark.sim
