@@ -688,11 +688,10 @@ def _operate_retrying(  # noqa: PLR0917
 
 
 def _known_grasp(config: EpisodeConfig) -> EpisodeConfig:
-    """The skills' parameters for an object operated from the map: its handle pose is the
-    one grasped when it was learned (moved along the model), so the hand closes there
-    first (``GraspConfig.known_pose``) instead of searching for contact beyond it (which
-    pushes an open drawer shut before the force builds up)."""
-    return replace(config, grasp=replace(config.grasp, known_pose=True))
+    """The skills' parameters for an object operated from the map: the hand turns as the
+    base placement verified the path (``GraspConfig.seed_turn``; the other turn runs a
+    door's wrist into its limit along the path)."""
+    return replace(config, grasp=replace(config.grasp, seed_turn=True))
 
 
 def _operate(  # noqa: PLR0917

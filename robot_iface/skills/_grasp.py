@@ -66,6 +66,9 @@ class GraspConfig:
         (stopping at contact) and closes there first; the contact search beyond it runs
         only if that holds nothing. A part that moves easily (an open drawer) is pushed
         away by a searching hand before the contact force builds up.
+    seed_turn : of the two hand turns about the approach axis, take the one whose
+        pre-grasp posture is nearest ``q_seed`` (the posture from which the base placement
+        verified the path), not the one that moves the arm least from pre-grasp to grasp.
     """
 
     pregrasp_distance_m: float = 0.12
@@ -77,6 +80,7 @@ class GraspConfig:
     min_aperture_m: float = 0.004
     max_aperture_m: float = 0.07
     known_pose: bool = False
+    seed_turn: bool = False
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -183,7 +187,7 @@ def grasp_handle(
         # handle the one nearest the placement's posture (the path was verified from it:
         # the other turns the wrist by half a turn, towards its limit along a door's path)
         cost = float(np.max(np.abs(q_in - q_pre)))
-        if cfg.known_pose and q_seed is not None:
+        if cfg.seed_turn and q_seed is not None:
             cost = float(np.max(np.abs(q_pre - np.asarray(q_seed, dtype=np.float64))))
         if best is None or cost < best[2]:
             best = (X_grasp, q_pre, cost)
