@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -371,6 +372,48 @@ class RoomDoorsProtocol(EvalProtocol):
         ]
         return "\n".join(out)
 
+    def plots(
+        self, summary: Mapping[str, Any], records: Sequence[TrialRecord], out_dir: Path
+    ) -> list[Path]:
+        """Per-door outcomes and the peak contact force of every trial against the limit."""
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        files = []
+        per = summary["per_door"]
+        names = list(per)
+        fig, ax = plt.subplots(figsize=(6, 3.2))
+        ax.barh(range(len(names)), [100 * (per[k]["rate"] or 0) for k in names], color="tab:green")
+        ax.set_yticks(range(len(names)), names, fontsize=8)
+        ax.set_xlabel("expected outcome (%)")
+        ax.set_xlim(0, 100)
+        fig.tight_layout()
+        path = out_dir / "doors_per_door.png"
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        files.append(path)
+
+        done = [r for r in records if not r.crashed and r.result]
+        fig, ax = plt.subplots(figsize=(6, 3.2))
+        index = {k: i for i, k in enumerate(names)}
+        for r in done:
+            x = r.result or {}
+            i = index.get(str(r.params.get("door")), 0)
+            ax.plot(float(x.get("max_force_n", 0.0)), i, "o", color="tab:blue", alpha=0.7)
+        limit = float((done[0].result or {}).get("limit_n", 20.0)) if done else 20.0
+        ax.axvline(limit, color="tab:red", ls="--", lw=0.8, label="limit")
+        ax.set_yticks(range(len(names)), names, fontsize=8)
+        ax.set_xlabel("peak contact force, filtered (N)")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        path = out_dir / "doors_peak_force.png"
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        files.append(path)
+        return files
+
     def failure_explanation(
         self, target: Target, summary: Mapping[str, Any], records: Sequence[TrialRecord]
     ) -> str:
@@ -386,6 +429,21 @@ class RoomDoorsProtocol(EvalProtocol):
                 f"past {PULL_OPEN_RAD} rad) but does not drive through it "
                 "(`opened_not_traversed`)"
             )
+        if target.path[0] == "force_within_limit":
+            over: dict[str, list[str]] = {}
+            for r in records:
+                x = r.result or {}
+                if r.crashed or float(x.get("max_force_n", 0.0)) < float(x.get("limit_n", 20.0)):
+                    continue
+                peaks = x.get("phase_peaks_n") or {}
+                phase = max(peaks, key=lambda k: peaks[k]) if peaks else "?"
+                over.setdefault(str(r.params.get("door")), []).append(
+                    f"{float(x['max_force_n']):.1f} N in {phase}"
+                )
+            if over:
+                text = "over the limit: " + "; ".join(
+                    f"`{door}` {len(v)} ({', '.join(v)})" for door, v in sorted(over.items())
+                )
         return text
 
 

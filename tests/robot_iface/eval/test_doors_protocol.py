@@ -94,6 +94,22 @@ def test_pull_doors_opened_count_as_not_traversed() -> None:
     assert "not traversed" in proto.failure_explanation(target, t, records)
 
 
+def test_force_explanation_names_the_doors_over_the_limit_and_plots(tmp_path: Path) -> None:
+    proto = RoomDoorsProtocol()
+    records = [
+        _record("door_push_right", False, False, "push"),
+        _record("door_blocked", False, True, "push", max_force_n=22.5,
+                phase_peaks_n={"push": 22.5, "touch": 9.0}),
+    ]  # fmt: skip
+    t = proto.tables(records)
+    (target,) = [x for x in proto.targets if x.path[0] == "force_within_limit"]
+    text = proto.failure_explanation(target, t, records)
+    assert "`door_blocked` 1 (22.5 N in push)" in text and "door_push_right" not in text
+    files = proto.plots(t, records, tmp_path)
+    assert [f.name for f in files] == ["doors_per_door.png", "doors_peak_force.png"]
+    assert all(f.stat().st_size > 1000 for f in files)
+
+
 @pytest.mark.sim
 def test_smoke_run_on_the_locked_door(tmp_path: Path) -> None:
     out = tmp_path / "doors"
