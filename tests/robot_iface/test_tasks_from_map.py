@@ -39,7 +39,9 @@ class Case:
 
 
 DRAWER = Case("drawer_top_left", 0.92, 0.04, 0.02)
-DOOR = Case("cabinet_door_middle", 0.75, 0.12, 0.08)
+#: about 50 degrees: one base pose covers it (a longer opening re-places the base and
+#: re-grasps the open leaf mid-way, the skills' part, docs/skills.md)
+DOOR = Case("cabinet_door_middle", 0.5, 0.12, 0.08)
 
 
 def _learned_model(gt) -> ArticulationModel:  # type: ignore[no-untyped-def]
