@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import logging
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from functools import partial
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -33,10 +34,12 @@ from robot_iface.skills._grasp import (
     GraspConfig,
     GraspResult,
     grasp_handle,
+    gripper_pose_for_handle,
 )
 from robot_iface.skills._learn import (
     CloseConfig,
     OpenConfig,
+    OpenResult,
     close_along_model,
     open_while_learning,
 )
@@ -106,8 +109,9 @@ class EpisodeConfig:
         rest of the learned path up to this opening is to be covered.
     min_progress_rad, min_progress_m : a re-placement is only worth it if the new base
         reaches at least this much further along the learned path.
-    door_done_rad, drawer_done_m : reaching the workspace limit beyond this opening ends the
-        exploration as a success (the seed's success bar), without re-placing the base.
+    door_done_rad, drawer_done_m : reaching the workspace limit (or slipping off the handle)
+        beyond this opening ends the exploration as a success (the seed's success bar),
+        without re-placing the base.
     max_base_replacements : how often the base may be re-placed when the arm reaches its
         workspace limit during an opening.
     front_clearance_m : the base keeps out of this depth in front of the object's front.
@@ -128,6 +132,18 @@ class EpisodeConfig:
         and closes there, then this much further out in turn.
     locate_range_rad, locate_range_m : the camera looks for a released part from closed up
         to this far open along the learned model.
+    base_block_rad : a door's end of range short of ``door_done_rad`` is the robot's own
+        base if the leaf turned this much further reaches into the footprint (then the base
+        is re-placed).
+    first_grasp_flip : the first grasp turns the hand half a turn about its approach axis
+        where IK reaches that (``_first_grasp``).
+    release_wait_s, release_backoff_m : letting go of a part during an opening, the arm
+        holds still this long with the gripper open, then moves the open hand this far
+        along the part's opening direction, before it retracts (``_let_go``).
+    operate_clear_rad, operate_clear_m : operating along a model, when no base pose clear
+        of the part swept along all of the rest of the trajectory reaches it, the base keeps
+        clear of the part swept along only this much of it (each in turn), and follows it
+        no further than that from there.
     base_backoff_m : before driving to a new base pose the base first backs away this far
         from the handle (clear of open doors and drawers).
     replay_step_m : sampling step of the learned trajectory for joint-space replay.
@@ -170,6 +186,12 @@ class EpisodeConfig:
     regrasp_same_rad: float = 0.04
     regrasp_same_m: float = 0.02
     locate_range_rad: float = 1.8
+    operate_clear_rad: tuple[float, ...] = (1.2, 0.45)
+    release_wait_s: float = 0.0
+    release_backoff_m: float = 0.08
+    first_grasp_flip: bool = True
+    base_block_rad: float = 0.15
+    operate_clear_m: tuple[float, ...] = (0.3, 0.15)
     locate_range_m: float = 0.7
     torso_heights_m: tuple[float, ...] = (0.0, 0.2, 0.45)
     learn_only: bool = False
@@ -445,6 +467,57 @@ def _choose_base(  # noqa: PLR0917
     return cands[0] if cands else None
 
 
+def _blocked_by_base(
+    robot: Robot,
+    estimator: OnlineEstimator,
+    res: OpenResult,
+    prior: ObjectPrior,
+    cfg: EpisodeConfig,
+) -> bool:
+    """Is a door's end of range (or workspace limit) short of ``door_done_rad`` the robot's
+    own base? True if
+    the leaf, turned ``base_block_rad`` further along the model learned so far, reaches
+    into the base footprint (grown by the placement's clearance): a base placed in the
+    swept region (when no spot clear of it was found) stops the door."""
+    state = res.extra.get("estimator_state")
+    model = None if state is None else state.model
+    if (
+        res.failure not in (None, FailureMode.WORKSPACE_LIMIT)
+        or res.opening_kind != "revolute"
+        or res.opening >= cfg.door_done_rad
+        or model is None
+        or model.kind != "revolute"
+    ):
+        return False
+    traj = np.asarray(estimator.trajectory())
+    q0, q1 = float(model.inverse(traj[0])), float(model.inverse(traj[-1]))
+    sign = 1.0 if q1 >= q0 else -1.0
+    pts = _swept_by_model(model, q1, q1 + sign * cfg.base_block_rad, prior)
+    local = robot.base_pose().as_pose().inverse().transform_points(pts)
+    hx, hy = (h + cfg.placement.clearance_m for h in cfg.placement.footprint_half_size_m)
+    inside = (np.abs(local[:, 0]) < hx) & (np.abs(local[:, 1]) < hy) & (local[:, 2] < 1.6)
+    return bool(inside.any())
+
+
+def _first_grasp(
+    motion: Motion, prior: ObjectPrior, cfg: EpisodeConfig, q_seed: FloatArray
+) -> GraspResult:
+    """The first grasp of an exploration, at the map's handle pose: the contact search of
+    ``grasp_handle`` (up to ``search_depth_m`` beyond the expected handle, back-offs after
+    the contact), with the hand turned half a turn about its approach axis where IK
+    reaches it (``first_grasp_flip``; the posture the opening paths were tuned and
+    tested with), else as given."""
+    X_g = gripper_pose_for_handle(prior.X_world_handle)
+    g = _grasp_open_part(
+        motion, X_g, cfg, q_seed, depth_m=cfg.grasp.search_depth_m,
+        flips=(cfg.first_grasp_flip, not cfg.first_grasp_flip), first_wins=True,
+        need_contact=True,
+    )  # fmt: skip
+    if g.failure is FailureMode.IK_FAILURE:
+        return replace(g, detail="no IK solution for the pre-grasp and grasp poses")
+    return g
+
+
 def _set_torso(robot: Robot, chosen: CoverageCandidate) -> None:
     """Lift the torso as the chosen base pose assumes (the arm must be retracted)."""
     if abs(chosen.lift_m) > 1e-3:
@@ -545,7 +618,7 @@ def _explore_object(
     robot.point_head(prior.X_world_handle.position)
 
     # 3. grasp --------------------------------------------------------------------------------
-    g = grasp_handle(motion, prior.X_world_handle, cfg.grasp, q_seed=q_pre)
+    g = _first_grasp(motion, prior, cfg, q_pre)
     if g.failure is not None or g.X_world_grasp is None:
         phases.end("explore", g.failure, None, g.detail)
         return finish(g.failure)
@@ -560,9 +633,24 @@ def _explore_object(
         res = open_while_learning(
             motion, estimator, pull_direction_world=n_world, config=cfg.open, opening_offset=offset
         )
+        blocked = _blocked_by_base(robot, estimator, res, prior, cfg)
+        if blocked and res.failure is None:
+            # the end of the range is the robot itself: re-place the base
+            res = replace(
+                res,
+                failure=FailureMode.WORKSPACE_LIMIT,
+                detail=f"{res.detail}; the part would run into the base",
+            )
+        done = cfg.door_done_rad if res.opening_kind == "revolute" else cfg.drawer_done_m
+        if (
+            res.failure is FailureMode.SLIPPED_DURING_MOTION
+            and res.opening_kind != "displacement"
+            and res.opening >= done
+        ):
+            # the hand slipped off beyond the success bar: opened far enough
+            res = replace(res, failure=None, detail=res.detail + "; far enough")
         if res.failure is not FailureMode.WORKSPACE_LIMIT:
             break
-        done = cfg.door_done_rad if res.opening_kind == "revolute" else cfg.drawer_done_m
         if res.opening_kind != "displacement" and res.opening >= done:
             res = replace(res, failure=None, detail=res.detail + "; far enough")
             break
@@ -570,7 +658,9 @@ def _explore_object(
             break
         replacements += 1
         traj_now = np.asarray(estimator.trajectory())
-        moved = _replace_base(robot, motion, rmap, world, traj_now, cfg, rng, prior, q_home)
+        moved = _replace_base(
+            robot, motion, rmap, world, traj_now, cfg, rng, prior, q_home, backoff=blocked
+        )
         if moved.opened_seen is not None:
             opened_seen = moved.opened_seen
             res = replace(
@@ -789,7 +879,15 @@ def _closed_front_points(prior: ObjectPrior, cloud_world: FloatArray) -> FloatAr
 
 
 def _grasp_open_part(
-    motion: Motion, X_world_grasp: Pose, cfg: EpisodeConfig, q_seed: FloatArray | None
+    motion: Motion,
+    X_world_grasp: Pose,
+    cfg: EpisodeConfig,
+    q_seed: FloatArray | None,
+    *,
+    depth_m: float | None = None,
+    flips: tuple[bool, ...] = (False, True),
+    first_wins: bool = False,
+    need_contact: bool = False,
 ) -> GraspResult:
     """Grasp the handle of a part left open, at the gripper pose ``X_world_grasp`` (from the
     learned model and where the camera sees the part).
@@ -798,7 +896,11 @@ def _grasp_open_part(
     released door swings freely and yields to the fingertips without the contact force
     the grasp waits for: the approach ends at contact or ``regrasp_depth_m`` beyond the
     expected grasp, and the gripper closes there, then at each of ``regrasp_backoffs_m``
-    further out (after a contact, at the grasp's own back-offs).
+    further out (after a contact, at the grasp's own back-offs). ``depth_m`` overrides
+    ``regrasp_depth_m``. The hand's turn about its approach axis (``flips``: False as
+    given, True half a turn) with the smaller joint jump from pre-grasp to grasp is taken,
+    or with ``first_wins`` the first in ``flips`` that IK reaches. With ``need_contact``
+    no contact is ``handle_not_found`` (a closed part stops the fingertips).
     """
     from robot_iface.skills._grasp import _solve
 
@@ -807,7 +909,9 @@ def _grasp_open_part(
     robot.open_gripper()
     motion.released()
     best: tuple[Pose, FloatArray, float] | None = None
-    for flip in (False, True):
+    for flip in flips:
+        if first_wins and best is not None:
+            break
         X_g = X_world_grasp
         if flip:
             X_g = X_g @ Pose(np.zeros(3), Rotation.from_euler("z", np.pi).as_quat())
@@ -837,8 +941,17 @@ def _grasp_open_part(
         f = np.asarray(robot.wrist_wrench().force) - f0
         return bool(-f[2] > gcfg.contact_force_n or np.linalg.norm(f) > 2 * gcfg.contact_force_n)
 
-    X_deep = X_g @ Pose(np.array([0.0, 0.0, cfg.regrasp_depth_m]))
+    depth = cfg.regrasp_depth_m if depth_m is None else depth_m
+    X_deep = X_g @ Pose(np.array([0.0, 0.0, depth]))
     _, touched = motion.move_straight(X_deep, speed_m_s=gcfg.approach_speed_m_s, stop=contact)
+    if need_contact and not touched:
+        return GraspResult(
+            FailureMode.HANDLE_NOT_FOUND,
+            None,
+            robot.gripper_width(),
+            0.0,
+            f"no contact within {depth:.3f} m beyond the expected handle",
+        )
     X_end = motion.X_world_gripper() if touched else X_deep
     width = robot.gripper_width()
     for backoff in gcfg.backoffs_m if touched else cfg.regrasp_backoffs_m:
@@ -901,6 +1014,35 @@ def _past_done(model: ArticulationModel, traj: FloatArray, q: float, cfg: Episod
     return _opened(model, traj, q) >= done
 
 
+def _let_go(
+    motion: Motion,
+    cfg: EpisodeConfig,
+    model: ArticulationModel | None = None,
+    traj: FloatArray | None = None,
+) -> None:
+    """Open the gripper, hold still ``release_wait_s``, and (with a model learned so far)
+    move the open hand ``release_backoff_m`` along the part's opening direction at the
+    handle (a door leaf's outward normal there): the bar leaves between the fingers, and
+    the hand stands in front of the part before the arm retracts (a hand backed off along
+    its own turned axis drags a light door with it)."""
+    motion.controller.reset()
+    motion.controller.hold()
+    motion.robot.open_gripper()
+    motion.released()
+    motion.hold(cfg.release_wait_s)
+    if model is None or traj is None or len(traj) < 2 or cfg.release_backoff_m <= 0:
+        return
+    X = motion.X_world_gripper()
+    q0, q1 = float(model.inverse(traj[0])), float(model.inverse(traj[-1]))
+    sign = 1.0 if q1 >= q0 else -1.0
+    t = np.asarray(model.tangent(float(model.inverse(X.as_array()))))[:3] * sign
+    norm = float(np.linalg.norm(t))
+    if norm < 1e-9:
+        return
+    target = Pose(X.position + cfg.release_backoff_m * t / norm, X.quaternion)
+    motion.move_straight(target, speed_m_s=0.05)
+
+
 def _release_and_look(  # noqa: PLR0917
     robot: Robot,
     motion: Motion,
@@ -910,9 +1052,12 @@ def _release_and_look(  # noqa: PLR0917
     prior: ObjectPrior,
     world: CollisionWorld,
     q_home: FloatArray,
+    *,
+    backoff: bool = False,
 ) -> _Replacement:
     """No base pose reaches further: let go (the safe state) and look where the part is."""
     X_now = motion.X_world_gripper()
+    _let_go(motion, cfg, model if backoff else None, traj)
     motion.safe_stop(q_home)
     q_seen = _locate_after_release(robot, model, traj, cfg, prior, world, X_now.position)
     if q_seen is not None and _past_done(model, traj, q_seen, cfg):
@@ -931,6 +1076,8 @@ def _replace_base(  # noqa: PLR0917
     rng: np.random.Generator,
     prior: ObjectPrior,
     q_home: FloatArray,
+    *,
+    backoff: bool = False,
 ) -> _Replacement:
     """Release, retreat, move the base so the rest of the opening is reachable, re-grasp.
 
@@ -944,7 +1091,9 @@ def _replace_base(  # noqa: PLR0917
     grasped where the camera sees the part (looked for again before every attempt: a
     missed approach pushes a light door), else where it was released and a few steps each
     way, up to ``regrasp_attempts`` grasps. Without a base pose that reaches further, the
-    part is released and looked at all the same.
+    part is released and looked at all the same. ``backoff``: the hand leaves the part
+    along its opening direction when letting go (``_let_go``; when the part ran into the
+    base, not at the arm's reach limit).
     """
     X_now = motion.X_world_gripper()
     X_pre = X_now @ Pose(np.array([0.0, 0.0, -cfg.grasp.pregrasp_distance_m]))
@@ -962,7 +1111,9 @@ def _replace_base(  # noqa: PLR0917
         need = cfg.min_progress_rad if revolute else cfg.min_progress_m
         q_end = q0 + sign * goal
         if (q_end - q1) * sign < need:
-            return _release_and_look(robot, motion, model, traj, cfg, prior, world, q_home)
+            return _release_and_look(
+                robot, motion, model, traj, cfg, prior, world, q_home, backoff=backoff
+            )
         # the re-grasp holds the handle as the first grasp did (square to the front), the
         # first grasp carried along by the model to where the part stands
         X_g0 = Pose(np.asarray(traj[0][:3]), np.asarray(traj[0][3:]))
@@ -997,7 +1148,9 @@ def _replace_base(  # noqa: PLR0917
     if chosen is None:
         _log.info("no base pose reaches the rest of the opening")
         if model is not None:
-            return _release_and_look(robot, motion, model, traj, cfg, prior, world, q_home)
+            return _release_and_look(
+                robot, motion, model, traj, cfg, prior, world, q_home, backoff=backoff
+            )
         return _Replacement(None, None, holding=True)
     base, q_pre = chosen.base, chosen.joints[0]
     # the open part is an obstacle now (the map's box is the closed object)
@@ -1007,6 +1160,7 @@ def _replace_base(  # noqa: PLR0917
         motion.world = CollisionWorld(
             world.boxes, np.concatenate([world.points_world, part]), world.margin_m
         )
+    _let_go(motion, cfg, model if backoff else None, traj)
     motion.safe_stop(q_home)
     motion.world = world
     if model is None:
@@ -1034,21 +1188,64 @@ def _replace_base(  # noqa: PLR0917
     if q_seen is not None and _past_done(model, traj, q_seen, cfg):
         _log.info("released, the part is seen open at %.3f (released at %.3f)", q_seen, q1)
         return _Replacement(None, _opened(model, traj, q_seen))
+    steps = cfg.regrasp_steps_rad if revolute else cfg.regrasp_steps_m
+    if q_seen is not None and abs(q_seen - q1) > steps[0]:
+        # it moved (the retracting arm pushed it): place the base for the rest from there
+        _log.info("the part moved to %.3f (released at %.3f): base placed again", q_seen, q1)
+        _, targets2 = _rest_of_path(model, X_off, q_seen, q_end, cfg.hypothesis_step_m, ratio)
+        X_pre2 = targets2[0] @ Pose(np.array([0.0, 0.0, -cfg.grasp.pregrasp_distance_m]))
+        hyp2 = PathHypothesis(
+            "learned", 1.0, tuple(targets2), _swept_by_model(model, q0, q_end, prior)
+        )
+        again = _choose_base(robot, rmap, [hyp2], [X_pre2, targets2[0]], world, cfg)
+        if again is not None:
+            chosen, base, q_pre = again, again.base, again.joints[0]
+            q1 = q_seen
     if not _drive(robot, base, X_now.position, cfg, world, part):
         _log.info("the base could not drive to %s", base.as_array())
         return _Replacement(None, None)
     _set_torso(robot, chosen)
-    steps = cfg.regrasp_steps_rad if revolute else cfg.regrasp_steps_m
     fallback = [q1, q1 - sign * steps[0], q1 + sign * steps[0]]
     fallback += [q1 - sign * dq for dq in steps[1:]]
     fallback = [q for q in fallback if (q - q0) * sign >= 0]
-    tol = cfg.regrasp_same_rad if revolute else cfg.regrasp_same_m
+    got, q_got = _grasp_along_model(
+        motion, model, X_off, locate, fallback, cfg, prior, world, q_pre, q_home,
+        done=lambda q: _past_done(model, traj, q, cfg),
+    )  # fmt: skip
+    if got == "seen_done" and q_got is not None:
+        _log.info("the part is seen open at %.3f (released at %.3f)", q_got, q1)
+        return _Replacement(None, _opened(model, traj, q_got))
+    if got == "grasped":
+        return _Replacement(robot.base_pose(), None)
+    return _Replacement(None, None)
+
+
+def _grasp_along_model(  # noqa: PLR0917
+    motion: Motion,
+    model: ArticulationModel,
+    X_off: Pose,
+    locate: Callable[[], float | None],
+    fallback: Sequence[float],
+    cfg: EpisodeConfig,
+    prior: ObjectPrior,
+    world: CollisionWorld,
+    q_seed: FloatArray | None,
+    q_home: FloatArray,
+    *,
+    done: Callable[[float], bool] | None = None,
+) -> tuple[str, float | None]:
+    """Grasp a part left open, up to ``regrasp_attempts`` times: before each attempt the
+    camera looks where it stands (``locate``); it is grasped there (``_grasp_open_part``;
+    ``X_off``: the grasp in the model's frame), else at the next of ``fallback``
+    (configurations), never twice within ``regrasp_same_*``; the open leaf is an obstacle
+    of the approach plan. Returns ("grasped", q), ("seen_done", q) if ``done(q)`` holds
+    where it is seen, or ("failed", None) (the arm retracted)."""
+    tol = cfg.regrasp_same_rad if model.kind == "revolute" else cfg.regrasp_same_m
     tried: list[float] = []
     for _attempt in range(cfg.regrasp_attempts):
         q_seen = locate()
-        if q_seen is not None and _past_done(model, traj, q_seen, cfg):
-            _log.info("the part is seen open at %.3f (released at %.3f)", q_seen, q1)
-            return _Replacement(None, _opened(model, traj, q_seen))
+        if q_seen is not None and done is not None and done(q_seen):
+            return "seen_done", q_seen
         if q_seen is not None and all(abs(q_seen - t) > tol for t in tried):
             q_try = q_seen
         else:
@@ -1057,19 +1254,18 @@ def _replace_base(  # noqa: PLR0917
                 break
             q_try = rest[0]
         tried.append(q_try)
-        _log.info("re-grasp at %.3f (released at %.3f, seen at %s)", q_try, q1, q_seen)
-        X_try = model.forward(q_try) @ X_off
+        _log.info("grasp of the open part at %.3f (seen at %s)", q_try, q_seen)
         seen_part = _swept_by_model(model, q_try, q_try, prior)
         motion.world = CollisionWorld(
             world.boxes, np.concatenate([world.points_world, seen_part]), world.margin_m
         )
-        g = _grasp_open_part(motion, X_try, cfg, q_pre)
+        g = _grasp_open_part(motion, model.forward(q_try) @ X_off, cfg, q_seed)
         motion.world = world
         if g.failure is None:
-            return _Replacement(robot.base_pose(), None)
-        _log.info("re-grasp after base re-placement failed: %s", g.detail)
+            return "grasped", q_try
+        _log.info("grasp of the open part failed: %s", g.detail)
         motion.safe_stop(q_home)
-    return _Replacement(None, None)
+    return "failed", None
 
 
 def _drive_path(
@@ -1270,18 +1466,29 @@ def _operate_known_object(
         # re-placing the base
         qs, targets = _rest_of_path(model, X_off, q_cur, q_to, cfg.hypothesis_step_m)
         X_pre = targets[0] @ Pose(np.array([0.0, 0.0, -cfg.grasp.pregrasp_distance_m]))
-        hyp = PathHypothesis(
-            "model", 1.0, tuple(targets), _swept_by_model(model, q_cur, q_to, prior)
-        )
-        best = _choose_base(robot, rmap, [hyp], [X_pre, targets[0]], world, cfg)
+        # clear of the part swept along all of the rest, else along its first part only
+        # (then followed no further than that from this base pose)
+        way = 1.0 if q_to >= q_cur else -1.0
+        parts = cfg.operate_clear_rad if model.kind == "revolute" else cfg.operate_clear_m
+        clear_ends = [q_to] + [q_cur + way * d for d in parts if d < abs(q_to - q_cur)]
         chosen = None
         q_end = q_to
-        if best is not None:
-            k = round(best.coverage[0] * len(qs)) - 1
-            if k >= 1:
+        for q_clear in clear_ends:
+            hyp = PathHypothesis(
+                "model", 1.0, tuple(targets), _swept_by_model(model, q_cur, q_clear, prior)
+            )
+            best = _choose_base(robot, rmap, [hyp], [X_pre, targets[0]], world, cfg)
+            k = -1 if best is None else round(best.coverage[0] * len(qs)) - 1
+            if best is not None and k >= 1:
                 chosen = best
                 q_end = float(qs[min(k, len(qs) - 1)])
-                _log.info("%s: base covers %.0f %% of the rest", name, 100 * best.coverage[0])
+                if (q_end - q_clear) * way > 0:
+                    q_end = q_clear
+                _log.info(
+                    "%s: base covers %.0f %% of the rest (clear of it up to %.3f)",
+                    name, 100 * best.coverage[0], q_clear,
+                )  # fmt: skip
+                break
         X_world_handle = handle_pose_from_gripper(model.forward(q_cur) @ X_off)
         if chosen is None:
             ph = phases.end(
@@ -1297,7 +1504,6 @@ def _operate_known_object(
             return ReplayOutcome(ph, disagrees, None, True)
         _set_torso(robot, chosen)
         robot.point_head(X_world_handle.position)
-        g = grasp_handle(motion, X_world_handle, cfg.grasp, q_seed=q_pre)
         # the part may have moved towards closed since it was left (a retracting arm, a
         # spring): look for the handle further closed along the model
         opening = 1.0 if q_to >= q_closed else -1.0
@@ -1306,6 +1512,30 @@ def _operate_known_object(
         steps = cfg.regrasp_steps_rad if model.kind == "revolute" else cfg.regrasp_steps_m
         # further closed first, then further open than the map says
         offsets = [-opening * dq for dq in steps] + [opening * dq for dq in steps]
+        if abs(q_cur - q_closed) > 2 * tol_q:
+            # left open: a free part yields to the fingertips; the camera finds it first
+            out = 1.0 if q_cur >= q_closed else -1.0  # the opening direction
+            search = cfg.locate_range_rad if model.kind == "revolute" else cfg.locate_range_m
+            front_closed = _closed_front_points(prior, world.points_world)
+            locate = partial(
+                _locate_along_model, robot, model, q_closed, q_closed + out * search,
+                front_closed, q_closed, X_world_handle.position,
+            )  # fmt: skip
+            fallback = [q_cur, *[q_cur - out * dq for dq in steps], q_cur + out * steps[0]]
+            fallback = [q for q in fallback if (q - q_closed) * out >= 0]
+            got, q_got = _grasp_along_model(
+                motion, model, X_off, locate, fallback, cfg, prior, world, q_pre, q_home
+            )
+            if got != "grasped" or q_got is None:
+                ph = phases.end(
+                    name, FailureMode.HANDLE_NOT_FOUND, q_cur, "the open part was not grasped"
+                )
+                motion.safe_stop(q_home)
+                return ReplayOutcome(ph, disagrees, base, True)
+            g = GraspResult(None, motion.X_world_gripper(), robot.gripper_width(), 0.0, "grasped")
+            offsets = []
+        else:
+            g = grasp_handle(motion, X_world_handle, cfg.grasp, q_seed=q_pre)
         for dq in offsets:
             if g.failure is not FailureMode.HANDLE_NOT_FOUND:
                 break
