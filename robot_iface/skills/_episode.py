@@ -518,6 +518,18 @@ def _first_grasp(
     return g
 
 
+def _most_open(model: ArticulationModel, trajectory: FloatArray, q_closed: float) -> float:
+    """The configuration of the most open pose of ``trajectory`` (furthest from
+    ``q_closed``): after a base re-placement the part may have been pushed back and the
+    last pose is not the most open one."""
+    step = max(1, len(trajectory) // 400)
+    qs = np.array(
+        [float(model.inverse(p)) for p in trajectory[::step]]
+        + [float(model.inverse(trajectory[-1]))]
+    )
+    return float(qs[int(np.argmax(np.abs(qs - q_closed)))])
+
+
 def _set_torso(robot: Robot, chosen: CoverageCandidate) -> None:
     """Lift the torso as the chosen base pose assumes (the arm must be retracted)."""
     if abs(chosen.lift_m) > 1e-3:
@@ -693,7 +705,7 @@ def _explore_object(
     sel = select_model(trajectory, noise=cfg.noise, rng=rng)
     model = sel.best
     q_closed = float(model.inverse(trajectory[0]))
-    q_open = float(model.inverse(trajectory[-1]))
+    q_open = _most_open(model, trajectory, q_closed)
     last_moving = res.extra.get("last_moving_pose")
     if res.failure is None and last_moving is not None and "end of range" in res.detail:
         # the part stopped at its end stop where the handle last moved; the hand crept on
