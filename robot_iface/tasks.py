@@ -687,10 +687,13 @@ def _operate_retrying(  # noqa: PLR0917
     )
 
 
-def _known_grasp(config: EpisodeConfig) -> EpisodeConfig:
-    """The skills' parameters for an object operated from the map: the hand turns as the
-    base placement verified the path (``GraspConfig.seed_turn``; the other turn runs a
-    door's wrist into its limit along the path)."""
+def _known_grasp(config: EpisodeConfig, model: ArticulationModel) -> EpisodeConfig:
+    """The skills' parameters for an object operated from the map: along a door's path
+    the hand turns as the base placement verified it (``GraspConfig.seed_turn``; the other
+    turn runs the wrist into its limit). A drawer's hand does not turn along its path:
+    either turn follows it, the one moving the arm least is kept."""
+    if model.kind != "revolute":
+        return config
     return replace(config, grasp=replace(config.grasp, seed_turn=True))
 
 
@@ -734,7 +737,7 @@ def _operate(  # noqa: PLR0917
         rmap=rmap,
         world=world,
         rng=rng,
-        config=_known_grasp(cfg.episode),
+        config=_known_grasp(cfg.episode, model),
         on_observation=parts if parts is not None else grasps,
         name=action,
     )
