@@ -84,6 +84,7 @@ FAILURE: dict[str, URIRef] = {
     "timeout": AM.Timeout,
     "not_pushable": AM.NotPushable,
     "contact_lost": AM.ContactLost,
+    "robot_fault": AM.RobotFault,
 }
 
 

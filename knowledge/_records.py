@@ -72,6 +72,7 @@ FailureMode = Literal[
     "timeout",
     "not_pushable",
     "contact_lost",
+    "robot_fault",
 ]
 
 OBJECT_KINDS: tuple[str, ...] = get_args(ObjectKind)

@@ -76,6 +76,7 @@ class ARTIMAP(DefinedNamespace):
     RightHinge: URIRef
     RigidModel: URIRef
     Robot: URIRef
+    RobotFault: URIRef
     RoomDoor: URIRef
     SlippedAtStart: URIRef
     SlippedDuringMotion: URIRef

@@ -50,10 +50,9 @@ BASE_SEGMENT_M = 0.25
 BASE_SEGMENT_RAD = 0.35
 #: Most points of the camera's cloud logged with a frame (evenly subsampled).
 MAX_CLOUD_POINTS = 5000
-#: The failure mode of a task stopped by a robot fault. The closed list of failure modes
-#: (ontologies/artimap.ttl) has no robot-fault mode yet; ``workspace_limit`` says what the
-#: task met: the arm could not go on from where it was. The episode's note names the fault.
-FAULT_FAILURE_MODE = "workspace_limit"
+#: The failure mode of a task stopped by a robot fault (``am:RobotFault``); the episode's
+#: note names the fault.
+FAULT_FAILURE_MODE = "robot_fault"
 
 
 class TaskCancelled(BaseException):

@@ -73,6 +73,7 @@ FAILURE_WORDS = {
     "timeout": "it took too long",
     "not_pushable": "it cannot be pushed",
     "contact_lost": "the hand lost contact",
+    "robot_fault": "the robot reported a fault (a joint stopped following); the arm was held",
 }
 
 _CONTENT_TYPES = {

@@ -24,6 +24,7 @@ class FailureMode(StrEnum):
     TIMEOUT = "timeout"
     NOT_PUSHABLE = "not_pushable"
     CONTACT_LOST = "contact_lost"
+    ROBOT_FAULT = "robot_fault"
 
     @property
     def iri_name(self) -> str:

@@ -37,6 +37,7 @@ def test_failure_modes_are_the_closed_list() -> None:
         "Timeout",
         "NotPushable",
         "ContactLost",
+        "RobotFault",
     ]
 
 
