@@ -7,6 +7,7 @@ opening, and a prior map with realistic error. Kitchen specs are TOML files ship
 """
 
 from robot_iface.sim import _quiet_import  # noqa: F401  (first: pybullet without its banner)
+from robot_iface.sim._faults import Fault, FaultInjector, GraspLoss, JointFault
 from robot_iface.sim._from_map import (
     MapDefaults,
     MapKitchen,
@@ -37,8 +38,12 @@ from robot_iface.sim._world import GroundTruth, PriorObject, SimWorld
 __all__ = [
     "ArticulatedSpec",
     "BoxSpec",
+    "Fault",
+    "FaultInjector",
+    "GraspLoss",
     "GroundTruth",
     "HandleSpec",
+    "JointFault",
     "KitchenSpec",
     "MapDefaults",
     "MapKitchen",

@@ -19,7 +19,7 @@ import pytest
 
 from robot_iface._cli_demo import object_iri
 from robot_iface.service import FAULT_FAILURE_MODE
-from robot_iface.sim._faults import FaultInjector, GraspLoss, JointFault
+from robot_iface.sim import FaultInjector, GraspLoss, JointFault
 from tests.robot_iface.service.served_sim import ServedSim
 
 pytestmark = [pytest.mark.net, pytest.mark.sim, pytest.mark.slow]

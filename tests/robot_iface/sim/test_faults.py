@@ -13,7 +13,7 @@ import pytest
 
 from articulation.errors import InvalidInputError
 from robot_iface.service import RobotFault, TaskRobot
-from robot_iface.sim._faults import FaultInjector, GraspLoss, JointFault
+from robot_iface.sim import FaultInjector, GraspLoss, JointFault
 from robot_iface.sim._robot import FINGER_FRICTION
 
 pytestmark = pytest.mark.sim
