@@ -9,6 +9,7 @@ the map in one transaction. Each returns a ``TaskResult`` holding the task's epi
 
 from __future__ import annotations
 
+import itertools
 import uuid
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime, timedelta
@@ -776,7 +777,12 @@ def _operate(  # noqa: PLR0917
 
 class _PartRecorder:
     """Observation hook of a re-open: records the head camera's cloud, the gripper pose and
-    the arm's link spheres (the self filter) every few steps, then reconstructs the part."""
+    the arm's link spheres (the self filter) every few steps, then reconstructs the part.
+
+    The part moves rigidly with the gripper only while one grasp holds it: a re-open that
+    re-places the base grasps again (the replay's step index starts over), so the clouds
+    are kept per grasp and the part is reconstructed from the grasp with the most clouds.
+    """
 
     def __init__(self, robot: Robot, every: int, inner: ObservationHook | None) -> None:
         self.robot = robot
@@ -786,12 +792,18 @@ class _PartRecorder:
         self.clouds: list[FloatArray] = []
         self.poses: list[Pose] = []
         self.shapes: list[list[LinkSphere]] = []
+        #: index into ``clouds`` where each grasp's clouds begin
+        self.grasp_starts: list[int] = []
+        self._last_index: int | None = None
         #: the part reconstructed by ``part`` (grasp frame), if any
         self.reconstructed: ReconstructedPart | None = None
 
     def __call__(self, obs: Observation) -> None:
         if self.inner is not None:
             self.inner(obs)
+        if self._last_index is None or obs.index < self._last_index:
+            self.grasp_starts.append(len(self.clouds))
+        self._last_index = obs.index
         if obs.index % self.every:
             return
         self.robot.point_head(obs.X_world_gripper.position)
@@ -808,11 +820,14 @@ class _PartRecorder:
 
     def part(self, obj: str, directory: Path) -> tuple[PartRecord | None, str]:
         """The reconstructed part (files written under ``directory``) and what happened."""
-        if len(self.clouds) < 2:
-            return None, f"not reconstructed ({len(self.clouds)} clouds recorded)"
+        bounds = [*self.grasp_starts, len(self.clouds)]
+        spans = list(itertools.pairwise(bounds)) or [(0, 0)]
+        a, b = max(spans, key=lambda ab: ab[1] - ab[0])
+        if b - a < 2:
+            return None, f"not reconstructed ({b - a} clouds recorded in one grasp)"
         try:
             rec = reconstruct_part(
-                self.clouds, self.poses, self_filter=link_shape_filter(self.shapes)
+                self.clouds[a:b], self.poses[a:b], self_filter=link_shape_filter(self.shapes[a:b])
             )
         except (DegenerateDataError, InvalidInputError) as exc:
             return None, f"not reconstructed ({exc})"
@@ -830,7 +845,8 @@ class _PartRecorder:
             part.bbox_min,
             part.bbox_max,
         )
-        return record, f"{part.point_count} points from {len(self.clouds)} clouds"
+        grasps = f" of the longest of {len(spans)} grasps" if len(spans) > 1 else ""
+        return record, f"{part.point_count} points from {b - a} clouds{grasps}"
 
 
 class _GraspsSeen:

@@ -164,7 +164,7 @@ def test_reopen_into_the_end_stop_ends_there_not_in_a_timeout(cfg: TaskConfig) -
         k.close()
 
 
-def test_a_part_moved_since_it_was_left_is_found_by_its_reconstruction(
+def test_a_part_moved_since_it_was_left_is_found_before_the_grasp(
     cfg: TaskConfig, tmp_path: Path
 ) -> None:
     k = Known()
@@ -179,8 +179,8 @@ def test_a_part_moved_since_it_was_left_is_found_by_its_reconstruction(
         summary = [(e.outcome, e.failure_mode, e.note) for e in closed.episodes]
         assert closed.succeeded, summary
         assert k.truth().opening <= 0.02
-        # the first attempt found no handle where the map had it; the part was seen nearly
-        # shut and the second attempt closed it from there
-        assert [e.failure_mode for e in closed.episodes] == ["handle_not_found", None], summary
+        # a part left open is looked for with the camera before the grasp (the front moved
+        # along the model): it is seen nearly shut and closed from there at the first attempt
+        assert [e.failure_mode for e in closed.episodes] == [None], summary
     finally:
         k.close()
