@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
+# the repository first, always: benchmarks/articulation.py must not shadow the package
+sys.path[:] = [str(REPO), *(p for p in sys.path if p != str(REPO))]
 
 from robot_iface.robot import BasePose  # noqa: E402
 from robot_iface.sim import SimConfig, SimRobot  # noqa: E402

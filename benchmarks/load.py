@@ -61,8 +61,8 @@ from pathlib import Path
 from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
+# the repository first, always: benchmarks/articulation.py must not shadow the package
+sys.path[:] = [str(REPO), *(p for p in sys.path if p != str(REPO))]
 
 AM = "https://w3id.org/artimap#"
 OBJ = "https://w3id.org/artimap/data/load/object{}"

@@ -43,8 +43,8 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
+# the repository first, always: benchmarks/articulation.py must not shadow the package
+sys.path[:] = [str(REPO), *(p for p in sys.path if p != str(REPO))]
 
 from mapping import (  # noqa: E402
     PartRecorder,
