@@ -188,7 +188,6 @@ class SimTaskExecutor:
         start: datetime,
     ) -> TaskOutcome:
         """Safe stop after a cancel, and the ``cancelled`` episode in the map."""
-        from knowledge import EpisodeRecord
 
         try:
             robot.safe_stop(world=self._world())
@@ -198,6 +197,26 @@ class SimTaskExecutor:
         note = (
             f"cancelled on request: stopped at {stop.command} in control cycle {stop.cycle}; {safe}"
         )
+        iri, note = self._stop_episode(
+            request, object_iri, robot, start, "cancelled", None, note, "cancelled"
+        )
+        return TaskOutcome(False, object=object_iri, episode=iri, message=note, cancelled=True)
+
+    def _stop_episode(  # noqa: PLR0917
+        self,
+        request: TaskRequest,
+        object_iri: str,
+        robot: TaskRobot,
+        start: datetime,
+        outcome: str,
+        failure_mode: str | None,
+        note: str,
+        what: str,
+    ) -> tuple[str | None, str]:
+        """Write the episode of a task stopped by a cancel or a fault (and log ``what`` to
+        the recorder); (its IRI or None if it could not be written, the note)."""
+        from knowledge import EpisodeRecord
+
         episode = EpisodeRecord(
             f"{object_iri}/episode/{uuid.uuid4().hex[:12]}",
             object_iri,
@@ -205,7 +224,8 @@ class SimTaskExecutor:
             robot.robot_id,
             start,
             max(start, datetime.now(UTC)),
-            "cancelled",
+            outcome,  # type: ignore[arg-type]
+            failure_mode=failure_mode,  # type: ignore[arg-type]
             note=note,
         )
         iri: str | None = episode.iri
@@ -216,8 +236,8 @@ class SimTaskExecutor:
             note += f"; the episode could not be written: {exc}"
         if self.recorder is not None and getattr(self.recorder, "enabled", False):
             with contextlib.suppress(Exception):
-                self.recorder.log_text(f"{object_iri}: {request.action} cancelled")
-        return TaskOutcome(False, object=object_iri, episode=iri, message=note, cancelled=True)
+                self.recorder.log_text(f"{object_iri}: {request.action} {what}")
+        return iri, note
 
     def _faulted(
         self,
@@ -228,7 +248,6 @@ class SimTaskExecutor:
         start: datetime,
     ) -> TaskOutcome:
         """Stop after a robot fault (the arm is not moved), and a ``failed`` episode."""
-        from knowledge import EpisodeRecord
 
         try:
             robot.fault_stop()
@@ -236,26 +255,10 @@ class SimTaskExecutor:
         except Exception as exc:  # the episode is written whatever happened
             safe = f"safe stop failed: {type(exc).__name__}: {exc}"
         note = f"robot fault: {fault}; {safe}"
-        episode = EpisodeRecord(
-            f"{object_iri}/episode/{uuid.uuid4().hex[:12]}",
-            object_iri,
-            request.action,  # type: ignore[arg-type]
-            robot.robot_id,
-            start,
-            max(start, datetime.now(UTC)),
-            "failed",
-            failure_mode=FAULT_FAILURE_MODE,  # type: ignore[arg-type]
-            note=note,
-        )
-        iri: str | None = episode.iri
-        try:
-            self.map.put(episode, robot=robot.robot_id)
-        except ArtimapError as exc:
-            iri = None
-            note += f"; the episode could not be written: {exc}"
-        if self.recorder is not None and getattr(self.recorder, "enabled", False):
-            with contextlib.suppress(Exception):
-                self.recorder.log_text(f"{object_iri}: {request.action} stopped by a robot fault")
+        iri, note = self._stop_episode(
+            request, object_iri, robot, start, "failed", FAULT_FAILURE_MODE, note,
+            "stopped by a robot fault",
+        )  # fmt: skip
         return TaskOutcome(
             False, object=object_iri, failure_mode=FAULT_FAILURE_MODE, episode=iri, message=note
         )
