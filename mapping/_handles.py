@@ -405,6 +405,7 @@ def detect_handles_specular(
     closing_px: int = 2,
     opening_px: int = 1,
     max_outside: float = 0.2,
+    outside_grace_m: float = 0.04,
     handle_depth_m: float = 0.06,
     proud_m: float = 0.012,
     max_proud_ring: float = 0.2,
@@ -425,7 +426,9 @@ def detect_handles_specular(
     speckle), ANDed with the ROI and opened by ``opening_px`` (thin invalid lines along
     depth edges would join a hole to the invalid region beyond the front); connected
     components of handle size are kept unless their invalid region continues beyond the
-    ROI by more than ``max_outside`` of their size, or more than ``max_proud_ring`` of the
+    ROI by more than ``max_outside`` of their size (not counting its pixels within the
+    front's polygon grown by ``outside_grace_m``: the ROI's margin, or a prior polygon a
+    few cm off, may cut a handle's hole near the front's edge), or more than ``max_proud_ring`` of the
     valid pixels around them stand more than ``proud_m`` out of the front (the hole is then
     the depth shadow of something standing out, e.g. a non-shiny handle). For each, the convex hull in the plane, the ROI points on the front plane
     inside it and their centroid give the position; Canny edges of the colour image around
@@ -493,6 +496,7 @@ def detect_handles_specular(
         axes = Rp[:, 1:]
         base = (origin - front.X_world_plane.position) @ axes
         yz = base + t[:, None] * (rays @ axes)
+        yz_front = yz
         roi = facing & polygon_contains(front.polygon_plane, yz, margin_m=roi_margin_m)
         # the same rays on the plane standoff_m in front: where the handle itself is
         t_h = np.where(facing, t + standoff_m / np.where(facing, denom, -1.0), 0.0)
@@ -508,6 +512,15 @@ def detect_handles_specular(
         roi[rest] = polygon_contains(front.polygon_plane, yz_f[rest], margin_m=roi_margin_m)
         shape = (v1 - v0, u1 - u0)
         roi_img = roi.reshape(shape)
+        # the front as far as it may reach (its polygon grown by outside_grace_m, on either
+        # plane): a hole continuing only this far beyond the ROI is cut by the ROI's
+        # margin or a polygon a few cm off (a prior front), not part of the invalid region
+        # around the front
+        grown = facing & (
+            polygon_contains(front.polygon_plane, yz_front, margin_m=-outside_grace_m)
+            | polygon_contains(front.polygon_plane, yz_f, margin_m=-outside_grace_m)
+        )
+        grown_img = grown.reshape(shape) | roi_img
         if not np.any(roi_img):
             continue
         holes = holes_full[v0:v1, u0:u1]
@@ -584,7 +597,12 @@ def detect_handles_specular(
             # the front's edge, seen obliquely)
             n_in = int(np.count_nonzero(comp))
             outer = np.unique(whole[sl][comp])
-            n_whole = int(whole_sizes[outer[outer > 0]].sum())
+            outer = outer[outer > 0]
+            n_whole = int(whole_sizes[outer].sum())
+            if n_whole - n_in > max_outside * n_in and outside_grace_m > 0:
+                # pixels of the whole region within the grown front are no evidence
+                n_near = int(np.count_nonzero(np.isin(whole, outer) & grown_img & ~holes))
+                n_whole -= n_near
             if n_whole - n_in > max_outside * n_in or vs.start == 0 or us.start == 0:
                 continue
             if vs.stop == shape[0] or us.stop == shape[1]:

@@ -49,33 +49,58 @@ _KIND = {"bar": "bar", "round_bar": "bar", "knob": "knob", "lever": "lever"}
 
 
 def observe_handles(
-    robot: Any, priors: Sequence[Any], look_at_world: FloatArray, *, seed: int
+    robot: Any,
+    priors: Sequence[Any],
+    look_at_world: FloatArray,
+    *,
+    seed: int,
+    look_again: bool = True,
 ) -> tuple[Any, list[Any], Any]:
     """Look at a point, take one frame and run the combined handle detector on it.
 
     The fronts are the prior map's, re-fitted to the frame's points (:func:`refine_front`).
-    Uses only the robot's camera and the map.
+    Uses only the robot's camera and the map. With ``look_again`` (the default; the
+    cabinets protocol's detection step), a frame without a detection within 0.15 m of the
+    point is followed by better views (``robot_iface.skills._scan.look_for_handle``: the
+    torso lowered, then the base backed off; both put back afterwards): the robot's own
+    torso hides low handles from 1 m. The grid test takes one frame per measurement
+    (``look_again=False``).
 
     Returns
     -------
-    frame : the ``RGBDFrame``;  detections : ``HandleDetection`` list, best first;
-    segmentation : (H, W) int32 (evaluation only, from the simulator's render).
+    frame : the ``RGBDFrame`` the detections come from;  detections : ``HandleDetection``
+    list, best first;  segmentation : (H, W) int32 of that frame (evaluation only, from the
+    simulator's render).
     """
     from mapping import detect_handles
+    from robot_iface.skills._scan import look_for_handle
 
-    robot.point_head(np.asarray(look_at_world, dtype=np.float64))
-    frame, _, seg = robot.render()
-    points = frame.point_cloud()
-    fronts = [refine_front(p.X_world_object, p.size, points) for p in priors]
-    dets = detect_handles(
-        frame.depth_m,
-        frame.rgb,
-        frame.intrinsics.matrix(),
-        frame.X_world_camera,
-        fronts,
-        rng=np.random.default_rng([seed, 3]),
-    )
-    return frame, dets, seg
+    segs: dict[int, Any] = {}
+
+    def capture() -> Any:
+        frame, _, seg = robot.render()
+        segs[id(frame)] = seg
+        return frame
+
+    def detect(frame: Any) -> list[Any]:
+        points = frame.point_cloud()
+        fronts = [refine_front(p.X_world_object, p.size, points) for p in priors]
+        return detect_handles(
+            frame.depth_m,
+            frame.rgb,
+            frame.intrinsics.matrix(),
+            frame.X_world_camera,
+            fronts,
+            rng=np.random.default_rng([seed, 3]),
+        )
+
+    target = np.asarray(look_at_world, dtype=np.float64)
+    if not look_again:
+        robot.point_head(target)
+        frame = capture()
+        return frame, detect(frame), segs[id(frame)]
+    view = look_for_handle(robot, target, detect, capture=capture)
+    return view.frame, list(view.detections), segs[id(view.frame)]
 
 
 def match_detection(
@@ -171,8 +196,8 @@ class HandlesProtocol(EvalProtocol):
                 prior.X_world_handle, float(p["distance_m"]), float(p["lateral_m"])
             )
             robot.reset_base(BasePose(x, y, yaw))
-            _, dets, seg = observe_handles(
-                robot, priors, prior.X_world_handle.position, seed=spec.seed
+            _, dets, seg = observe_handles(  # one frame per measurement, as in the seed
+                robot, priors, prior.X_world_handle.position, seed=spec.seed, look_again=False
             )
             # --- evaluation only from here: ground truth ---------------------------------
             truths = {o.object_id: world.ground_truth(o.object_id) for o in priors}

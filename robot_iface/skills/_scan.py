@@ -7,7 +7,8 @@ never the simulator's ground truth. Imported by module path
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,9 +18,16 @@ import mapping
 from articulation._pose import Pose
 from articulation.errors import InvalidInputError
 from knowledge import ArticulatedObjectRecord, HandleRecord, SemanticMap
-from robot_iface.robot import RGBDFrame, Robot
+from robot_iface.robot import BasePose, RGBDFrame, Robot
 
-__all__ = ["ScanResult", "ScannedObject", "default_head_targets", "scan_room"]
+__all__ = [
+    "HandleView",
+    "ScanResult",
+    "ScannedObject",
+    "default_head_targets",
+    "look_for_handle",
+    "scan_room",
+]
 
 NOMINAL_DEPTH_M = 0.5
 """Body depth written for scanned objects (a scan sees only the front)."""
@@ -314,3 +322,124 @@ def scan_room(
     return ScanResult(
         layout, tuple(objects), tuple(detections), tuple(candidates), tuple(frames), single
     )
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class HandleView:
+    """Result of :func:`look_for_handle`.
+
+    Attributes
+    ----------
+    frame : the frame the detections come from.
+    detections : every handle detection of that frame, best first.
+    chosen : the detection nearest to the looked-at point, ``None`` if none lies within
+        the search radius in any view.
+    view : which view gave them: ``"as placed"``, ``"torso lowered"`` or ``"backed off"``
+        (the first view when none found the handle).
+    views_tried : how many frames were taken.
+    """
+
+    frame: RGBDFrame
+    detections: tuple[mapping.HandleDetection, ...]
+    chosen: mapping.HandleDetection | None
+    view: str
+    views_tried: int
+
+
+def look_for_handle(
+    robot: Robot,
+    look_at_world: npt.ArrayLike,
+    detect: Callable[[RGBDFrame], Sequence[mapping.HandleDetection]],
+    *,
+    capture: Callable[[], RGBDFrame] | None = None,
+    max_distance_m: float = 0.15,
+    back_off_m: float = 0.3,
+) -> HandleView:
+    """Look at an expected handle and detect it, looking again from a better view on a miss.
+
+    The robot's own torso hides points far below its camera: from 1 m in front of a front,
+    at the torso's default height, a handle lower than about 0.45 m lies behind the torso's
+    top edge (the frame shows the torso, nearer than the sensor's range, as a band of
+    missing depth where the handle should be). So when no detection lies within
+    ``max_distance_m`` of ``look_at_world``, the robot looks again with the torso at its
+    lowest (the camera 0.2 m lower looks at the handle less steeply), and then with the
+    base backed off by ``back_off_m`` (straight away from the point, same heading). The
+    torso and the base are put back where they were before returning, so a skill that
+    follows starts from the same pose.
+
+    Parameters
+    ----------
+    robot : any ``Robot`` (``base_pose``, ``move_base``, ``torso_height``,
+        ``set_torso_height``, ``point_head``, ``capture``).
+    look_at_world : (3,) the expected handle position, metres, world frame (from the map).
+    detect : frame -> detections (e.g. ``mapping.detect_handles`` with the map's fronts).
+    capture : takes one frame after the head is pointed (default ``robot.capture``).
+    max_distance_m : a detection this close to ``look_at_world`` is the handle (as in
+        ``mapping.closest_to``).
+    back_off_m : how far the base backs off for the last view, metres (0: no such view).
+
+    Returns
+    -------
+    HandleView : the first view with the handle, else the first view.
+    """
+    target = np.asarray(look_at_world, dtype=np.float64)
+    if target.shape != (3,) or not np.all(np.isfinite(target)):
+        raise InvalidInputError(f"look_at_world must be a finite (3,) point (got {target!r})")
+    if not (max_distance_m > 0 and back_off_m >= 0):
+        raise InvalidInputError(
+            f"max_distance_m > 0 and back_off_m >= 0 must hold (got {max_distance_m}, {back_off_m})"
+        )
+    grab = robot.capture if capture is None else capture
+
+    def look(view: str, tried: int) -> HandleView:
+        robot.point_head(target)
+        frame = grab()
+        dets = tuple(detect(frame))
+        chosen: mapping.HandleDetection | None = None
+        if dets:
+            dist = [float(np.linalg.norm(d.X_world_handle.position - target)) for d in dets]
+            best = int(np.argmin(dist))
+            if dist[best] <= max_distance_m:
+                chosen = dets[best]
+        return HandleView(frame, dets, chosen, view, tried)
+
+    first = look("as placed", 1)
+    if first.chosen is not None:
+        return first
+    torso0 = robot.torso_height()
+    base0 = robot.base_pose()
+    tried = 1
+    try:
+        robot.set_torso_height(0.0)
+        if robot.torso_height() < torso0 - 0.01:
+            tried += 1
+            lowered = look("torso lowered", tried)
+            if lowered.chosen is not None:
+                return _with_tries(lowered, tried)
+        if back_off_m > 0:
+            away = np.array([base0.x - target[0], base0.y - target[1]])
+            norm = float(np.hypot(*away))
+            if norm > 1e-6:
+                away /= norm
+                goal = BasePose(
+                    base0.x + back_off_m * float(away[0]),
+                    base0.y + back_off_m * float(away[1]),
+                    base0.yaw,
+                )
+                if robot.move_base(goal):
+                    tried += 1
+                    backed = look("backed off", tried)
+                    if backed.chosen is not None:
+                        return _with_tries(backed, tried)
+        return _with_tries(first, tried)
+    finally:
+        now = robot.base_pose()
+        turned = abs(math.remainder(now.yaw - base0.yaw, math.tau))
+        if math.hypot(now.x - base0.x, now.y - base0.y) > 1e-3 or turned > 1e-3:
+            robot.move_base(base0)
+        if abs(robot.torso_height() - torso0) > 1e-4:
+            robot.set_torso_height(torso0)
+
+
+def _with_tries(view: HandleView, tried: int) -> HandleView:
+    return HandleView(view.frame, view.detections, view.chosen, view.view, tried)

@@ -9,6 +9,7 @@ from articulation import Pose
 from articulation.errors import InvalidInputError, NotFoundError
 from mapping import (
     HandleDetection,
+    ScenePlane,
     classify_handle_kind,
     closest_to,
     combine_handle_kind,
@@ -21,6 +22,8 @@ from mapping import (
 from tests.mapping.conftest import Scan
 from tests.mapping.synthetic import (
     DEFAULT_FURNITURE,
+    METAL,
+    SHINY,
     Scene,
     _box,
     add_handle,
@@ -250,3 +253,42 @@ def test_combined_kind_is_the_majority_of_the_views(kitchen_scan: Scan) -> None:
     assert combine_handle_kind([det(("unknown", "unknown"), "lever", True)]) == "lever"
     with pytest.raises(InvalidInputError, match="at least one"):
         combine_handle_kind([])
+
+
+def _door_left_front(shift_y_m: float) -> ScenePlane:
+    """The left door's front (world y from 0.002 to 0.598, x = 2.4) moved along y, as a
+    prior map's front a few cm off."""
+    y0, y1 = 0.002 + shift_y_m, 0.598 + shift_y_m
+    poly = np.array([[2.4, y0, 0.102], [2.4, y1, 0.102], [2.4, y1, 0.858], [2.4, y0, 0.858]])
+    return ScenePlane.from_polygon("front", (-1.0, 0.0, 0.0), poly, 1000).with_kind("front")
+
+
+@pytest.mark.parametrize("eye", [(1.1, -0.2, 1.3), (1.3, -0.1, 1.2)])
+def test_a_shiny_handle_near_an_edge_of_a_front_a_few_cm_off_is_found(eye) -> None:
+    """kitchen5's fridge (cabinets protocol): a shiny vertical bar 5 cm from the front's edge,
+    the prior front 3-5 cm off towards it. The ROI (shrunk by 1.5 cm) cuts the handle's hole;
+    the rest of the hole lies beyond the ROI but on the front, and must not count as the
+    invalid region around the front (it did: the handle was dropped)."""
+    scene = kitchen(specular=True)
+    h = next(x for x in scene.handles if x.name == "door_left")  # 5.8 cm from the door's edge
+    front = _door_left_front(0.048)  # the handle 1 cm inside the polygon's edge
+    f = render(scene, look_at(eye, h.position_world), rng=np.random.default_rng(1))
+    args = (f.depth, f.rgb, f.K, f.X_world_camera, [front])
+    dets = detect_handles_specular(*args)
+    assert len(dets) == 1
+    assert np.linalg.norm(dets[0].position[1:] - h.position_world[1:]) < 0.01
+    assert _angle_deg(dets[0].direction, h.direction_world) < 8
+    assert detect_handles_specular(*args, outside_grace_m=0.0) == []  # the old rule
+
+
+def test_a_shiny_thing_reaching_well_beyond_a_front_is_still_no_handle() -> None:
+    scene = kitchen(specular=False)
+    scene.boxes = [b for b in scene.boxes if not (b.label == "door_left" and b.colour == METAL)]
+    scene.handles = []
+    # a shiny tray leaning over the door's edge: 2.4 cm of it on the ROI, 15 cm beyond
+    F = DEFAULT_FURNITURE
+    scene.boxes.append(_box(F, [0.0, -0.04, 0.55], [0.01, 0.15, 0.65], SHINY, "tray", True))
+    front = _door_left_front(0.0)
+    for eye in [(1.1, -0.2, 1.3), (1.3, 0.3, 1.2)]:
+        f = render(scene, look_at(eye, (2.4, 0.0, 0.6)), rng=np.random.default_rng(2))
+        assert detect_handles_specular(f.depth, f.rgb, f.K, f.X_world_camera, [front]) == []

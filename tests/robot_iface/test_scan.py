@@ -13,11 +13,13 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import mapping
+from articulation import Pose
+from articulation.errors import InvalidInputError
 from knowledge import SemanticMap
 from robot_iface.eval._fronts import match_fronts
-from robot_iface.robot import BasePose
+from robot_iface.robot import BasePose, RGBDFrame
 from robot_iface.sim import SimConfig, SimRobot
-from robot_iface.skills._scan import ScannedObject, ScanResult, scan_room
+from robot_iface.skills._scan import ScannedObject, ScanResult, look_for_handle, scan_room
 
 pytestmark = pytest.mark.sim
 
@@ -381,3 +383,134 @@ def test_part_recorder_reconstructs_a_drawer_from_replay_observations() -> None:
     assert np.all(part[:, 0] <= 0.06) and np.all(part[:, 0] >= -0.62)
     assert np.all(np.abs(part[:, 1]) <= 0.33)
     assert np.all(np.abs(part[:, 2]) <= 0.12)
+
+
+# --- looking again for a handle the robot's own torso hides ------------------------------------
+
+
+class _LookRobot:
+    """Just the ``Robot`` calls :func:`look_for_handle` makes; the handle is seen only with
+    the torso at ``visible_below_m`` or lower, or from ``visible_from_m`` away."""
+
+    def __init__(self, visible_below_m: float, visible_from_m: float = 9.0) -> None:
+        self.torso, self.base = 0.2, BasePose(0.0, 0.0, 0.0)
+        self.visible_below_m, self.visible_from_m = visible_below_m, visible_from_m
+        self.log: list[str] = []
+
+    def torso_height(self) -> float:
+        return self.torso
+
+    def set_torso_height(self, h: float) -> None:
+        self.log.append(f"torso {h:.2f}")
+        self.torso = max(0.0, h)
+
+    def base_pose(self) -> BasePose:
+        return self.base
+
+    def move_base(self, target: BasePose, *, timeout_s: float = 30.0) -> bool:
+        self.log.append(f"base {target.x:.2f} {target.y:.2f}")
+        self.base = target
+        return True
+
+    def point_head(self, target: np.ndarray) -> None:
+        self.log.append("head")
+
+    def capture(self) -> dict[str, float]:
+        self.log.append("capture")
+        return {"torso": self.torso, "distance": float(np.hypot(self.base.x - 1.0, self.base.y))}
+
+
+def _at_origin(b: BasePose) -> bool:
+    return bool(np.allclose(b.as_array(), 0.0))
+
+
+def _detection_at(p: np.ndarray) -> mapping.HandleDetection:
+    front = mapping.ScenePlane.from_polygon(
+        "front", (-1.0, 0.0, 0.0), [(1.0, -0.3, 0.1), (1.0, 0.3, 0.1), (1.0, 0.3, 0.5)], 100
+    )
+    M = np.eye(4)
+    M[:3, :3] = np.array([[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]])
+    M[:3, 3] = p
+    return mapping.HandleDetection(
+        Pose.from_matrix(M), "bar", 0.16, 0.014, False, 1.0, np.zeros((0, 3)), front
+    )
+
+
+def _detector(robot: _LookRobot, handle: np.ndarray):  # type: ignore[no-untyped-def]
+    decoy = _detection_at(handle + np.array([0.0, 0.0, 0.3]))  # the drawer above
+
+    def detect(frame: dict[str, float]) -> list[mapping.HandleDetection]:
+        seen = frame["torso"] <= robot.visible_below_m or frame["distance"] >= robot.visible_from_m
+        return [decoy, _detection_at(handle + 0.01)] if seen else [decoy]
+
+    return detect
+
+
+def test_look_for_handle_lowers_the_torso_and_puts_it_back() -> None:
+    handle = np.array([1.0, 0.0, 0.38])
+    robot = _LookRobot(visible_below_m=0.05)
+    view = look_for_handle(robot, handle, _detector(robot, handle))  # type: ignore[arg-type]
+    assert view.view == "torso lowered" and view.views_tried == 2
+    assert view.chosen is not None
+    assert np.linalg.norm(view.chosen.position - handle) < 0.02
+    assert robot.torso == 0.2 and _at_origin(robot.base)
+    assert robot.log == ["head", "capture", "torso 0.00", "head", "capture", "torso 0.20"]
+
+
+def test_look_for_handle_backs_off_then_drives_back() -> None:
+    handle = np.array([1.0, 0.0, 0.38])
+    robot = _LookRobot(visible_below_m=-1.0, visible_from_m=1.25)
+    view = look_for_handle(robot, handle, _detector(robot, handle))  # type: ignore[arg-type]
+    assert view.view == "backed off" and view.views_tried == 3
+    assert view.chosen is not None
+    assert "base -0.30 0.00" in robot.log  # straight away from the handle
+    assert _at_origin(robot.base) and robot.torso == 0.2
+
+
+def test_look_for_handle_seen_at_once_takes_one_frame_and_a_miss_returns_the_first() -> None:
+    handle = np.array([1.0, 0.0, 0.38])
+    robot = _LookRobot(visible_below_m=0.3)
+    view = look_for_handle(robot, handle, _detector(robot, handle))  # type: ignore[arg-type]
+    assert view.view == "as placed" and view.views_tried == 1 and robot.log == ["head", "capture"]
+    blind = _LookRobot(visible_below_m=-1.0)
+    miss = look_for_handle(blind, handle, _detector(blind, handle))  # type: ignore[arg-type]
+    assert miss.chosen is None and miss.view == "as placed" and miss.views_tried == 3
+    assert miss.frame["torso"] == 0.2 and len(miss.detections) == 1
+    assert _at_origin(blind.base) and blind.torso == 0.2
+    with pytest.raises(InvalidInputError, match="finite"):
+        look_for_handle(blind, [np.nan, 0, 0], _detector(blind, handle))  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("kitchen", "obj"), [("kitchen1", "drawer_bottom_left"), ("kitchen5", "drawer_heavy")]
+)
+def test_a_low_drawer_handle_hidden_by_the_torso_is_found_from_a_lower_head(
+    kitchen: str, obj: str
+) -> None:
+    """1 m in front of a low drawer (handle at 0.38 m) the torso's top edge hides the handle:
+    one frame finds only the drawers above; the torso lowered finds it (cabinets protocol's
+    misses: kitchen1/drawer_bottom_left, kitchen5/drawer_heavy)."""
+    from robot_iface.eval._fronts import refine_front
+    from robot_iface.eval._handles import grid_base_pose
+
+    with SimRobot(SimConfig(kitchen=kitchen, seed=3)) as r:
+        priors = r.world.prior_map()
+        prior = next(o for o in priors if o.object_id == f"{kitchen}/{obj}")
+        true = r.world.handle_pose(prior.object_id).position
+        r.reset_base(BasePose(*grid_base_pose(prior.X_world_handle, 1.0, 0.0)))
+        start, torso = r.base_pose(), r.torso_height()
+
+        def detect(frame: RGBDFrame) -> list[mapping.HandleDetection]:
+            pts = frame.point_cloud()
+            fronts = [refine_front(p.X_world_object, p.size, pts) for p in priors]
+            K = frame.intrinsics.matrix()
+            return mapping.detect_handles(frame.depth_m, frame.rgb, K, frame.X_world_camera, fronts)
+
+        r.point_head(prior.X_world_handle.position)
+        once = detect(r.capture())
+        assert min(np.linalg.norm(d.position - true) for d in once) > 0.15  # hidden
+        view = look_for_handle(r, prior.X_world_handle.position, detect)
+        assert view.chosen is not None and view.view == "torso lowered"
+        assert np.linalg.norm(view.chosen.position - true) < 0.03
+        assert abs(r.torso_height() - torso) < 1e-3
+        assert np.hypot(r.base_pose().x - start.x, r.base_pose().y - start.y) < 1e-6
