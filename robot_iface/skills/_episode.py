@@ -112,8 +112,14 @@ class EpisodeConfig:
     door_done_rad, drawer_done_m : reaching the workspace limit (or slipping off the handle)
         beyond this opening ends the exploration as a success (the seed's success bar),
         without re-placing the base.
+    falling_done_rad : a door about a horizontal axis (a dishwasher's: it falls open when
+        let go, its handle then out of reach) that reaches the workspace limit beyond this
+        is held there and the exploration ends as a success, without letting go to
+        re-place the base.
     max_base_replacements : how often the base may be re-placed when the arm reaches its
         workspace limit during an opening.
+    operate_max_segments : operating along a model, at most this many pieces of the path,
+        each from its own base pose (grasp, follow, release, re-place the base).
     front_clearance_m : the base keeps out of this depth in front of the object's front.
     base_detour_m : when the straight drive is blocked, the base goes round through a point
         this much further out from the handle than its target.
@@ -172,8 +178,10 @@ class EpisodeConfig:
     min_progress_rad: float = 0.15
     min_progress_m: float = 0.06
     door_done_rad: float = 1.1
+    falling_done_rad: float = 1.06
     drawer_done_m: float = 0.42
     max_base_replacements: int = 2
+    operate_max_segments: int = 5
     front_clearance_m: float = 0.3
     base_backoff_m: float = 0.25
     base_detour_m: float = 0.5
@@ -499,6 +507,17 @@ def _blocked_by_base(
     return bool(inside.any())
 
 
+def _falls_open(res: OpenResult) -> bool:
+    """Is the part opened so far a door about a horizontal axis (by the model learned so
+    far)? Gravity swings such a door on when it is let go."""
+    state = res.extra.get("estimator_state")
+    model = None if state is None else state.model
+    if res.opening_kind != "revolute" or model is None or model.kind != "revolute":
+        return False
+    u = np.asarray(model.parameters()["axis_direction"], dtype=np.float64)
+    return abs(float(u[2])) < 0.3 * float(np.linalg.norm(u))
+
+
 def _first_grasp(
     motion: Motion, prior: ObjectPrior, cfg: EpisodeConfig, q_seed: FloatArray
 ) -> GraspResult:
@@ -665,6 +684,11 @@ def _explore_object(
             break
         if res.opening_kind != "displacement" and res.opening >= done:
             res = replace(res, failure=None, detail=res.detail + "; far enough")
+            break
+        if _falls_open(res) and res.opening >= cfg.falling_done_rad:
+            # a door about a horizontal axis falls open once let go (out of reach then):
+            # past the bar it is held, not re-grasped
+            res = replace(res, failure=None, detail=res.detail + "; far enough (held)")
             break
         if replacements >= cfg.max_base_replacements:
             break
@@ -920,9 +944,9 @@ def _grasp_open_part(
     robot = motion.robot
     robot.open_gripper()
     motion.released()
-    best: tuple[Pose, FloatArray, float] | None = None
+    options: list[tuple[Pose, FloatArray, float]] = []
     for flip in flips:
-        if first_wins and best is not None:
+        if first_wins and options:
             break
         X_g = X_world_grasp
         if flip:
@@ -934,18 +958,19 @@ def _grasp_open_part(
         q_in = _solve(motion, X_g, q_pre)
         if q_in is None:
             continue
-        jump = float(np.max(np.abs(q_in - q_pre)))
-        if best is None or jump < best[2]:
-            best = (X_g, q_pre, jump)
-    if best is None:
+        options.append((X_g, q_pre, float(np.max(np.abs(q_in - q_pre)))))
+    if not options:
         return GraspResult(
             FailureMode.IK_FAILURE, None, robot.gripper_width(), 0.0, "no IK for the re-grasp"
         )
-    X_g, q_pre, _ = best
-    if not motion.move_joints(q_pre):
+    # the smaller joint jump first; the other hand turn if the arm cannot get to it
+    options.sort(key=lambda o: o[2])
+    chosen = next((o for o in options if motion.move_joints(o[1])), None)
+    if chosen is None:
         return GraspResult(
             FailureMode.IK_FAILURE, None, robot.gripper_width(), 0.0, "no path to the pre-grasp"
         )
+    X_g = chosen[0]
     motion.hold(motion.config.settle_s)
     f0 = np.asarray(robot.wrist_wrench().force).copy()
 
@@ -1254,14 +1279,19 @@ def _grasp_along_model(  # noqa: PLR0917
     where it is seen, or ("failed", None) (the arm retracted)."""
     tol = cfg.regrasp_same_rad if model.kind == "revolute" else cfg.regrasp_same_m
     tried: list[float] = []
+    last_seen: float | None = None
     for _attempt in range(cfg.regrasp_attempts):
         q_seen = locate()
         if q_seen is not None and done is not None and done(q_seen):
             return "seen_done", q_seen
+        if q_seen is not None:
+            last_seen = q_seen
         if q_seen is not None and all(abs(q_seen - t) > tol for t in tried):
             q_try = q_seen
         else:
-            rest = [q for q in fallback if all(abs(q - t) > tol for t in tried)]
+            # where it was seen last, a little either way, then the given fallbacks
+            near = [] if last_seen is None else [last_seen - tol * 1.5, last_seen + tol * 1.5]
+            rest = [q for q in near + list(fallback) if all(abs(q - t) > tol for t in tried)]
             if not rest:
                 break
             q_try = rest[0]
@@ -1425,11 +1455,16 @@ def operate_known_object(
     """Open or close a known object along ``model`` from ``q_from`` to ``q_to`` in joint space.
 
     ``prior.X_world_handle`` is the handle's pose when closed (at ``q_closed``); the object
-    is assumed to stand at ``q_from`` (where the last episode left it). The base (and torso)
-    is placed to cover as much of the sampled trajectory as it can, clear of the swept part;
-    the covered part is followed, and the base re-placed for the rest (at most
-    ``max_base_replacements`` times). Each segment: grasp, follow in joint space, release,
-    retract. The torso returns to its height at the start.
+    is assumed to stand at ``q_from`` (where the last episode left it). The path is done in
+    pieces (at most ``operate_max_segments``): from where the part stands, the base (and
+    torso) is placed where the longest piece of the rest is reachable (``_plan_segment``:
+    either hand turn, clear of the part swept along it); the piece is followed in joint
+    space and the part released, and the next piece starts from where the camera sees the
+    part (the released part may have moved: it is grasped where it is seen, along the
+    model). A part seen at ``q_to`` (a released door falls open) ends the operation there.
+    Each piece: grasp, follow in joint space, release, retract. The torso returns to its
+    height at the start. Door paths are grasped with the hand turn their base placement
+    verified (``GraspConfig.seed_turn``).
     """
     torso0 = robot.torso_height()
     try:
@@ -1460,60 +1495,65 @@ def _operate_known_object(
 ) -> ReplayOutcome:
     """``operate_known_object`` at the torso height it chooses."""
     cfg = config or EpisodeConfig()
+    if model.kind == "revolute":
+        # along a door's path the hand turns as the base placement verified it, and goes
+        # straight to where it grasped the handle before (the base placement verified the
+        # grasp pose, not a search beyond it: at the edge of the reach it may stop short)
+        cfg = replace(cfg, grasp=replace(cfg.grasp, seed_turn=True, known_pose=True))
     motion = Motion(robot, world=world, rng=rng, config=cfg.motion)
     q_home = np.asarray(robot.arm_state().positions, dtype=np.float64).copy()
     phases = _Phases(robot)
     X_grasp_closed = prior.X_world_handle @ Pose(
         np.zeros(3), Rotation.from_matrix(_R_HANDLE_GRIPPER).as_quat()
     )
-    X_off = model.forward(q_closed).inverse() @ X_grasp_closed
+    X_off0 = model.forward(q_closed).inverse() @ X_grasp_closed
     speed = max(float(np.linalg.norm(np.asarray(model.tangent(q_from))[:3])), 1e-6)
     tol_q = 0.02 / speed
+    way = 1.0 if q_to >= q_from else -1.0
     q_cur = q_from
     base: BasePose | None = None
     disagrees = False
-    for _segment in range(cfg.max_base_replacements + 1):
-        # the base pose covering the most of the rest of the trajectory (clear of the part
-        # swept along all of it); the covered part is done from there, the rest after
-        # re-placing the base
-        qs, targets = _rest_of_path(model, X_off, q_cur, q_to, cfg.hypothesis_step_m)
-        X_pre = targets[0] @ Pose(np.array([0.0, 0.0, -cfg.grasp.pregrasp_distance_m]))
-        # clear of the part swept along all of the rest, else along its first part only
-        # (then followed no further than that from this base pose)
-        way = 1.0 if q_to >= q_cur else -1.0
-        parts = cfg.operate_clear_rad if model.kind == "revolute" else cfg.operate_clear_m
-        clear_ends = [q_to] + [q_cur + way * d for d in parts if d < abs(q_to - q_cur)]
-        chosen = None
-        q_end = q_to
-        for q_clear in clear_ends:
-            hyp = PathHypothesis(
-                "model", 1.0, tuple(targets), _swept_by_model(model, q_cur, q_clear, prior)
-            )
-            best = _choose_base(robot, rmap, [hyp], [X_pre, targets[0]], world, cfg)
-            k = -1 if best is None else round(best.coverage[0] * len(qs)) - 1
-            if best is not None and k >= 1:
-                chosen = best
-                q_end = float(qs[min(k, len(qs) - 1)])
-                if (q_end - q_clear) * way > 0:
-                    q_end = q_clear
-                _log.info(
-                    "%s: base covers %.0f %% of the rest (clear of it up to %.3f)",
-                    name, 100 * best.coverage[0], q_clear,
-                )  # fmt: skip
-                break
+
+    def end(failure: FailureMode | None, detail: str, reachable: bool = True) -> ReplayOutcome:
+        ph = phases.end(name, failure, q_cur, detail)
+        motion.safe_stop(q_home)
+        return ReplayOutcome(ph, disagrees, base, reachable)
+
+    search = cfg.locate_range_rad if model.kind == "revolute" else cfg.locate_range_m
+    front_closed = _closed_front_points(prior, world.points_world)
+
+    def locate_near(q: float) -> float | None:
+        """Where the camera sees the part along the model (looking at the handle at q)."""
+        out = 1.0 if q >= q_closed else -1.0  # the opening direction
+        look_at = (model.forward(q) @ X_off0).position
+        return _locate_along_model(
+            robot, model, q_closed, q_closed + out * search, front_closed, q_closed, look_at
+        )
+
+    for segment in range(max(1, cfg.operate_max_segments)):
+        if segment:
+            # released part-way: the part may have moved on (a door falls open) or back
+            q_seen = locate_near(q_cur)
+            if q_seen is not None and (q_seen - q_to) * way >= -tol_q:
+                q_cur = q_seen
+                return end(None, f"reached (the released part moved on to {q_seen:.3f})")
+            steps0 = (cfg.regrasp_steps_rad if model.kind == "revolute" else cfg.regrasp_steps_m)[0]
+            if q_seen is not None and abs(q_seen - q_cur) > steps0:
+                _log.info("%s: the released part moved to %.3f (left at %.3f)", name, q_seen, q_cur)
+                q_cur = q_seen
+        plan = _plan_segment(robot, model, X_off0, q_cur, q_to, rmap, world, cfg, prior, name)
+        if plan is None:
+            detail = "no base pose reaches the trajectory"
+            if segment:
+                detail += f" (after {segment} segment{'s' if segment > 1 else ''})"
+            return end(FailureMode.WORKSPACE_LIMIT, detail, base is not None)
+        chosen, X_off, q_end = plan
         X_world_handle = handle_pose_from_gripper(model.forward(q_cur) @ X_off)
-        if chosen is None:
-            ph = phases.end(
-                name, FailureMode.WORKSPACE_LIMIT, q_cur, "no base pose reaches the trajectory"
-            )
-            motion.safe_stop(q_home)
-            return ReplayOutcome(ph, disagrees, base, base is not None)
         base, q_pre = chosen.base, chosen.joints[0]
         part_now = _swept_by_model(model, q_cur, q_cur, prior)
         if not _drive(robot, base, X_world_handle.position, cfg, world, part_now):
-            ph = phases.end(name, FailureMode.BLOCKED, q_cur, "the base could not drive there")
-            motion.safe_stop(q_home)
-            return ReplayOutcome(ph, disagrees, None, True)
+            base = None
+            return end(FailureMode.BLOCKED, "the base could not drive there")
         _set_torso(robot, chosen)
         robot.point_head(X_world_handle.position)
         # the part may have moved towards closed since it was left (a retracting arm, a
@@ -1527,8 +1567,6 @@ def _operate_known_object(
         if abs(q_cur - q_closed) > 2 * tol_q:
             # left open: a free part yields to the fingertips; the camera finds it first
             out = 1.0 if q_cur >= q_closed else -1.0  # the opening direction
-            search = cfg.locate_range_rad if model.kind == "revolute" else cfg.locate_range_m
-            front_closed = _closed_front_points(prior, world.points_world)
             locate = partial(
                 _locate_along_model, robot, model, q_closed, q_closed + out * search,
                 front_closed, q_closed, X_world_handle.position,
@@ -1536,20 +1574,21 @@ def _operate_known_object(
             fallback = [q_cur, *[q_cur - out * dq for dq in steps], q_cur + out * steps[0]]
             fallback = [q for q in fallback if (q - q_closed) * out >= 0]
             got, q_got = _grasp_along_model(
-                motion, model, X_off, locate, fallback, cfg, prior, world, q_pre, q_home
-            )
+                motion, model, X_off, locate, fallback, cfg, prior, world, q_pre, q_home,
+                done=lambda q: (q - q_to) * way >= -tol_q,
+            )  # fmt: skip
+            if got == "seen_done" and q_got is not None:
+                # released part-way, the part went on by itself (a door falls open)
+                q_cur = q_got
+                return end(None, f"reached (the released part moved on to {q_got:.3f})")
             if got != "grasped" or q_got is None:
-                ph = phases.end(
-                    name, FailureMode.HANDLE_NOT_FOUND, q_cur, "the open part was not grasped"
-                )
-                motion.safe_stop(q_home)
-                return ReplayOutcome(ph, disagrees, base, True)
+                return end(FailureMode.HANDLE_NOT_FOUND, "the open part was not grasped")
             g = GraspResult(None, motion.X_world_gripper(), robot.gripper_width(), 0.0, "grasped")
             offsets = []
         else:
             g = grasp_handle(motion, X_world_handle, cfg.grasp, q_seed=q_pre)
         for dq in offsets:
-            if g.failure is not FailureMode.HANDLE_NOT_FOUND:
+            if g.failure not in (FailureMode.HANDLE_NOT_FOUND, FailureMode.IK_FAILURE):
                 break
             q_try = q_cur + dq
             if (q_try - q_closed) * opening < 0:
@@ -1558,9 +1597,7 @@ def _operate_known_object(
             X_try = handle_pose_from_gripper(model.forward(q_try) @ X_off)
             g = grasp_handle(motion, X_try, cfg.grasp, q_seed=q_pre)
         if g.failure is not None:
-            ph = phases.end(name, g.failure, q_cur, g.detail)
-            motion.safe_stop(q_home)
-            return ReplayOutcome(ph, disagrees, base, True)
+            return end(g.failure, g.detail)
         if g.X_world_grasp is not None:
             q_cur = float(model.inverse((g.X_world_grasp @ X_off.inverse()).as_array()))
         r = follow_model(
@@ -1569,10 +1606,65 @@ def _operate_known_object(
         disagrees = disagrees or r.disagrees
         q_cur = r.q_reached
         if r.failure is not None or abs(q_to - q_cur) <= tol_q:
-            ph = phases.end(name, r.failure, q_cur, r.detail)
-            motion.safe_stop(q_home)
-            return ReplayOutcome(ph, disagrees, base, True)
+            return end(r.failure, r.detail)
         motion.safe_stop(q_home)
-    ph = phases.end(name, FailureMode.WORKSPACE_LIMIT, q_cur, "too many base re-placements")
-    motion.safe_stop(q_home)
-    return ReplayOutcome(ph, disagrees, base, True)
+    return end(FailureMode.WORKSPACE_LIMIT, "too many base re-placements")
+
+
+#: The hand turned half a turn about its approach axis (the other way to hold a bar).
+_FLIP = Pose(np.zeros(3), Rotation.from_euler("z", np.pi).as_quat())
+
+
+def _plan_segment(  # noqa: PLR0917
+    robot: Robot,
+    model: ArticulationModel,
+    X_off: Pose,
+    q_cur: float,
+    q_to: float,
+    rmap: ReachabilityMap,
+    world: CollisionWorld,
+    cfg: EpisodeConfig,
+    prior: ObjectPrior,
+    name: str,
+) -> tuple[CoverageCandidate, Pose, float] | None:
+    """The base pose (and torso lift) from which the longest piece of the rest of the path
+    from ``q_cur`` to ``q_to`` is reachable, with the hand turn that reaches it (the grasp
+    ``X_off`` in the model's frame, or turned half a turn about its approach axis) and the
+    configuration where that piece ends; None if no base pose reaches even its start.
+
+    The base keeps clear of the part swept along all of the rest, else along only
+    ``operate_clear_*`` of it (each in turn; the piece then ends there). Of all these, the
+    one reaching furthest is taken; one that reaches ``q_to`` ends the search.
+    """
+    way = 1.0 if q_to >= q_cur else -1.0
+    parts = cfg.operate_clear_rad if model.kind == "revolute" else cfg.operate_clear_m
+    clear_ends = [q_to] + [q_cur + way * d for d in parts if d < abs(q_to - q_cur)]
+    best_plan: tuple[CoverageCandidate, Pose, float] | None = None
+    best_gain = 0.0
+    hands = (X_off, X_off @ _FLIP) if model.kind == "revolute" else (X_off,)
+    for X_o in hands:
+        qs, targets = _rest_of_path(model, X_o, q_cur, q_to, cfg.hypothesis_step_m)
+        X_pre = targets[0] @ Pose(np.array([0.0, 0.0, -cfg.grasp.pregrasp_distance_m]))
+        for q_clear in clear_ends:
+            if (q_clear - q_cur) * way <= best_gain:
+                break  # cannot beat the best piece found
+            hyp = PathHypothesis(
+                "model", 1.0, tuple(targets), _swept_by_model(model, q_cur, q_clear, prior)
+            )
+            cand = _choose_base(robot, rmap, [hyp], [X_pre, targets[0]], world, cfg)
+            k = -1 if cand is None else round(cand.coverage[0] * len(qs)) - 1
+            if cand is None or k < 1:
+                continue
+            q_end = float(qs[min(k, len(qs) - 1)])
+            if (q_end - q_clear) * way > 0:
+                q_end = q_clear
+            gain = (q_end - q_cur) * way
+            _log.info(
+                "%s: base covers %.0f %% of the rest from %.3f (clear of it up to %.3f%s)",
+                name, 100 * cand.coverage[0], q_cur, q_clear, ", hand turned" if X_o is not X_off else "",
+            )  # fmt: skip
+            if gain > best_gain + 1e-9:
+                best_plan, best_gain = (cand, X_o, q_end), gain
+            if abs(q_end - q_to) < 1e-9:
+                return best_plan
+    return best_plan

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -10,6 +11,8 @@ from scipy.spatial.transform import Rotation
 from articulation import FloatArray, Pose
 from robot_iface.skills._failure import FailureMode
 from robot_iface.skills._motion import Motion
+
+_log = logging.getLogger(__name__)
 
 __all__ = [
     "GraspConfig",
@@ -217,9 +220,12 @@ def grasp_handle(
         return bool(-f[2] > cfg.contact_force_n or np.linalg.norm(f) > 2 * cfg.contact_force_n)
 
     touched = False
+    reached = True
     if cfg.known_pose:
         # straight to where the handle was grasped before, and close there
-        _, touched = motion.move_straight(X_grasp, speed_m_s=cfg.approach_speed_m_s, stop=contact)
+        reached, touched = motion.move_straight(
+            X_grasp, speed_m_s=cfg.approach_speed_m_s, stop=contact
+        )
         robot.close_gripper(force_n=cfg.grip_force_n)
         width = robot.gripper_width()
         if cfg.min_aperture_m <= width <= cfg.max_aperture_m:
@@ -231,7 +237,20 @@ def grasp_handle(
         robot.open_gripper()
     if not touched:
         X_deep = X_grasp @ Pose(np.array([0.0, 0.0, cfg.search_depth_m]))
-        _, touched = motion.move_straight(X_deep, speed_m_s=cfg.approach_speed_m_s, stop=contact)
+        reached, touched = motion.move_straight(
+            X_deep, speed_m_s=cfg.approach_speed_m_s, stop=contact
+        )
+    if not touched and not reached:
+        # the straight approach left the arm's reach (or was held up) before any contact
+        err = float(np.linalg.norm(motion.X_world_gripper().position - X_grasp.position))
+        _log.info("grasp approach ended %.3f m from the grasp pose without contact", err)
+        return GraspResult(
+            FailureMode.IK_FAILURE,
+            None,
+            robot.gripper_width(),
+            0.0,
+            f"the approach ended {err:.3f} m from the expected handle without contact",
+        )
     if not touched:
         return GraspResult(
             FailureMode.HANDLE_NOT_FOUND,
