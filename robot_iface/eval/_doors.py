@@ -45,8 +45,8 @@ TRIALS_PER_DOOR = 5
 LOCATE_TOLERANCE_M = 0.05
 #: The base counts as through the doorway this far beyond the door plane, metres.
 THROUGH_M = 0.3
-#: A pull door counts as opened at this true opening, radians (the behaviour pulls to
-#: ``DoorConfig.pull_open_rad``, 0.35 rad; pull doors are not driven through).
+#: A pull door counts as opened at this true opening, radians (the behaviour pulls it to
+#: ``DoorConfig.pull_open_rad``, 0.35 rad, by its lever, then swings it aside by its edge).
 PULL_OPEN_RAD = 0.3
 #: The sub-skills, in order, as summary keys.
 SUB_SKILLS = ("locate_handle", "decide_locked", "twist", "decide_pushable", "open_and_traverse")
@@ -332,7 +332,7 @@ class RoomDoorsProtocol(EvalProtocol):
                     ["locked door detected", *_row(summary["locked_detected"]), "6/6"],
                     ["unlocked doors traversed", *_row(summary["traversed"]), "21/24"],
                     [
-                        f"pull doors opened >= {PULL_OPEN_RAD} rad (not driven through)",
+                        f"pull doors opened >= {PULL_OPEN_RAD} rad",
                         *_row(summary["pull_opened"]),
                         "n/a",
                     ],
@@ -422,12 +422,12 @@ class RoomDoorsProtocol(EvalProtocol):
         )
         text = f"failure modes over all trials: {modes or 'none'}"
         pulled = summary.get("pull_opened", {})
-        if target.path[0] == "traversed" and pulled.get("trials"):
+        stuck = summary["failure_modes"].get("opened_not_traversed", 0)
+        if target.path[0] == "traversed" and pulled.get("trials") and stuck:
             text += (
-                f"; the {pulled['trials']} pull-door trials count as not traversed: the "
-                f"behaviour pulls a pull door open by its lever ({pulled['successes']} opened "
-                f"past {PULL_OPEN_RAD} rad) but does not drive through it "
-                "(`opened_not_traversed`)"
+                f"; {stuck} pull-door trials opened but not driven through "
+                f"(`opened_not_traversed`; {pulled['successes']} of {pulled['trials']} "
+                f"pull-door trials opened past {PULL_OPEN_RAD} rad)"
             )
         if target.path[0] == "force_within_limit":
             over: dict[str, list[str]] = {}

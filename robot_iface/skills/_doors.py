@@ -42,6 +42,7 @@ from scipy.spatial.transform import Rotation
 from articulation import FloatArray, Pose
 from robot_iface.robot import BasePose, Robot
 from robot_iface.skills._failure import FailureMode, SkillOutcome
+from robot_iface.skills._geometry import Box, CollisionWorld
 from robot_iface.skills._motion import Motion, MotionConfig
 
 __all__ = [
@@ -124,6 +125,19 @@ class DoorConfig:
     pull_open_rad : the pull ends (opened) at this opening of the leaf, radians; it
         counts as opened from 0.05 rad less (the hand lags its equilibrium).
     pull_moved_rad : the leaf counts as pulled (a pull door) once it opened this far.
+    swing_base_radius_m, swing_base_lead_rad : a pulled-open leaf is swung further by its
+        grasped free edge, the base this far from the hinge, facing it, this far ahead of
+        the leaf on its arc (out of the leaf's sweep: the base's nearest point stays
+        ~0.17 m beyond a 0.9 m leaf).
+    swing_open_rad : the grasped edge is swung to this opening, radians; swing_min_rad :
+        the drive through needs at least this much (and the passage left between the
+        swung leaf and the strike jamb must clear the base).
+    swing_step_rad : the swing turns the whole robot about the hinge (base steps, the arm
+        held in the base frame) by this much per step, the force guard after each.
+    edge_grasp_below_m : the free edge is grasped this far below the lever's height;
+        edge_grasp_in_m : the finger pads overlap the edge by this much.
+    base_half_width_m : half the base's width (the passage it needs, with
+        ``pass_clearance_m`` on either side).
     """
 
     limit_n: float = 20.0
@@ -172,6 +186,15 @@ class DoorConfig:
     pull_speed_m_s: float = 0.02
     pull_open_rad: float = 0.35
     pull_moved_rad: float = 0.05
+    swing_base_radius_m: float = 1.35
+    swing_base_lead_rad: float = 0.45
+    swing_open_rad: float = 1.5
+    swing_min_rad: float = 1.3
+    swing_step_rad: float = 0.01
+    edge_grasp_below_m: float = 0.05
+    edge_grasp_in_m: float = 0.025
+    base_half_width_m: float = 0.28
+    pass_clearance_m: float = 0.05
     motion: MotionConfig = field(default_factory=lambda: MotionConfig(settle_s=0.15))
 
 
@@ -354,13 +377,29 @@ class _DoorArm:
         self.peaks[self.phase] = max(self.peaks.get(self.phase, 0.0), mag)
         return np.asarray(f)
 
-    def go(self, point: FloatArray) -> bool:
-        """Planned joint move to a free-space pose (no contact expected)."""
+    def go(
+        self, point: FloatArray, world: CollisionWorld | None = None, *, roomy: bool = False
+    ) -> bool:
+        """Planned joint move to a free-space pose (no contact expected), clear of
+        ``world`` if given. ``roomy``: of the IK solutions from a few fixed seeds, the one
+        farthest from the joint limits (contact motions follow from there)."""
         X_base = self.motion.to_base(self.pose(point))
         q = self.robot.inverse_kinematics(X_base)
+        if roomy:
+            lo, hi = (np.asarray(v, dtype=np.float64) for v in self.robot.arm_joint_limits())
+            mid = (lo + hi) / 2
+
+            def room(x: FloatArray | None) -> float:
+                return -1.0 if x is None else float(np.min(np.minimum(x - lo, hi - x)))
+
+            for k in range(6):
+                seed = mid + 0.25 * (hi - lo) * np.sin(np.arange(1, len(mid) + 1) * (k + 1.0))
+                alt = self.robot.inverse_kinematics(X_base, q_seed=seed)
+                if room(alt) > room(q):
+                    q = alt
         if q is None:
             return False
-        return self.motion.move_joints(q)
+        return self.motion.move_joints(q, world=world)
 
     def straight(
         self, target: FloatArray, *, stop: Callable[[FloatArray], bool], speed: float
@@ -971,7 +1010,7 @@ def _run(sess: _Session, point: FloatArray, traverse: bool) -> DoorResult:
     sess.notes.append(f"push test: door surface moved {moved:.3f} m")
     if moved < cfg.door_moved_m:
         sess.learned["pushable"] = False
-        return _pull(sess, found, side, face, span, point)
+        return _pull(sess, face, span, point, traverse=traverse)
     sess.learned["pushable"] = True
     sess.learned["opens"] = "push"
     # 7. push the leaf open with the hand (above the lever), then drive through
@@ -1087,13 +1126,13 @@ def _hinge_axis(
     return np.asarray(on + (lo if hinge == "left" else hi) * t)
 
 
-def _pull(  # noqa: PLR0917
+def _pull(
     sess: _Session,
-    found: FloatArray,
-    side: int,
     face: FloatArray,
     span: tuple[float, float] | None,
     point: FloatArray,
+    *,
+    traverse: bool,
 ) -> DoorResult:
     """A door that did not move when pushed: twist the lever again and pull the leaf open
     by it, the hand pressing the lever down (friction drags it) along the arc about the
@@ -1140,8 +1179,282 @@ def _pull(  # noqa: PLR0917
     arm.line(arm.position() + 0.08 * along)
     if opened < cfg.pull_open_rad - 0.05:  # the hand lags its equilibrium a little
         return _fail(sess, FailureMode.BLOCKED)
+    if traverse and span is not None:
+        return _swing_through(sess, axis, span, face, opened)
     sess.phase = "done"
     sess.safe_stop()
+    return _succeed(sess)
+
+
+def _quat(z_g: FloatArray, y_g: FloatArray, *, up: bool = True) -> FloatArray:
+    """The gripper orientation (x, y, z, w) with approach ``z_g`` and finger axis ``y_g``
+    (flipped so that the hand's x axis points up, as in front of the door, or down)."""
+    z_g = z_g / float(np.linalg.norm(z_g))
+    y_g = y_g - float(y_g @ z_g) * z_g
+    y_g = y_g / float(np.linalg.norm(y_g))
+    x_g = np.cross(y_g, z_g)
+    if (x_g[2] < 0) == up:
+        y_g, x_g = -y_g, -x_g
+    return np.asarray(Rotation.from_matrix(np.column_stack([x_g, y_g, z_g])).as_quat())
+
+
+def _carry_point(robot: Robot) -> tuple[FloatArray, FloatArray]:
+    """Where the hand is carried during base motions: 0.42 m in front of the base centre,
+    0.95 m up, pointing forward (world position, orientation)."""
+    b = robot.base_pose()
+    fwd = np.array([math.cos(b.yaw), math.sin(b.yaw), 0.0])
+    right = np.array([fwd[1], -fwd[0], 0.0])
+    return np.array([b.x, b.y, 0.95]) + 0.42 * fwd, _quat(fwd, right)
+
+
+def _carry(arm: _DoorArm, world: CollisionWorld | None = None) -> bool:
+    """Tuck the hand in front of the base, inside its width (before a base motion); the
+    planned motion keeps clear of ``world`` if given."""
+    point, q = _carry_point(arm.robot)
+    quat = arm.quat
+    arm.quat = q
+    try:
+        return arm.go(point, world)
+    finally:
+        arm.quat = quat
+
+
+def _swing_through(
+    sess: _Session,
+    axis: FloatArray,
+    span: tuple[float, float],
+    face: FloatArray,
+    opened: float,
+) -> DoorResult:
+    """Swing a pulled-open leaf further by its free edge and drive through the doorway.
+
+    The leaf stays where the pull left it (its hinge friction holds it). The base backs off,
+    the arm tucked, to ``swing_base_radius_m`` from the hinge, ``swing_base_lead_rad`` ahead
+    of the leaf on its arc and facing the hinge (out of the leaf's sweep); the depth data
+    give the leaf's opening; the hand goes round the free edge and grasps it; then the
+    whole robot turns about the hinge in ``swing_step_rad`` base steps, the arm held in the
+    base frame, so the edge follows its arc to ``swing_open_rad`` (the force guard after
+    each step). Released, the hand tucked, the base drives through the passage between the
+    swung leaf and the strike jamb.
+    """
+    robot, cfg, arm = sess.robot, sess.cfg, sess.arm
+    assert arm is not None
+    surface: DoorSurface = sess.learned["surface"]  # type: ignore[assignment]
+    n, t = surface.normal, surface.tangent
+    lo, hi = span
+    width = hi - lo
+    d0 = t if sess.learned.get("hinge") == "left" else -t  # hinge -> free edge, closed
+    hinge = np.array([axis[0], axis[1], axis[2] - cfg.edge_grasp_below_m])
+    # the leaf opens about +z (sigma 1) or -z; the hand's x axis up for -z (a mirror image)
+    sigma = 1.0 if float(np.cross(d0, n)[2]) > 0 else -1.0
+    hand_up = sigma < 0
+
+    def along(th: float) -> FloatArray:  # hinge -> free edge at opening th
+        return np.asarray(math.cos(th) * d0 + math.sin(th) * n)
+
+    def front(th: float) -> FloatArray:  # the leaf's front normal at opening th
+        return np.asarray(math.cos(th) * n - math.sin(th) * d0)
+
+    def angle_of(p: FloatArray) -> float:
+        r = p - hinge
+        return math.atan2(float(r @ n), float(r @ d0))
+
+    def base_at(phi: float) -> BasePose:  # on the circle about the hinge, facing it
+        p = hinge + cfg.swing_base_radius_m * along(phi)
+        u = along(phi)
+        return BasePose(float(p[0]), float(p[1]), math.atan2(-u[1], -u[0]))
+
+    sess.phase = "swing"
+    # 1. back off square to the wall, tuck the arm, to the swing pose ahead of the leaf
+    here = robot.base_pose()
+    out = np.array([here.x, here.y, 0.0]) + 0.3 * n
+    if not robot.move_base(BasePose(float(out[0]), float(out[1]), here.yaw)):
+        return _fail(sess, FailureMode.BLOCKED)
+    if not _carry(arm):
+        sess.notes.append("swing: no arm motion to the carry pose")
+        return _fail(sess, FailureMode.IK_FAILURE)
+    if not robot.move_base(base_at(opened + cfg.swing_base_lead_rad)):
+        return _fail(sess, FailureMode.BLOCKED)
+    # 2. the leaf in the depth data (a nearly free leaf gives way to a touch before it
+    # pushes back): its front face's angle about the hinge
+    seen = _leaf_angle_seen(robot, np.asarray(axis), d0, n, width, opened)
+    if seen is None:
+        sess.notes.append("swing: the pulled leaf is not seen where it was left")
+        return _fail(sess, FailureMode.CONTACT_LOST)
+    th = seen
+    sess.notes.append(f"swing: leaf seen at {th:.3f} rad (pulled {opened:.3f})")
+    # 3. round the edge (the fingers open) and grasp it: the pads overlap it by
+    # edge_grasp_in_m
+    robot.open_gripper()
+    half = robot.gripper_width() / 2 + _PAD_THICK_M
+    arm.quat = _quat(-along(th), front(th), up=hand_up)
+    beyond = hinge + (width + 0.045) * along(th)
+    pre = beyond + (half + 0.03) * front(th)
+    world = _leaf_world(hinge, along(th), front(th), width)
+    if not arm.go(pre + 0.1 * front(th), world, roomy=True):
+        sess.notes.append("swing: the leaf's edge is out of reach")
+        return _fail(sess, FailureMode.IK_FAILURE)
+    arm.line(pre)
+    arm.line(beyond - 0.02 * front(th))
+    arm.line(
+        hinge + (width - cfg.edge_grasp_in_m) * along(th) - 0.02 * front(th),
+        stop=lambda f: float(f @ along(th)) > cfg.contact_n,
+        speed=cfg.touch_speed_m_s * 2,
+    )
+    robot.close_gripper(force_n=cfg.finger_close_n)
+    held_w = robot.gripper_width()
+    if not 0.015 < held_w < 0.07:
+        sess.notes.append(f"swing: the edge was not grasped (fingers at {held_w:.3f} m)")
+        return _fail(sess, FailureMode.GRASP_FAILED)
+    # 4. turn the robot about the hinge, the arm held: the edge follows its arc
+    off = math.atan2(0.02, width - cfg.edge_grasp_in_m)  # the hand 2 cm behind the face
+    b0 = robot.base_pose()
+    phi0 = angle_of(np.array([b0.x, b0.y, hinge[2]]))
+    reached, how = _swing(sess, base_at, phi0, lambda: angle_of(arm.position()) + off)
+    sess.notes.append(f"swing: leaf swung to {reached:.3f} rad ({how})")
+    sess.learned["opening_rad"] = reached
+    # the hand turned with the robot: its line moves keep the orientation it has now
+    arm.quat = np.asarray(arm.motion.X_world_gripper().quaternion)
+    robot.open_gripper()
+    arm.line(arm.position() + 0.08 * along(reached))
+    arm.line(arm.position() + 0.1 * front(reached))
+    arm.line(_carry_point(robot)[0])  # straight away from the leaf, then turned
+    if reached < cfg.swing_min_rad:
+        return _fail(sess, FailureMode.BLOCKED)
+    # 5. the passage between the swung leaf (its thickness: the grasp) and the strike jamb
+    leaf_reach = width * math.cos(reached) + held_w * math.sin(reached)
+    room = (width - leaf_reach) / 2 - cfg.base_half_width_m
+    sess.notes.append(f"swing: passage clearance {room:.3f} m either side")
+    if room < cfg.pass_clearance_m:
+        return _fail(sess, FailureMode.BLOCKED)
+    if not _carry(arm, _leaf_world(hinge, along(reached), front(reached), width)):
+        sess.notes.append("swing: no arm motion to the carry pose")
+        return _fail(sess, FailureMode.IK_FAILURE)
+    sess.phase = "traverse"
+    # back out of the swung leaf's reach (the carried hand 0.3 m clear of its tip), then
+    # over to the passage, square to the wall, and through
+    centre = hinge + (leaf_reach + width) / 2 * d0
+    here = robot.base_pose()
+    b = np.array([here.x, here.y, 0.0])
+    clear = max(float((b - hinge) @ n), width + 0.72)
+    back = b + (clear - float((b - hinge) @ n)) * n
+    start = centre + (clear - float((centre - hinge) @ n)) * n
+    yaw = math.atan2(-n[1], -n[0])
+    for p in (back, start):
+        yaw_p = here.yaw if p is back else yaw
+        if not robot.move_base(BasePose(float(p[0]), float(p[1]), yaw_p)):
+            return _fail(sess, FailureMode.BLOCKED)
+    return _drive_through(sess, face)
+
+
+def _swing(
+    sess: _Session,
+    base_at: Callable[[float], BasePose],
+    phi0: float,
+    opening: Callable[[], float],
+) -> tuple[float, str]:
+    """Turn the robot about the hinge (base poses ``base_at(phi)`` from ``phi0``) in
+    ``swing_step_rad`` steps, the arm held in the base frame, until ``opening()`` (the
+    grasped edge's angle) reaches ``swing_open_rad``: (the opening reached; how it ended:
+    ``"done"``, ``"blocked"`` (the force on the hand above ``stop_n``, or the base
+    stopped), ``"lost"`` (the fingers closed on nothing) or ``"stalled"``)."""
+    robot, cfg, arm = sess.robot, sess.cfg, sess.arm
+    assert arm is not None
+    arm.motion.controller.reset()
+    arm.motion.controller.hold()
+    th0 = opening()
+    phi = phi0
+    steps = math.ceil((cfg.swing_open_rad - th0) / cfg.swing_step_rad) + 20
+    for _ in range(steps):
+        if opening() >= cfg.swing_open_rad:
+            return opening(), "done"
+        phi += cfg.swing_step_rad
+        if not robot.move_base(base_at(phi)):
+            return opening(), "blocked"
+        arm.step(0.03)
+        f = arm.force_world()
+        if float(np.linalg.norm(f)) > cfg.stop_n:
+            return opening(), "blocked"
+        if robot.gripper_width() < 0.01:
+            return opening(), "lost"
+    return opening(), "stalled"
+
+
+def _leaf_angle_seen(  # noqa: PLR0917
+    robot: Robot,
+    axis: FloatArray,
+    d0: FloatArray,
+    n: FloatArray,
+    width: float,
+    guess: float,
+) -> float | None:
+    """The opening of a swung leaf seen in the depth data: the median angle about the hinge
+    (``axis``, on the closed face line at the lever's height) of the points within 0.15 rad
+    of ``guess`` on the leaf's inner part (0.25 m from the hinge to 3 cm short of its free
+    edge), in the bands above and below the lever. None if fewer than 20 points."""
+    look = axis + 0.6 * width * (math.cos(guess) * d0 + math.sin(guess) * n)
+    pts, _ = _band_points(robot, look)
+    r = pts - axis
+    a, b = r @ d0, r @ n
+    rad = np.hypot(a, b)
+    ang = np.arctan2(b, a)
+    sel = (rad > 0.25) & (rad < width - 0.03) & (np.abs(ang - guess) < 0.15)
+    if int(sel.sum()) < 20:
+        return None
+    return float(np.median(ang[sel]))
+
+
+def _leaf_world(
+    hinge: FloatArray, along: FloatArray, front: FloatArray, width: float
+) -> CollisionWorld:
+    """The planner's obstacles near a swung leaf: the leaf ``width`` wide (5 cm thick, its
+    front face on the line from the hinge along ``along``, 2 m tall) and the lever's zone
+    in front of it near the free edge (at the height of ``hinge``)."""
+    R = np.column_stack([along, front, np.cross(along, front)])
+    if R[2, 2] < 0:
+        R[:, 1] = -R[:, 1]
+        R[:, 2] = -R[:, 2]
+    centre = hinge + 0.5 * width * along - 0.025 * front
+    centre[2] = 1.0
+    quat = Rotation.from_matrix(R).as_quat()
+    # the lever on the front face near the free edge (around the hinge point's height)
+    lever = hinge + (width - 0.15) * along + 0.05 * front
+    return CollisionWorld(
+        [
+            Box(Pose(centre, quat), np.array([width / 2, 0.025, 1.0])),
+            Box(Pose(lever, quat), np.array([0.15, 0.05, 0.12])),
+        ]
+    )
+
+
+#: Thickness of a finger pad across the fingers, metres (its outer face beyond the width).
+_PAD_THICK_M = 0.009
+
+
+def _drive_through(sess: _Session, face: FloatArray) -> DoorResult:
+    """Drive the base through the doorway along -normal in ``base_step_m`` steps, beyond
+    the door plane by ``traverse_beyond_m``; the force guard (hand) and the base's own
+    contact stop it (blocked)."""
+    robot, cfg, arm = sess.robot, sess.cfg, sess.arm
+    assert arm is not None
+    surface: DoorSurface = sess.learned["surface"]  # type: ignore[assignment]
+    n = surface.normal
+    yaw = math.atan2(-n[1], -n[0])
+    base0 = robot.base_pose()
+    b0 = np.array([base0.x, base0.y, 0.0])
+    distance = float((b0 - face) @ n) + cfg.traverse_beyond_m
+    done_m = 0.0
+    while done_m < distance - 1e-9:
+        done_m = min(distance, done_m + 4 * cfg.base_step_m)
+        p = b0 - done_m * n
+        ok = robot.move_base(BasePose(float(p[0]), float(p[1]), yaw))
+        arm.step(0.02)
+        if float(np.linalg.norm(arm.force_world())) > cfg.traverse_stop_n or not ok:
+            sess.notes.append(f"stopped after {done_m:.2f} m of {distance:.2f} m")
+            return _fail(sess, FailureMode.BLOCKED)
+    sess.phase = "done"
+    sess.learned["traversed"] = True
+    arm.motion.controller.reset()
     return _succeed(sess)
 
 

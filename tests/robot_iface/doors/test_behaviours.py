@@ -97,9 +97,11 @@ def test_push_door_counter_clockwise_lever_is_released_and_traversed() -> None:
         _force_bounded(result)
 
 
-def test_pull_door_is_pulled_open_by_its_lever() -> None:
+def test_pull_door_is_pulled_open_swung_aside_and_traversed() -> None:
     # a pull door does not move when pushed; the twisted lever is pressed down and dragged
-    # along the hinge arc: the leaf opens past pull_open_rad (0.35 rad), towards the robot
+    # along the hinge arc (pull_open_rad), then the free edge is grasped from a base pose
+    # out of the leaf's sweep and swung aside by turning the robot about the hinge, and
+    # the base drives through the passage left by the swung leaf
     cfg = DoorConfig()
     result, robot, smap, door = _attempt("door_pull_left", traverse=True)
     with robot:
@@ -107,14 +109,15 @@ def test_pull_door_is_pulled_open_by_its_lever() -> None:
         assert result.lever_direction == "counter_clockwise", result.notes
         assert result.pushable is False and result.opens == "pull", result.notes
         assert result.outcome is SkillOutcome.SUCCEEDED, result
-        assert not result.traversed  # pull doors are opened, not driven through
-        # opened past 0.3 rad (pulled to 0.35; the hand lags and the leaf may settle back)
+        assert result.traversed, result.notes
+        # the robot ends beyond the door plane (the wall at x = 3.0, its front at x < 3)
+        assert robot.base_pose().x > 3.3
+        # swung open past swing_min_rad (true opening), measured from the hand
         assert result.opening_rad is not None
-        assert st.opening >= 0.3 and result.opening_rad >= cfg.pull_open_rad - 0.05, st
+        assert st.opening >= cfg.swing_min_rad, st
         assert result.opening_rad == pytest.approx(st.opening, abs=0.05)
-        assert _hand_clear_of(robot, "door_pull_left")
         (ep,) = smap.episodes(door)
-        assert (ep.action, ep.outcome) == ("open", "succeeded")
+        assert (ep.action, ep.outcome) == ("traverse", "succeeded")
         facts = door_facts_of(smap, door)
         assert (facts.opens, facts.hinge) == ("pull", "left")
         _force_bounded(result)

@@ -78,20 +78,28 @@ def test_tables_are_computed_from_the_records() -> None:
     assert t2["failure_modes"]["not_pushable"] == 1
 
 
-def test_pull_doors_opened_count_as_not_traversed() -> None:
+def test_pull_doors_count_as_traversed_only_when_driven_through() -> None:
     proto = RoomDoorsProtocol()
     records = [
         _record("door_push_right", False, False, "push"),
-        _record("door_pull_left", False, False, "pull", opens_decided="pull", pull_opened=True),
-        _record("door_pull_right", False, False, "pull", opens_decided="pull", pull_opened=False),
-    ]
+        _record("door_pull_left", False, False, "pull", opens_decided="pull", pull_opened=True,
+                traversed=True),
+        _record("door_pull_right", False, False, "pull", opens_decided="pull", pull_opened=True),
+    ]  # fmt: skip
     t = proto.tables(records)
-    assert t["pull_opened"] == {"trials": 2, "successes": 1, "rate": 0.5}
-    assert t["traversed"] == {"trials": 3, "successes": 1, "rate": pytest.approx(1 / 3)}
-    assert t["failure_modes"] == {"none": 1, "opened_not_traversed": 2}
+    assert t["pull_opened"] == {"trials": 2, "successes": 2, "rate": 1.0}
+    assert t["traversed"] == {"trials": 3, "successes": 2, "rate": pytest.approx(2 / 3)}
+    assert t["failure_modes"] == {"none": 2, "opened_not_traversed": 1}
     assert t["sub_skills"]["decide_pushable"]["successes"] == 3
     (target,) = [x for x in proto.targets if x.path[0] == "traversed"]
-    assert "not traversed" in proto.failure_explanation(target, t, records)
+    text = proto.failure_explanation(target, t, records)
+    assert "1 pull-door trials opened but not driven through" in text
+    # all driven through: no such explanation
+    records[2] = _record("door_pull_right", False, False, "pull", opens_decided="pull",
+                         pull_opened=True, traversed=True)  # fmt: skip
+    t2 = proto.tables(records)
+    assert t2["traversed"]["successes"] == 3
+    assert "not driven through" not in proto.failure_explanation(target, t2, records)
 
 
 def test_force_explanation_names_the_doors_over_the_limit_and_plots(tmp_path: Path) -> None:
