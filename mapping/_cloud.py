@@ -54,11 +54,26 @@ def depth_to_points_world(
     min_depth_m: float = 0.0,
     max_depth_m: float = np.inf,
 ) -> FloatArray:
-    """Back-project a depth image into the world frame: (N, 3) float64, metres."""
-    points_camera, _ = depth_to_points_camera(
-        depth, K, min_depth_m=min_depth_m, max_depth_m=max_depth_m
-    )
-    return transform(X_world_camera, points_camera)
+    """Back-project a depth image into the world frame: (N, 3) float64, metres.
+
+    The same points, in the same (row-major pixel) order, as :func:`depth_to_points_camera`
+    mapped by ``X_world_camera``; computed from the cached unit-depth rays in one product.
+    """
+    d = check_depth(depth)
+    k = check_intrinsics(K)
+    flat = d.reshape(-1)
+    valid = np.isfinite(flat)
+    if min_depth_m > 0.0 or max_depth_m < np.inf:
+        with np.errstate(invalid="ignore"):
+            valid &= (flat >= min_depth_m) & (flat <= max_depth_m)
+    idx = np.flatnonzero(valid)
+    if len(idx) == 0:
+        return np.zeros((0, 3))
+    rays = pixel_rays_camera(k, d.shape).reshape(-1, 3)[idx]
+    out = rays @ X_world_camera.rotation_matrix().T
+    out *= flat[idx, None]
+    out += X_world_camera.position
+    return out
 
 
 def transform(X_a_b: Pose, points_b: FloatArray) -> FloatArray:

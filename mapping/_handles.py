@@ -486,41 +486,31 @@ def detect_handles_specular(
         if box is None:
             continue
         v0, v1, u0, u1 = box
-        rays = rays_cam[v0:v1, u0:u1].reshape(-1, 3) @ R.T
-        denom = rays @ front.normal
+        Rp = front.X_world_plane.rotation_matrix()
+        axes = Rp[:, 1:]
+        # the rays' components along the normal and the plane's axes, in one product
+        # (camera-frame rays times the world axes seen from the camera)
+        proj = rays_cam[v0:v1, u0:u1].reshape(-1, 3) @ (R.T @ np.column_stack([front.normal, axes]))
+        denom = proj[:, 0]
+        ray_yz = proj[:, 1:]
         with np.errstate(divide="ignore", invalid="ignore"):
             t = (front.offset - origin @ front.normal) / denom
         facing = (denom < -1e-6) & (t > 0)
         t = np.where(facing, t, 0.0)
-        Rp = front.X_world_plane.rotation_matrix()
-        axes = Rp[:, 1:]
         base = (origin - front.X_world_plane.position) @ axes
-        yz = base + t[:, None] * (rays @ axes)
-        yz_front = yz
-        roi = facing & polygon_contains(front.polygon_plane, yz, margin_m=roi_margin_m)
-        # the same rays on the plane standoff_m in front: where the handle itself is
-        t_h = np.where(facing, t + standoff_m / np.where(facing, denom, -1.0), 0.0)
-        yz = base + t_h[:, None] * (rays @ axes)
+        yz_front = base + t[:, None] * ray_yz
+        roi = facing & polygon_contains(front.polygon_plane, yz_front, margin_m=roi_margin_m)
+        shape = (v1 - v0, u1 - u0)
+        on_plane = roi.reshape(shape)
         # a handle near the front's edge, seen obliquely, hides pixels whose rays meet the
         # front plane beyond the edge: the ROI also holds the rays that meet the polygon
         # on the plane ``handle_depth_m`` in front (the grip's face)
-        t_f = np.where(facing, t + handle_depth_m / np.where(facing, denom, -1.0), 0.0)
-        yz_f = base + t_f[:, None] * (rays @ axes)
-        on_plane = roi.reshape(v1 - v0, u1 - u0)
         rest = np.flatnonzero(facing & ~roi)
+        yz_rest = base + (t[rest] + handle_depth_m / denom[rest])[:, None] * ray_yz[rest]
         roi = roi.copy()
-        roi[rest] = polygon_contains(front.polygon_plane, yz_f[rest], margin_m=roi_margin_m)
-        shape = (v1 - v0, u1 - u0)
+        roi[rest] = polygon_contains(front.polygon_plane, yz_rest, margin_m=roi_margin_m)
         roi_img = roi.reshape(shape)
-        # the front as far as it may reach (its polygon grown by outside_grace_m, on either
-        # plane): a hole continuing only this far beyond the ROI is cut by the ROI's
-        # margin or a polygon a few cm off (a prior front), not part of the invalid region
-        # around the front
-        grown = facing & (
-            polygon_contains(front.polygon_plane, yz_front, margin_m=-outside_grace_m)
-            | polygon_contains(front.polygon_plane, yz_f, margin_m=-outside_grace_m)
-        )
-        grown_img = grown.reshape(shape) | roi_img
+        grown_img: npt.NDArray[np.bool_] | None = None  # computed when first needed
         if not np.any(roi_img):
             continue
         holes = holes_full[v0:v1, u0:u1]
@@ -529,14 +519,9 @@ def detect_handles_specular(
         labels, count = ndimage.label(holes, structure=np.ones((3, 3)))
         if count == 0:
             continue
-        # pixels standing out of the front (a non-shiny handle, its posts): a hole next to
-        # them is their shadow (the projector's offset), not a shiny handle
-        z_crop = d[v0:v1, u0:u1].reshape(-1)
-        with np.errstate(invalid="ignore"):
-            sd = ((z_crop - np.where(facing, t, np.nan)) * denom).reshape(shape)
-            proud = (sd > proud_m) & (sd < 0.15)
-        valid_crop = np.isfinite(sd)
-        yz_img = yz.reshape(*shape, 2)
+        window = _RayWindow(
+            t, denom, facing=facing, ray_yz=ray_yz, base=base, depth=d[v0:v1, u0:u1]
+        )
         slices = ndimage.find_objects(labels)
         for lab, sl in enumerate(slices, start=1):
             if sl is None:
@@ -544,28 +529,31 @@ def detect_handles_specular(
             comp = labels[sl] == lab
             if int(np.count_nonzero(comp)) < min_pixels:
                 continue
-            comp_yz = yz_img[sl][comp]
+            pad = 3
+            vs = slice(max(0, sl[0].start - pad), min(shape[0], sl[0].stop + pad))
+            us = slice(max(0, sl[1].start - pad), min(shape[1], sl[1].stop + pad))
+            yz_pad = window.on_plane((vs, us), standoff_m)
+            yz_sl = yz_pad[sl[0].start - vs.start : sl[0].stop - vs.start,
+                           sl[1].start - us.start : sl[1].stop - us.start]  # fmt: skip
+            comp_yz = yz_sl[comp]
             try:
                 hull = ConvexHull(comp_yz)
             except (QhullError, ValueError):
                 continue
             poly = comp_yz[hull.vertices]
             sub_roi = roi_img[sl]
-            sub_yz = yz_img[sl][sub_roi]
+            sub_yz = yz_sl[sub_roi]
             on_hull = sub_yz[polygon_contains(poly, sub_yz, margin_m=-1e-4)]
             if len(on_hull) < 3:
                 continue
             centre_yz = on_hull.mean(axis=0)
             # orientation from colour edges around the hole (the hole's own outline is
             # only as sharp as the depth sensor; the RGB edge is the handle's silhouette)
-            pad = 3
-            vs = slice(max(0, sl[0].start - pad), min(shape[0], sl[0].stop + pad))
-            us = slice(max(0, sl[1].start - pad), min(shape[1], sl[1].stop + pad))
             if gray is None:
                 gray = to_gray(colour)
             near = ndimage.binary_dilation(labels[vs, us] == lab, iterations=2)
             edges = canny(gray[v0:v1, u0:u1][vs, us], mask=near)
-            edge_yz = yz_img[vs, us][edges & roi_img[vs, us]]
+            edge_yz = yz_pad[edges & roi_img[vs, us]]
             pts_2d = edge_yz if len(edge_yz) >= 6 else on_hull
             direction, length, width, kind, _ = _line_frame(pts_2d, 0.006, gen, 0.06)
             # size from the hull (edges may lie on the handle's outline only); the hull's own
@@ -587,10 +575,11 @@ def detect_handles_specular(
                 continue
             if np.count_nonzero(on_plane[sl] & comp) < min_on_plane * np.count_nonzero(comp):
                 continue  # wholly beyond the front's edge (its shadow), not in front of it
+            proud, valid = window.proud((vs, us), proud_m)
             ring = ndimage.binary_dilation(labels[vs, us] == lab, iterations=2)
-            ring &= valid_crop[vs, us]
+            ring &= valid
             n_ring = int(np.count_nonzero(ring))
-            if n_ring and np.count_nonzero(ring & proud[vs, us]) > max_proud_ring * n_ring:
+            if n_ring and np.count_nonzero(ring & proud) > max_proud_ring * n_ring:
                 continue
             # a hole cut by the ROI's outline that continues well beyond it is no handle (the
             # invalid region around the front); one that only grazes it is (a handle near
@@ -600,7 +589,18 @@ def detect_handles_specular(
             outer = outer[outer > 0]
             n_whole = int(whole_sizes[outer].sum())
             if n_whole - n_in > max_outside * n_in and outside_grace_m > 0:
-                # pixels of the whole region within the grown front are no evidence
+                # the front as far as it may reach (its polygon grown by outside_grace_m, on
+                # either plane): a hole continuing only this far beyond the ROI is cut by the
+                # ROI's margin or by a polygon a few cm off (a prior front), it is not part
+                # of the invalid region around the front
+                if grown_img is None:
+                    everything = (slice(None), slice(None))
+                    yz_f = window.on_plane(everything, handle_depth_m).reshape(-1, 2)
+                    grown = facing & (
+                        polygon_contains(front.polygon_plane, yz_front, margin_m=-outside_grace_m)
+                        | polygon_contains(front.polygon_plane, yz_f, margin_m=-outside_grace_m)
+                    )
+                    grown_img = grown.reshape(shape) | roi_img
                 n_near = int(np.count_nonzero(np.isin(whole, outer) & grown_img & ~holes))
                 n_whole -= n_near
             if n_whole - n_in > max_outside * n_in or vs.start == 0 or us.start == 0:
@@ -615,6 +615,47 @@ def detect_handles_specular(
             out.append(HandleDetection(pose, kind, length, width, True, score, points_w, front))
     out.sort(key=lambda h: -h.score)
     return out
+
+
+class _RayWindow:
+    """The rays of one front's pixel window (a crop of the image) against that front.
+
+    ``t``, ``denom``, ``facing`` (N,) and ``ray_yz`` (N, 2) are flat over the window (row
+    major); ``base`` (2,) is the camera centre in the plane's (y, z); ``depth`` the
+    window's (h, w) depth image.
+    """
+
+    def __init__(
+        self,
+        t: FloatArray,
+        denom: FloatArray,
+        *,
+        facing: npt.NDArray[np.bool_],
+        ray_yz: FloatArray,
+        base: FloatArray,
+        depth: FloatArray,
+    ) -> None:
+        shape = depth.shape
+        self.t, self.denom = t.reshape(shape), denom.reshape(shape)
+        self.facing, self.ray_yz = facing.reshape(shape), ray_yz.reshape(*shape, 2)
+        self.base, self.depth = base, depth
+
+    def on_plane(self, sl: tuple[slice, slice], lift_m: float) -> FloatArray:
+        """(h, w, 2): where the rays of a sub-window meet the plane ``lift_m`` in front of
+        the front, in its (y, z); ``base`` for rays that do not face it."""
+        f = self.facing[sl]
+        t = np.where(f, self.t[sl] + lift_m / np.where(f, self.denom[sl], -1.0), 0.0)
+        return np.asarray(self.base + t[..., None] * self.ray_yz[sl])
+
+    def proud(
+        self, sl: tuple[slice, slice], proud_m: float
+    ) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
+        """(h, w) pixels of a sub-window standing more than ``proud_m`` (and less than
+        15 cm) out of the front, and (h, w) those with depth on a facing ray."""
+        with np.errstate(invalid="ignore"):
+            t = np.where(self.facing[sl], self.t[sl], np.nan)
+            sd = (self.depth[sl] - t) * self.denom[sl]
+            return (sd > proud_m) & (sd < 0.15), np.isfinite(sd)
 
 
 def _projected_bbox(

@@ -104,12 +104,12 @@ def fit_line_ransac(
         if np.any(usable):
             i0 = pairs[usable, 0]
             normals = np.column_stack([-d[usable, 1], d[usable, 0]]) / length[usable, None]
-            rel = pts[None, :, :] - pts[i0][:, None, :]  # (I, N, 2)
-            dist = np.abs(rel[:, :, 0] * normals[:, None, 0] + rel[:, :, 1] * normals[:, None, 1])
-            inliers = dist < tolerance
-            counts = np.count_nonzero(inliers, axis=1)
+            # distance of every point to every hypothesis' line: one (N, 2) x (2, I) product
+            offsets = np.einsum("ij,ij->i", pts[i0], normals)  # (I,)
+            dist = np.abs(pts @ normals.T - offsets)  # (N, I)
+            counts = np.count_nonzero(dist < tolerance, axis=0)
             k = int(np.argmax(counts))
-            best = inliers[k]
+            best = dist[:, k] < tolerance
     centre = pts[best].mean(axis=0)
     _, _, vt = np.linalg.svd(pts[best] - centre, full_matrices=False)
     return centre, vt[0], best

@@ -168,18 +168,71 @@ class SceneLayout:
 def polygon_contains(
     polygon: FloatArray, points_2d: FloatArray, *, margin_m: float = 0.0
 ) -> npt.NDArray[np.bool_]:
-    """(N,) bool: points (N, 2) inside the convex counter-clockwise polygon (M, 2)."""
+    """(N,) bool: points (N, 2) inside the convex counter-clockwise polygon (M, 2).
+
+    ``margin_m`` > 0 shrinks the polygon (a point must lie that far inside every edge),
+    < 0 grows it. Points inside an axis-aligned rectangle whose corners pass the test are
+    inside (the polygon is convex) and skip the per-edge test, which then runs only on the
+    points near the border: a hull of many vertices costs about as much as a rectangle.
+    """
     pts = np.asarray(points_2d, dtype=np.float64)
-    inside = np.ones(len(pts), dtype=bool)
-    py, pz = pts[:, 0], pts[:, 1]
+    edges = []
     for a, b in zip(polygon, np.roll(polygon, -1, axis=0), strict=True):
         ey, ez = float(b[0] - a[0]), float(b[1] - a[1])
         length = float(np.hypot(ey, ez))
-        if length < 1e-12:
-            continue
-        # cross(edge, p - a) / |edge| = signed distance to the edge's line (left = inside)
-        inside &= (ey * (pz - a[1]) - ez * (py - a[0])) >= margin_m * length
+        if length >= 1e-12:
+            edges.append((float(a[0]), float(a[1]), ey, ez, margin_m * length))
+
+    def test(py: FloatArray, pz: FloatArray) -> npt.NDArray[np.bool_]:
+        inside = np.ones(len(py), dtype=bool)
+        for a0, a1, ey, ez, bound in edges:
+            # cross(edge, p - a) / |edge| = signed distance to the edge's line (left = inside)
+            inside &= (ey * (pz - a1) - ez * (py - a0)) >= bound
+        return inside
+
+    if len(edges) <= 6 or len(pts) < 256:
+        return test(pts[:, 0], pts[:, 1])
+    inner = _inner_box(np.asarray(polygon, dtype=np.float64), edges)
+    if inner is None:
+        return test(pts[:, 0], pts[:, 1])
+    (y0, z0), (y1, z1) = inner
+    py, pz = pts[:, 0], pts[:, 1]
+    sure = (py > y0) & (py < y1) & (pz > z0) & (pz < z1)
+    inside = sure.copy()
+    rest = np.flatnonzero(~sure)
+    inside[rest] = test(py[rest], pz[rest])
     return inside
+
+
+def _inner_box(
+    polygon: FloatArray, edges: list[tuple[float, float, float, float, float]]
+) -> tuple[tuple[float, float], tuple[float, float]] | None:
+    """An axis-aligned box inside a convex polygon (each edge's bound with 1 um to spare):
+    the polygon's bounding box scaled about the vertices' mean as far as its corners pass."""
+    c = polygon.mean(axis=0)
+    lo, hi = polygon.min(axis=0) - c, polygon.max(axis=0) - c
+
+    def fits(s: float) -> bool:
+        for cy, cz in ((lo[0], lo[1]), (hi[0], lo[1]), (hi[0], hi[1]), (lo[0], hi[1])):
+            py, pz = c[0] + s * cy, c[1] + s * cz
+            for a0, a1, ey, ez, bound in edges:
+                if ey * (pz - a1) - ez * (py - a0) < bound + 1e-6 * np.hypot(ey, ez):
+                    return False
+        return True
+
+    if not fits(1e-3):
+        return None
+    good, bad = 1e-3, 1.0
+    if fits(1.0):
+        good = 1.0
+    else:
+        for _ in range(12):
+            mid = (good + bad) / 2
+            if fits(mid):
+                good = mid
+            else:
+                bad = mid
+    return (c[0] + good * lo[0], c[1] + good * lo[1]), (c[0] + good * hi[0], c[1] + good * hi[1])
 
 
 def _patch_from_points(
