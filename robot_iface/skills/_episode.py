@@ -1541,7 +1541,9 @@ def _operate_known_object(
             if q_seen is not None and abs(q_seen - q_cur) > steps0:
                 _log.info("%s: the released part moved to %.3f (left at %.3f)", name, q_seen, q_cur)
                 q_cur = q_seen
-        plan = _plan_segment(robot, model, X_off0, q_cur, q_to, rmap, world, cfg, prior, name)
+        plan = _plan_segment(
+            robot, model, X_off0, q_cur, q_to, rmap, world, cfg, prior, name, q_closed
+        )
         if plan is None:
             detail = "no base pose reaches the trajectory"
             if segment:
@@ -1626,11 +1628,16 @@ def _plan_segment(  # noqa: PLR0917
     cfg: EpisodeConfig,
     prior: ObjectPrior,
     name: str,
+    q_closed: float,
 ) -> tuple[CoverageCandidate, Pose, float] | None:
     """The base pose (and torso lift) from which the longest piece of the rest of the path
     from ``q_cur`` to ``q_to`` is reachable, with the hand turn that reaches it (the grasp
     ``X_off`` in the model's frame, or turned half a turn about its approach axis) and the
     configuration where that piece ends; None if no base pose reaches even its start.
+    A door left open (further than ``min_progress_rad`` from ``q_closed``) may also be
+    held with the hand turned back towards square to the front by ``1 - hand_turn_ratio``
+    of the door's rotation (either hand turn), as the compliant wrist held it while
+    opening; the follower then turns it with the door from there.
 
     The base keeps clear of the part swept along all of the rest, else along only
     ``operate_clear_*`` of it (each in turn; the piece then ends there). Of all these, the
@@ -1641,7 +1648,17 @@ def _plan_segment(  # noqa: PLR0917
     clear_ends = [q_to] + [q_cur + way * d for d in parts if d < abs(q_to - q_cur)]
     best_plan: tuple[CoverageCandidate, Pose, float] | None = None
     best_gain = 0.0
-    hands = (X_off, X_off @ _FLIP) if model.kind == "revolute" else (X_off,)
+    hands = [X_off, X_off @ _FLIP] if model.kind == "revolute" else [X_off]
+    if model.kind == "revolute" and abs(q_cur - q_closed) > cfg.min_progress_rad:
+        # a door left open: the hand may hold the bar turned back towards square to the
+        # front, as the compliant wrist held it while opening (``hand_turn_ratio``)
+        axis = np.asarray(model.parameters()["axis_direction"], dtype=np.float64)
+        axis = axis / max(float(np.linalg.norm(axis)), 1e-9)
+        back = Rotation.from_rotvec(-(1.0 - cfg.hand_turn_ratio) * (q_cur - q_closed) * axis)
+        X_part_inv = model.forward(q_cur).inverse()
+        for X_h in list(hands):
+            X_w = model.forward(q_cur) @ X_h
+            hands.append(X_part_inv @ Pose(X_w.position, (back * X_w.rotation).as_quat()))
     for X_o in hands:
         qs, targets = _rest_of_path(model, X_o, q_cur, q_to, cfg.hypothesis_step_m)
         X_pre = targets[0] @ Pose(np.array([0.0, 0.0, -cfg.grasp.pregrasp_distance_m]))
@@ -1661,7 +1678,7 @@ def _plan_segment(  # noqa: PLR0917
             gain = (q_end - q_cur) * way
             _log.info(
                 "%s: base covers %.0f %% of the rest from %.3f (clear of it up to %.3f%s)",
-                name, 100 * cand.coverage[0], q_cur, q_clear, ", hand turned" if X_o is not X_off else "",
+                name, 100 * cand.coverage[0], q_cur, q_clear, f", hand {hands.index(X_o)}",
             )  # fmt: skip
             if gain > best_gain + 1e-9:
                 best_plan, best_gain = (cand, X_o, q_end), gain
