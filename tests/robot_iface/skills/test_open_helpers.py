@@ -15,6 +15,7 @@ from robot_iface.skills._episode import (
     ObjectPrior,
     _blocked_by_base,
     _closed_front_points,
+    _falls_open,
 )
 from robot_iface.skills._learn import OpenResult
 
@@ -103,3 +104,21 @@ def test_a_door_stopped_by_the_base_is_told_from_an_end_of_range() -> None:
     # beyond the success bar the stop is never the base's doing
     _, traj_far, res_far = _door_stopped_at(1.2)
     assert not _blocked_by_base(in_the_way, _Estimator(traj_far), res_far, _PRIOR, cfg)  # type: ignore[arg-type]
+
+
+def test_only_a_door_about_a_horizontal_axis_falls_open() -> None:
+    # a dishwasher's door turns about a horizontal axis: let go, gravity swings it open
+    dishwasher = RevoluteModel(
+        axis_point=np.array([1.2, 2.8, 0.1]),
+        axis_direction=np.array([1.0, 0.0, 0.05]),
+        radius=0.7,
+        reference_direction=np.array([0.0, 0.0, 1.0]),
+    )
+    traj = np.asarray(dishwasher.forward_many(np.linspace(0.0, 1.08, 20)))
+    res = OpenResult(None, traj, 1.08, "revolute", 10.0, np.zeros(20), np.zeros(20), "ik")
+    res.extra["estimator_state"] = _State(dishwasher)
+    assert _falls_open(res)
+    _, _, cabinet = _door_stopped_at(1.08)  # a vertical hinge
+    assert not _falls_open(cabinet)
+    # no model yet, or a straight displacement: nothing to tell
+    assert not _falls_open(OpenResult(None, traj, 0.1, "displacement", 1.0, traj, traj, ""))
