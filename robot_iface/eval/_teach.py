@@ -36,10 +36,15 @@ OBJECTS: tuple[tuple[str, str, str, float], ...] = (
 )
 #: Repetition positions: (name, lateral offset in metres) at the teaching distance.
 POSITIONS = (("front", 0.0), ("side", 0.3))
-#: Success: drawers opened at least this far (m) and closed within this (m).
-DRAWER_OPEN_M, DRAWER_CLOSED_M = 0.35, 0.05
-#: Success: doors opened at least this far (rad) and closed within this (rad, 10 deg).
-DOOR_OPEN_RAD, DOOR_CLOSED_RAD = 1.0, float(np.radians(10.0))
+#: Success (the paper's bars about the taught opening): drawers opened to the taught stroke
+#: within this (m) and closed within this (m); the paper's drawers ran 0.6 m, the seed
+#: kitchens' run 0.44-0.48 m, so drawers are taught with 0.4 m.
+DRAWER_OPEN_TOL_M, DRAWER_CLOSED_M = 0.05, 0.05
+#: The taught openings (``robot_iface.skills._teach.DRAWER_STROKE_M`` and ``DOOR_ANGLE_RAD``,
+#: repeated here so that this module imports without the skills).
+TAUGHT_DRAWER_M, TAUGHT_DOOR_RAD = 0.4, float(np.pi / 2)
+#: Success: doors opened to 90 degrees within this (rad, 10 deg), closed within this (rad).
+DOOR_OPEN_TOL_RAD, DOOR_CLOSED_RAD = float(np.radians(10.0)), float(np.radians(10.0))
 _GRASP_FAILURES = frozenset({"handle_not_found", "grasp_failed", "slipped_at_start"})
 
 
@@ -88,9 +93,14 @@ def truth_clicks(robot: Any, frame: Mapping[str, Any], object_id: str) -> dict[s
 
 
 def _success(kind: str, action: str, opening: float) -> bool:
+    """The paper's bar: opened to the taught opening within a tolerance, or closed."""
     if kind == "drawer":
-        return opening >= DRAWER_OPEN_M if action == "open" else opening <= DRAWER_CLOSED_M
-    return opening >= DOOR_OPEN_RAD if action == "open" else abs(opening) <= DOOR_CLOSED_RAD
+        if action == "open":
+            return abs(opening - TAUGHT_DRAWER_M) <= DRAWER_OPEN_TOL_M
+        return opening <= DRAWER_CLOSED_M
+    if action == "open":
+        return abs(opening - TAUGHT_DOOR_RAD) <= DOOR_OPEN_TOL_RAD
+    return abs(opening) <= DOOR_CLOSED_RAD
 
 
 def run_teach_repeat(
@@ -184,10 +194,16 @@ def run_teach_repeat(
                     }
                 )
                 continue
+            rep: dict[str, Any] = {"action": action, "reset_closed": False}
+            left_at = float(robot.run(lambda r: r.world.opening(object_id)))
+            if action == "open" and not _success(kind, "close", left_at):
+                # every OPEN starts from closed: a CLOSE that failed left the object open, and
+                # it is shut by hand (evaluation), so the OPEN is tested and not given away
+                robot.run(lambda r: r.world.set_opening(object_id, 0.0))
+                rep["reset_closed"] = True
             _place(robot, object_id, distance_m, side_m)
             frame = web.capture()
             clicks = truth_clicks(robot, frame, object_id)
-            rep: dict[str, Any] = {"action": action}
             t_rep = now()
             try:
                 got = web.operate(
@@ -240,13 +256,13 @@ class TeachRepeatProtocol(EvalProtocol):
         "handle clicked, the model chosen) through the operator page's backend, then closed "
         "and opened again from a handle click alone from two positions (in front, and 0.3 m "
         "to the side): 12 trials in fresh worlds, 24 repetitions (Nagahama et al.). Success: "
-        f"drawers opened >= {DRAWER_OPEN_M} m and closed within {DRAWER_CLOSED_M * 100:.0f} "
-        f"cm; doors opened >= {DOOR_OPEN_RAD} rad ({np.degrees(DOOR_OPEN_RAD):.0f} deg) and "
-        "closed within 10 deg; an opening counts at its peak during the task (sampled in "
-        "the simulator: spring-loaded drawers shut again when the hand lets go), a closing "
-        "where the task left it. The paper's bars (drawers 0.6 m, doors 90 +- 10 deg) do not "
-        "fit here: the kitchens' drawers run 0.45 m at most and doors are taught with a "
-        "1.2 rad range (see docs/operator.md)."
+        "drawers opened to the taught 0.4 m within 5 cm and closed within 5 cm; doors opened "
+        "to the taught 90 deg within 10 deg and closed within 10 deg (the paper's bars; its "
+        "drawers ran 0.6 m, the seed kitchens' run 0.44-0.48 m, so drawers are taught with "
+        "0.4 m); an opening counts at its peak during the task (sampled in the simulator: "
+        "spring-loaded drawers shut again when the hand lets go), a closing where the task "
+        "left it; an OPEN after a failed CLOSE starts from closed (the evaluation shuts the "
+        "object first, so no OPEN is given away by a door left open)."
     )
     targets = (
         Target("teaching", ("teaching", "rate"), ">=", 1.0, "100 %"),
@@ -333,6 +349,7 @@ class TeachRepeatProtocol(EvalProtocol):
             "failure_modes": dict(sorted(failures.items())),
             "per_object": per_object,
             "crashed": sum(1 for r in records if r.crashed),
+            "opens_from_reset": sum(1 for _, x in reps if x.get("reset_closed")),
         }
 
     def report(self, summary: Mapping[str, Any], records: Sequence[TrialRecord]) -> str:
@@ -369,6 +386,11 @@ class TeachRepeatProtocol(EvalProtocol):
                 ],
             ),
         ]
+        n_reset = summary.get("opens_from_reset", 0)
+        out.append(
+            f"\nOPEN repetitions started from closed after a failed CLOSE (shut by the "
+            f"evaluation): {n_reset}."
+        )
         if summary["failure_modes"]:
             out.append(
                 "\nFailed repetitions by mode: "

@@ -63,10 +63,9 @@ __all__ = [
 #: The manipulation models an operator can choose.
 TEACH_MODELS = ("drawer", "left_hinge", "right_hinge", "bottom_hinge")
 
-#: Default range of a taught door, radians (about 69 degrees): the arm follows a model in
-#: joint space from one base pose, and 90 degrees is often out of its reach there (then the
-#: whole replay fails with ``ik_failure``), while 1.2 rad clears the 60 degree bar.
-DOOR_ANGLE_RAD = 1.2
+#: Default range of a taught door, radians (90 degrees, the opening of Nagahama et al.'s
+#: doors); the tasks follow it in pieces, re-placing the base where one pose does not reach.
+DOOR_ANGLE_RAD = float(np.pi / 2)
 #: Default range of a taught drawer, metres.
 DRAWER_STROKE_M = 0.4
 

@@ -41,6 +41,7 @@ def test_smoke_run_and_tables_follow_the_records(tmp_path: Path, capsys) -> None
     assert summary["repetition"]["trials"] == 2
     assert summary["repetition"]["successes"] == sum(r["success"] for r in reps)
     assert result["model_source"] in ("taught", "learned")
+    assert summary["opens_from_reset"] == sum(bool(r["reset_closed"]) for r in reps)
     assert "71 %" in (out / "report.md").read_text()
     # change one repetition by hand: the tables follow
     reps[0]["success"] = not reps[0]["success"]
@@ -48,3 +49,22 @@ def test_smoke_run_and_tables_follow_the_records(tmp_path: Path, capsys) -> None
     summary2, _ = write_outputs("teach-repeat", out)
     assert summary2["repetition"]["successes"] == sum(r["success"] for r in reps)
     assert summary2["repetition"]["successes"] != summary["repetition"]["successes"]
+
+
+def test_success_bars_are_the_papers_about_the_taught_opening() -> None:
+    import numpy as np
+
+    from robot_iface.eval import _teach as protocol
+    from robot_iface.skills import _teach as skill
+
+    # the protocol's copy of the taught openings is the skill's
+    assert protocol.TAUGHT_DRAWER_M == skill.DRAWER_STROKE_M
+    assert abs(protocol.TAUGHT_DOOR_RAD - skill.DOOR_ANGLE_RAD) < 1e-12
+    deg = np.radians
+    ok = protocol._success
+    assert ok("door", "open", deg(90.0)) and ok("door", "open", deg(81.0))
+    assert not ok("door", "open", deg(79.0)) and not ok("door", "open", deg(101.0))
+    assert ok("door", "close", deg(9.0)) and not ok("door", "close", deg(11.0))
+    assert ok("drawer", "open", 0.36) and not ok("drawer", "open", 0.34)
+    assert not ok("drawer", "open", 0.46)
+    assert ok("drawer", "close", 0.04) and not ok("drawer", "close", 0.06)

@@ -10,6 +10,7 @@ from articulation.errors import InvalidInputError
 from knowledge import ModelRecord, RevoluteParameters, SemanticMap
 from robot_iface.service._web import png_bytes, project_points, select_candidate
 from robot_iface.skills._teach import (
+    DOOR_ANGLE_RAD,
     learned_from_motion,
     taught_model,
     taught_object,
@@ -57,7 +58,7 @@ def test_side_hinges_swing_the_handle_out(
     moved = model.forward(q).position
     assert moved[1] < p[1] - 0.1
     assert moved[2] == pytest.approx(p[2])
-    assert hi == pytest.approx(1.2)
+    assert hi == pytest.approx(DOOR_ANGLE_RAD)
 
 
 def test_bottom_hinge_tilts_the_top_out() -> None:
@@ -159,7 +160,7 @@ def test_motion_observed_along_a_taught_door_replaces_it_by_the_learned_model() 
     assert isinstance(learned.parameters, RevoluteParameters)
     assert learned.parameters.radius == pytest.approx(true.radius, abs=0.01)
     # canonical: q = 0 where the motion started, the taught extent kept
-    assert learned.range == pytest.approx((0.0, 1.2))
+    assert learned.range == pytest.approx((0.0, DOOR_ANGLE_RAD))
     assert learned.quality is not None and learned.quality.posterior > 0.9
     assert "replaces the taught one" in why
     # written after the taught model, it becomes the current one
