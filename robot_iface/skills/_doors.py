@@ -26,7 +26,10 @@ The sequence (``open_room_door``):
    short base steps while the arm holds the leaf aside; the force guard stops (blocked)
    above ``traverse_stop_n``.
 8. ``pull``: not pushable: twist again and drag the pressed lever along the hinge arc,
-   pulling the leaf open to ``pull_open_rad`` (pull doors are opened, not driven through).
+   pulling the leaf open to ``pull_open_rad``.
+9. ``swing``: from a base pose out of the leaf's sweep, grasp the pulled leaf's free edge
+   and swing it aside by turning the whole robot about the hinge (base steps, the arm
+   held), then drive through the passage left between the leaf and the strike jamb.
 """
 
 from __future__ import annotations
@@ -113,7 +116,10 @@ class DoorConfig:
     sweep_speed_m_s : speed of the downward sweeps that search the lever (it gives way).
     probe_speed_m_s, press_speed_m_s : speeds of the end probes' touch and press (the
         free end is told by the force 1 cm down, which depends on them).
-    push_speed_m_s : speed of the hand pushing the leaf open.
+    push_speed_m_s : speed of the hand pushing the leaf open; push_cap_n : the push along
+        the hinge arc does not advance while the force exceeds this (a free leaf needs a
+        few newtons; against a blocked one the fingertip contact chatters, so the cap sits
+        well below ``limit_n``), and it slows down as the force approaches it.
     finger_close_n : the fingers are closed with this force before any contact (the
         closed fingertips are the probe).
     tip_search_m, twist_inset_m : the bar's free end is searched by touch from this far
@@ -179,6 +185,7 @@ class DoorConfig:
     probe_speed_m_s: float = 0.03
     press_speed_m_s: float = 0.02
     push_speed_m_s: float = 0.025
+    push_cap_n: float = 10.0
     finger_close_n: float = 20.0
     tip_search_m: float = 0.12
     twist_inset_m: float = 0.045
@@ -227,7 +234,7 @@ class DoorResult:
     outcome : succeeded (a push door: through the doorway, or open without ``traverse``;
         a pull door: pulled open), or failed with ``failure_mode``.
     phase : the last phase reached (align, touch, find_lever, probe, twist, push_test, pull,
-        push, traverse, done).
+        swing, push, traverse, done).
     lever_direction : ``"clockwise"`` | ``"counter_clockwise"`` seen from the robot, or None.
     locked : True if both lever ends were rigid.
     pushable : True / False once tested, else None.
@@ -243,8 +250,8 @@ class DoorResult:
     phase_times_s : robot-clock time spent per phase (phase, seconds), the safe stop
         counted in the phase that failed.
     traversed : the base ended beyond the door plane.
-    opening_rad : a pulled door's opening reached by the pull, measured from the hand on
-        the hinge arc (radians), or None.
+    opening_rad : a pulled door's opening reached by the pull (and the swing, if it ran),
+        measured from the hand on the hinge arc (radians), or None.
     """
 
     outcome: SkillOutcome
@@ -369,7 +376,7 @@ class _DoorArm:
         raw = np.asarray(R @ np.asarray(w.force))
         self.raw_peak = max(self.raw_peak, float(np.linalg.norm(raw)))
         self._recent.append(raw)
-        del self._recent[: -self.cfg.filter_cycles]
+        del self._recent[: -self.cfg.filter_cycles * _SAMPLES_PER_CYCLE]
         f = np.mean(self._recent, axis=0)
         self.raw_force = raw
         mag = float(np.linalg.norm(f))
@@ -414,6 +421,16 @@ class _DoorArm:
             return stop(self.raw_force)
 
         self.motion.move_straight(self.pose(target), speed_m_s=speed, stop=check)
+
+    def cycle(self) -> None:
+        """One control cycle of physics, the wrist force sampled in its middle too (the
+        filter sees ``_SAMPLES_PER_CYCLE`` samples per cycle: a chattering contact's
+        one-step impulses are averaged over the filter's time, not taken as its value)."""
+        dt = self.cfg.motion.dt_s / _SAMPLES_PER_CYCLE
+        for k in range(_SAMPLES_PER_CYCLE):
+            self.robot.step(dt)
+            if k < _SAMPLES_PER_CYCLE - 1:
+                self.force_world()
 
     def step(self, seconds: float | None = None) -> None:
         """One control cycle (or ``seconds`` of them) holding the equilibrium, force sampled."""
@@ -477,7 +494,7 @@ class _DoorArm:
                 s = min(dist, s + step)
             if not ctrl.command(self.motion.to_base(self.pose(start + s * u))):
                 return False, False
-            self.robot.step(dt)
+            self.cycle()
         end = start + s * u
         t_settle = self.robot.now() + (cfg.motion.settle_s if settle_s is None else settle_s)
         while self.robot.now() < t_settle:
@@ -741,6 +758,10 @@ def _bar_tip(
     return np.asarray(hit - _PAD_HALF_WIDTH_M * d)
 
 
+#: Wrist force samples per control cycle in contact motions (the filter's window holds
+#: ``filter_cycles`` times as many).
+_SAMPLES_PER_CYCLE = 2
+
 #: Half the width of the closed fingertips along the door (the pads), metres.
 _PAD_HALF_WIDTH_M = 0.009
 
@@ -901,7 +922,7 @@ def _run(sess: _Session, point: FloatArray, traverse: bool) -> DoorResult:
     sess.phase = "touch"
     robot.close_gripper(force_n=cfg.finger_close_n)
     pre = on + 0.14 * n - 0.14 * up  # below the lever: its own reach is better there
-    if not arm.go(pre):
+    if not arm.go(pre, roomy=True):
         return _fail(sess, FailureMode.IK_FAILURE)
     near = on + 0.04 * n - 0.14 * up  # quickly to 4 cm in front of the fitted surface
     arm.line(near)
@@ -938,8 +959,10 @@ def _run(sess: _Session, point: FloatArray, traverse: bool) -> DoorResult:
     for sd in (-1, 1):
         offsets[sd] = cfg.probe_offset_m
         ends[sd] = _press(arm, found + sd * cfg.probe_offset_m * t, cfg, t)
-        if ends[sd][0] == "none":  # beyond the bar's end: probe half as far out
-            offsets[sd] = cfg.probe_offset_m / 2
+        for part in (2, 4):  # beyond the bar's end: probe half as far out, then a quarter
+            if ends[sd][0] != "none":
+                break
+            offsets[sd] = cfg.probe_offset_m / part
             ends[sd] = _press(arm, found + sd * offsets[sd] * t, cfg, t)
     sess.notes.append(
         f"lever ends: left {ends[-1][0]} ({ends[-1][1]:.1f} N, drift {ends[-1][2]:+.3f} m), "
@@ -996,9 +1019,9 @@ def _run(sess: _Session, point: FloatArray, traverse: bool) -> DoorResult:
     _, before = _depth_change(robot, look, None, surface, span_u)
     pushed: list[float] = []
 
-    def push_stop(f: FloatArray) -> bool:
+    def push_stop(f: FloatArray) -> bool:  # the whole force: the hand also holds the lever
         pushed.append(float(-(f @ n)))
-        return float(f @ n) > cfg.stop_n
+        return float(np.linalg.norm(f)) > cfg.stop_n
 
     arm.line(
         held - (cfg.lever_depth_m + cfg.push_test_m) * n - 0.01 * up,
@@ -1534,8 +1557,19 @@ def _arc(
         elif now - t_best > cfg.stall_s + 0.6:  # no progress (pressed at the cap): end here
             how = "stalled"
             break
-        if -float(f @ tangent) > cfg.stop_n or float(np.hypot(f[0], f[1])) > cfg.stop_n:
-            theta = max(0.0, min(theta, here) - back)
+        cap = cfg.stop_n if press_n is not None else cfg.push_cap_n
+        if -float(f @ tangent) > cap or float(np.hypot(f[0], f[1])) > cap:
+            # a push holds the equilibrium at the hand (backing off would part the hand
+            # from a blocked leaf, and the next approach strike it); a pull backs off
+            theta = max(0.0, min(theta, here) - (back if press_n is not None else 0.0))
+        elif press_n is None:
+            # a push: out of contact at touch speed (a leaf that ran ahead may have stopped
+            # at an obstacle), in contact ramped down towards the cap
+            mag = float(np.linalg.norm(f))
+            if mag < cfg.lost_n:
+                theta += cfg.touch_speed_m_s * dt / radius
+            else:
+                theta += d_theta * max(0.2, 1.0 - mag / cap)
         else:
             theta += d_theta
         c, s_ = math.cos(sign * theta), math.sin(sign * theta)
@@ -1545,7 +1579,7 @@ def _arc(
         if not ctrl.command(arm.motion.to_base(arm.pose(eq))):
             how = "reach"
             break
-        robot.step(dt)
+        arm.cycle()
     return max(0.0, turned()), how
 
 

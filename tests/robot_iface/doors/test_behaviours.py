@@ -19,6 +19,10 @@ pytestmark = pytest.mark.sim
 CLICK_ERROR = np.array([0.0, 0.02, -0.015])
 #: The contact force every behaviour must stay under (the seed's 20 N).
 LIMIT_N = DoorConfig().limit_n
+#: Against the blocked (rigid) leaf the filtered peak may pass the limit by this much: the
+#: stop is decided on the filtered force, which follows a chattering contact's impulses
+#: by a control cycle (docs/doors.md, force control).
+BLOCKED_MARGIN_N = 1.0
 
 
 def _force_bounded(result: DoorResult) -> None:
@@ -137,7 +141,7 @@ def test_locked_door_is_reported_locked_and_nothing_is_forced() -> None:
         _force_bounded(result)
 
 
-def test_blocked_door_stops_at_the_force_limit() -> None:
+def test_blocked_door_stops_at_the_force_limit_not_beyond() -> None:
     result, robot, smap, door = _attempt("door_blocked", traverse=True)
     with robot:
         st = robot.world.doors.state("door_blocked")
@@ -150,3 +154,5 @@ def test_blocked_door_stops_at_the_force_limit() -> None:
         # stopped while pushing the leaf along its arc, before any base motion
         assert result.phase == "push", result.notes
         assert robot.base_pose().x < 2.5
+        # stopped at the force limit, not beyond it (filtered, every phase)
+        assert result.max_force_n <= LIMIT_N + BLOCKED_MARGIN_N, result.phase_peaks_n
