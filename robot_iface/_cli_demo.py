@@ -1,9 +1,13 @@
 """``artimap demo``: the whole loop in a simulated seed kitchen.
 
 Explores every reachable object the map does not know yet (grasp, open while learning,
-close, re-open in joint space, close), then re-opens and closes each learned one from the
+close, re-open in joint space, close) and re-opens and closes each learned one from the
 map alone (a fresh base placement and grasp, the stored model followed in joint space; the
-moving part is reconstructed from the head camera on the way). Prints a table per object
+moving part is reconstructed from the head camera on the way), one object after the
+other: an object's from-map phase runs right after its exploration, before the next
+object is explored (a part an exploration leaves open, e.g. a dishwasher door fallen
+fully open in front of the counter, blocked the base's way to the objects before it when
+all from-map phases ran after all explorations). Prints a table per object
 with the error against the simulator's ground truth (evaluation only: the skills never see
 it). The map persists, so a second run on the same store re-opens from memory without
 learning.
@@ -12,7 +16,10 @@ An exploration that stopped short but learned a model and left the part open is 
 along that model right away (JSON ``tidy_close``): an open part stands in the way of the
 next objects. The demo's robot is the one served tasks run on (``TaskRobot``): with a
 recording (``--rrd``, ``--rerun-connect``, ``--rerun-spawn``) it logs the pulling force and
-camera frames, and the tasks log the handles they grasped and the parts they reconstructed.
+camera frames, and the tasks log the handles they grasped and the parts they reconstructed;
+before exploring an object the demo looks for its handle with the combined detector and
+records the candidates and the front used (``tasks.detect_handle``; the exploration still
+starts from the map's handle).
 
 Columns: ``explore`` the learning episode; ``in-episode`` its own re-open / close in joint
 space while still holding; ``reopen`` and ``close`` the later tasks from the map alone;
@@ -32,7 +39,15 @@ from typing import Any
 import numpy as np
 
 from knowledge import DEFAULT_STORE, ArticulatedObjectRecord, HandleRecord, SemanticMap
-from robot_iface.tasks import TaskConfig, TaskResult, close, explore, left_open, open
+from robot_iface.tasks import (
+    TaskConfig,
+    TaskResult,
+    close,
+    detect_handle,
+    explore,
+    left_open,
+    open,
+)
 from robot_iface.viz import add_rerun_options, recorder_from_args, replay_learning
 
 __all__ = ["register", "run_demo", "write_prior_map"]
@@ -253,8 +268,9 @@ def run_demo(args: argparse.Namespace) -> int:
                 if name not in names:
                     print(f"artimap demo: no object {name!r} in {args.kitchen}", file=sys.stderr)
                     return 2
-            # pass 1: explore what the map does not know; objects it knows go from memory
-            todo: list[tuple[_Row, str, str]] = []
+            # each object in turn: explored if the map does not know it, then re-opened and
+            # closed from the map alone (at once, so a part an exploration leaves open, e.g.
+            # a dishwasher door fallen fully open, does not block the way to those before)
             for k, name in enumerate(chosen, 1):
                 iri = names[name]
                 sim_id = f"{sim.world.kitchen.name}/{name}"
@@ -273,6 +289,10 @@ def run_demo(args: argparse.Namespace) -> int:
                     results = [op, cl]
                     row.phase_seconds["reopen_close"] = round(time.monotonic() - t0, 1)
                 else:
+                    if recorder.enabled:
+                        # what the handle detector sees of it (recorded; the exploration
+                        # starts from the map's handle)
+                        detect_handle(smap, robot, iri, recorder=recorder, seed=args.seed)
                     t_start = robot.now()
                     ex = explore(
                         smap, robot, iri, config=cfg, on_observation=observe, recorder=recorder
@@ -295,7 +315,14 @@ def run_demo(args: argparse.Namespace) -> int:
                         results.append(tidy)
                     row.phase_seconds["explore"] = round(time.monotonic() - t0, 1)
                     if smap.current_model(iri) is not None:
-                        todo.append((row, iri, sim_id))
+                        _progress(row)
+                        print(f"[{k}/{len(chosen)}] {name} from the map ...", file=sys.stderr)
+                        t1 = time.monotonic()
+                        op, cl = _from_map(
+                            row, smap, robot, iri, cfg=cfg, observe=observe, recorder=recorder
+                        )
+                        results += [op, cl]
+                        row.phase_seconds["reopen_close"] = round(time.monotonic() - t1, 1)
                 row.failure_mode = _first_failure(results)
                 row.seconds = round(time.monotonic() - t0, 1)
                 _evaluate(row, sim, sim_id, smap, iri)
@@ -304,21 +331,6 @@ def run_demo(args: argparse.Namespace) -> int:
                     smap.get_object(iri), smap.handles_of(iri), smap.current_model(iri)
                 )
                 rows.append(row)
-                _progress(row)
-            # pass 2: re-open and close each newly learned object from the map alone
-            for k, (row, iri, sim_id) in enumerate(todo, 1):
-                name = iri.rsplit("/", 1)[-1]
-                print(f"[map {k}/{len(todo)}] {name} ...", file=sys.stderr, flush=True)
-                t0 = time.monotonic()
-                op, cl = _from_map(
-                    row, smap, robot, iri, cfg=cfg, observe=observe, recorder=recorder
-                )
-                row.failure_mode = row.failure_mode or _first_failure([op, cl])
-                dt = time.monotonic() - t0
-                assert row.phase_seconds is not None
-                row.phase_seconds["reopen_close"] = round(dt, 1)
-                row.seconds = round(row.seconds + dt, 1)
-                _evaluate(row, sim, sim_id, smap, iri)
                 _progress(row)
         if args.json:
             print(json.dumps({"kitchen": args.kitchen, "objects": [r.as_json() for r in rows]}))

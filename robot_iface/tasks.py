@@ -33,6 +33,8 @@ from knowledge import (
     SemanticMap,
 )
 from mapping import (
+    FrontPlane,
+    HandleDetection,
     LinkSphere,
     ReconstructedPart,
     estimate_opening,
@@ -42,7 +44,7 @@ from mapping import (
     reconstruct_part,
     save_part,
 )
-from robot_iface.robot import Robot
+from robot_iface.robot import RGBDFrame, Robot
 from robot_iface.skills import (
     ArmGeometry,
     Box,
@@ -65,9 +67,18 @@ from robot_iface.skills._failure import SkillOutcome
 from robot_iface.skills._geometry import PART_SUFFIX
 from robot_iface.skills._grasp import gripper_pose_for_handle
 from robot_iface.skills._replay import Observation, ObservationHook
+from robot_iface.skills._scan import HandleView, look_for_handle
 from robot_iface.viz import Recorder, entity_name
 
-__all__ = ["TaskConfig", "TaskResult", "close", "explore", "left_open", "open"]
+__all__ = [
+    "TaskConfig",
+    "TaskResult",
+    "close",
+    "detect_handle",
+    "explore",
+    "left_open",
+    "open",
+]
 
 _DOOR_KINDS = ("cabinet_door", "refrigerator", "dishwasher", "oven", "room_door")
 
@@ -879,6 +890,67 @@ def log_handles(recorder: Recorder | None, robot: Robot, obj: str, poses: list[P
         return
     recorder.set_time(robot.now())
     recorder.log_detections(poses, path=handles_path(obj))
+
+
+def detect_handle(
+    smap: SemanticMap,
+    robot: Robot,
+    obj: str,
+    *,
+    recorder: Recorder | None = None,
+    seed: int = 0,
+    look_again: bool = True,
+) -> HandleView:
+    """Look for ``obj``'s handle with the combined detector; record what it found.
+
+    The head looks at the map's handle; the detector (``mapping.detect_handles``) runs on
+    the frame against the object's front from the map, re-fitted to the frame's points
+    (``robot_iface.eval._fronts.refine_front``); without a detection within 0.15 m of the
+    map's handle the robot looks again (``look_for_handle``: torso lowered, base backed
+    off, both put back). With a ``recorder``, every candidate (pose arrow, kind, score,
+    specular or not), the chosen one and the fronts used go to
+    ``map/{kitchen}/{object}/detected/...`` (``Recorder.log_handle_candidates``) at the
+    robot's time. The map is not changed.
+
+    Returns
+    -------
+    HandleView : the frame, the detections, the chosen one (or None) and the view used.
+    """
+    from mapping import detect_handles
+    from robot_iface.eval._fronts import refine_front
+
+    rec = smap.get_object(obj)
+    handle = smap.handle_of(obj)
+    if handle.pose is None or rec.pose is None or rec.size is None:
+        raise InvalidInputError(
+            f"object {obj} needs a front pose, a size and a handle pose in the map to look "
+            "for its handle"
+        )
+    X_front, size = rec.pose, [float(v) for v in rec.size]
+    used: dict[int, FrontPlane] = {}  # the front of each frame
+
+    def detect(frame: RGBDFrame) -> list[HandleDetection]:
+        front = refine_front(X_front, size, frame.point_cloud())
+        used[id(frame)] = front
+        return detect_handles(
+            frame.depth_m,
+            frame.rgb,
+            frame.intrinsics.matrix(),
+            frame.X_world_camera,
+            [front],
+            rng=np.random.default_rng([seed, 3]),
+        )
+
+    view = look_for_handle(
+        robot, handle.pose.position, detect, back_off_m=0.3 if look_again else 0.0
+    )
+    if recorder is not None and recorder.enabled:
+        recorder.set_time(robot.now())
+        front = used.get(id(view.frame))
+        recorder.log_handle_candidates(
+            rec.iri, rec.kitchen, view.detections, [front] if front else [], chosen=view.chosen
+        )
+    return view
 
 
 def log_reconstructed_part(

@@ -14,7 +14,10 @@ spawns one. Entity paths:
 - ``plots/posterior/{rigid,prismatic,revolute}`` and ``plots/force`` scalars;
 - ``robot/base``, ``robot/gripper`` transforms; ``robot/camera`` pinhole with ``rgb`` and
   ``depth`` images; ``robot/cloud`` points; ``detections/handles/{object}`` arrows (the
-  handles the tasks grasped).
+  handles the tasks grasped);
+- ``map/{kitchen}/{object}/detected/handles`` (the handle detector's candidates: pose
+  arrows labelled kind, geometric or specular (x arrow magenta) and score; ``.../chosen``
+  the one taken) and ``.../detected/fronts`` (outlines of the fronts it ran against).
 """
 
 from __future__ import annotations
@@ -37,6 +40,8 @@ MODEL_KINDS = ("rigid", "prismatic", "revolute")
 #: gRPC port of a spawned viewer (rerun's default).
 SPAWN_PORT = 9876
 _AXIS_COLORS = np.array([[230, 60, 60], [60, 200, 60], [60, 100, 230]], dtype=np.uint8)
+#: the x arrow of a specular (depth-hole) handle detection
+_SPECULAR_COLOR = np.array([250, 0, 250], dtype=np.uint8)
 _KIND_COLORS = {
     "drawer": (200, 170, 120),
     "cabinet_door": (150, 180, 210),
@@ -108,6 +113,20 @@ class Recorder:
 
     def log_detections(self, poses: Sequence[Pose], *, path: str = "detections/handles") -> None:
         """Detected handle poses (world frame)."""
+
+    def log_handle_candidates(
+        self,
+        object_iri: str,
+        kitchen_iri: str | None,
+        detections: Sequence[Any],
+        fronts: Sequence[Any] = (),
+        *,
+        chosen: Any = None,
+    ) -> None:
+        """What a handle detector found for an object: ``mapping.HandleDetection`` s (pose
+        arrows labelled with kind, score and specular or not) and the fronts it ran
+        against (``mapping.ScenePlane`` s, their polygons); ``chosen`` (one of the
+        detections, or None) is the one taken as the object's handle."""
 
     def log_part(
         self,
@@ -446,6 +465,48 @@ class RerunRecorder(Recorder):
             path,
             rr.Arrows3D(origins=origins, vectors=vectors, colors=colors)
             if origins
+            else rr.Clear(recursive=False),
+        )
+
+    def log_handle_candidates(
+        self,
+        object_iri: str,
+        kitchen_iri: str | None,
+        detections: Sequence[Any],
+        fronts: Sequence[Any] = (),
+        *,
+        chosen: Any = None,
+    ) -> None:
+        rr = self._rr
+        base = f"{object_path(object_iri, kitchen_iri)}/detected"
+        origins, vectors, colors, labels = [], [], [], []
+        for d in detections:
+            p = d.X_world_handle
+            R = _quat_matrix(p.quaternion)
+            tag = "specular" if d.specular else "geometric"
+            mark = "chosen " if d is chosen else ""
+            for k in range(3):
+                origins.append(np.asarray(p.position))
+                vectors.append(R[:, k] * 0.06)
+                colors.append(_AXIS_COLORS[k] if not d.specular or k else _SPECULAR_COLOR)
+                labels.append(f"{mark}{d.kind} ({tag}, {float(d.score):.2f})" if k == 0 else "")
+        self._log(
+            f"{base}/handles",
+            rr.Arrows3D(origins=origins, vectors=vectors, colors=colors, labels=labels)
+            if origins
+            else rr.Clear(recursive=False),
+        )
+        if chosen is not None:
+            self._pose_arrows(f"{base}/handles/chosen", chosen.X_world_handle, 0.1, chosen.kind)
+        strips = [
+            np.vstack([np.asarray(f.polygon_world), np.asarray(f.polygon_world)[:1]])
+            for f in fronts
+            if len(np.asarray(f.polygon_world)) >= 3
+        ]
+        self._log(
+            f"{base}/fronts",
+            rr.LineStrips3D(strips, colors=[(90, 200, 220)], radii=0.004)
+            if strips
             else rr.Clear(recursive=False),
         )
 

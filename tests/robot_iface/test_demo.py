@@ -50,10 +50,14 @@ def test_demo_learns_then_reopens_from_the_map_and_records(
     ents = _entities(rrd)
     assert any(e.startswith("/map/") for e in ents), sorted(ents)
     assert any("sim_time" in tl for tl in ents.values())
-    # the tasks recorded the handle where they grasped it and the part the re-open
-    # reconstructed (points and mesh); the robot (TaskRobot) its force and camera
+    # the tasks recorded the handle where they grasped it, the handle detector's
+    # candidates and the front it used, and the part the re-open reconstructed (points
+    # and mesh); the robot (TaskRobot) its force and camera
     for path in (
         f"/detections/handles/{OBJECT}",
+        f"/map/kitchen1/{OBJECT}/detected/handles",
+        f"/map/kitchen1/{OBJECT}/detected/handles/chosen",
+        f"/map/kitchen1/{OBJECT}/detected/fronts",
         f"/map/kitchen1/{OBJECT}/part",
         f"/map/kitchen1/{OBJECT}/part/mesh",
         "/plots/force",

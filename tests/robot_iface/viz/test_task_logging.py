@@ -72,6 +72,49 @@ def test_tasks_record_detected_handles_and_the_reconstructed_part(tmp_path: Path
     log_reconstructed_part(NullRecorder(), robot, obj, _drawer_part(), grasp)
 
 
+def test_handle_candidates_and_fronts_go_under_the_object(tmp_path: Path) -> None:
+    from mapping import HandleDetection
+    from robot_iface.eval._fronts import front_from_prior
+
+    X_front = Pose(np.array([1.0, 0.0, 0.7]), Q0)
+    front = front_from_prior(X_front, (0.5, 0.2))
+    dets = [
+        HandleDetection(
+            Pose(np.array([1.04, 0.0, 0.72]), Q0), "bar", 0.14, 0.02, False, 0.9,
+            np.zeros((0, 3)), front,
+        ),
+        HandleDetection(
+            Pose(np.array([1.04, 0.15, 0.6]), Q0), "knob", 0.03, 0.03, True, 0.4,
+            np.zeros((0, 3)), front,
+        ),
+    ]  # fmt: skip
+    rrd = tmp_path / "cands.rrd"
+    with RerunRecorder("test", rrd=rrd) as rec:
+        rec.set_time(1.0)
+        rec.log_handle_candidates(DRAWER, KITCHEN, dets, [front], chosen=dets[0])
+    ents = _entities(rrd)
+    base = "/map/kitchen1/drawer_a/detected"
+    for path in (f"{base}/handles", f"{base}/handles/chosen", f"{base}/fronts"):
+        assert path in ents, (path, sorted(ents))
+    labels = _labels(rrd, f"{base}/handles")
+    assert "chosen bar (geometric, 0.90)" in labels, labels
+    assert "knob (specular, 0.40)" in labels, labels
+    assert ents[f"{base}/handles"] == 1  # one row: 3 arrows per candidate
+
+
+def _labels(rrd: Path, path: str) -> list[str]:
+    out: list[str] = []
+    for chunk in RrdReader(rrd).stream().to_chunks():
+        if str(chunk.entity_path) != path:
+            continue
+        table = chunk.to_record_batch()
+        for name in table.schema.names:
+            if name.endswith("labels") or name.endswith("Text") or "label" in name.lower():
+                for cell in table.column(name).to_pylist():
+                    out += [str(v) for v in (cell or [])]
+    return out
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
