@@ -1531,8 +1531,9 @@ def _operate_known_object(
         )
 
     for segment in range(max(1, cfg.operate_max_segments)):
-        if segment:
-            # released part-way: the part may have moved on (a door falls open) or back
+        if segment or abs(q_cur - q_closed) > 2 * tol_q:
+            # released (part-way, or left open): it may have moved on (a door falls open,
+            # a light door swings to its stop) or back (a spring, a retracting arm)
             q_seen = locate_near(q_cur)
             if q_seen is not None and (q_seen - q_to) * way >= -tol_q:
                 q_cur = q_seen
@@ -1646,6 +1647,12 @@ def _plan_segment(  # noqa: PLR0917
     way = 1.0 if q_to >= q_cur else -1.0
     parts = cfg.operate_clear_rad if model.kind == "revolute" else cfg.operate_clear_m
     clear_ends = [q_to] + [q_cur + way * d for d in parts if d < abs(q_to - q_cur)]
+    # the part where it stands is an obstacle of the drive there (the map's box is closed)
+    world = CollisionWorld(
+        world.boxes,
+        np.concatenate([world.points_world, _swept_by_model(model, q_cur, q_cur, prior)]),
+        world.margin_m,
+    )
     best_plan: tuple[CoverageCandidate, Pose, float] | None = None
     best_gain = 0.0
     hands = [X_off, X_off @ _FLIP] if model.kind == "revolute" else [X_off]
