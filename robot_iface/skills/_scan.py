@@ -201,6 +201,7 @@ def scan_room(
     edge_margin_m: float = 0.03,
     write: bool = True,
     split_fronts: bool = True,
+    look_up: bool = True,
 ) -> ScanResult:
     """Scan the room from where the robot stands and write fronts and handles as the prior map.
 
@@ -228,6 +229,10 @@ def scan_room(
     write : False to scan without writing to the map.
     split_fronts : split the layout's fronts along their seams (``mapping.split_fronts``);
         a handle without a bounding door candidate takes its front from them.
+    look_up : when an individual front reaches the top border of a frame (a fridge or a
+        tall unit continuing above the view), take one more frame looking above it and
+        replace that front by the taller one the split finds with it
+        (:func:`_look_above_cut_fronts`); the other fronts keep the first split.
     """
     targets = (
         default_head_targets(robot)
@@ -271,6 +276,9 @@ def scan_room(
             [(f.depth_m, f.rgb, f.intrinsics.matrix(), f.X_world_camera) for f in frames],
             handles_world=np.array([d.X_world_handle.position for d in merged]).reshape(-1, 3),
         ).fronts
+        if look_up:
+            single, extra = _look_above_cut_fronts(robot, single, frames, merged)
+            frames += extra
     objects: list[ScannedObject] = []
     for i, det in enumerate(merged):
         # the kind from every view of this handle (a post is seen from some sides only)
@@ -443,3 +451,95 @@ def look_for_handle(
 
 def _with_tries(view: HandleView, tried: int) -> HandleView:
     return HandleView(view.frame, view.detections, view.chosen, view.view, tried)
+
+
+def _seen_at_top(front: mapping.FrontPlane, frames: Sequence[RGBDFrame], rows: int = 3) -> float:
+    """Highest point (world z, m) of ``front`` seen in the top ``rows`` image rows of any
+    frame (the front continues above that view), or NaN when no frame shows it there."""
+    top = float("nan")
+    for f in frames:
+        pts = mapping.depth_to_points_world(
+            f.depth_m[:rows], f.intrinsics.matrix(), f.X_world_camera
+        )
+        if len(pts) == 0:
+            continue
+        on = np.abs(front.signed_distance(pts)) < 0.02
+        on &= front.contains(pts, margin_m=-0.03)
+        if np.count_nonzero(on) >= 8:
+            z = float(np.max(pts[on, 2]))
+            top = z if not np.isfinite(top) or z > top else top
+    return top
+
+
+def _look_above_cut_fronts(
+    robot: Robot,
+    fronts: Sequence[mapping.FrontPlane],
+    frames: Sequence[RGBDFrame],
+    handles: Sequence[mapping.HandleDetection],
+    *,
+    look_above_m: float = 0.35,
+) -> tuple[tuple[mapping.FrontPlane, ...], list[RGBDFrame]]:
+    """Fronts cut by the top of the view, seen again from a frame looking above them.
+
+    A front seen in the top rows of a frame continues above the view (the scan's frames
+    see a 1.85 m fridge only up to about 1.3 m). For each such front the head looks
+    ``look_above_m`` above the highest point seen; the run planes are fused and split
+    again with every frame, and the cut front is replaced by the new front on its plane
+    that overlaps it across (80 % of either's width), starts at about its bottom (10 cm)
+    and reaches at least 5 cm higher. Every other front keeps the first split (more
+    frames, seen obliquely from the high view, add false seams elsewhere).
+
+    Returns
+    -------
+    (fronts, the extra frames taken).
+    """
+    cut = [(f, _seen_at_top(f, frames)) for f in fronts]
+    cut = [(f, z) for f, z in cut if np.isfinite(z)]
+    targets: list[npt.NDArray[np.float64]] = []
+    for f, z in cut:
+        t = f.X_world_plane.position.copy()
+        t[2] = z + look_above_m
+        if all(float(np.linalg.norm(t - o)) > 0.3 for o in targets):
+            targets.append(t)
+    if not targets:
+        return tuple(fronts), []
+    extra: list[RGBDFrame] = []
+    for t in targets:
+        robot.point_head(t)
+        extra.append(robot.capture())
+    every = [*frames, *extra]
+    layout = mapping.scan_layout(
+        [(f.depth_m, f.intrinsics.matrix(), f.X_world_camera) for f in every]
+    )
+    again = mapping.split_fronts(
+        layout,
+        [(f.depth_m, f.rgb, f.intrinsics.matrix(), f.X_world_camera) for f in every],
+        handles_world=np.array([d.X_world_handle.position for d in handles]).reshape(-1, 3),
+    ).fronts
+    out = list(fronts)
+    for f, _ in cut:
+        y0, y1, z0, z1 = _span(f, f)
+        best: mapping.FrontPlane | None = None
+        for g in again:
+            if float(g.normal @ f.normal) < 0.99 or abs(g.offset - f.offset) > 0.03:
+                continue
+            gy0, gy1, gz0, gz1 = _span(g, f)
+            overlap = min(y1, gy1) - max(y0, gy0)
+            if overlap < 0.8 * max(y1 - y0, gy1 - gy0) or abs(gz0 - z0) > 0.1:
+                continue
+            if gz1 > z1 + 0.05 and (best is None or gz1 > _span(best, f)[3]):
+                best = g
+        if best is not None:
+            out[out.index(f)] = best
+    return tuple(out), extra
+
+
+def _span(front: mapping.FrontPlane, ref: mapping.FrontPlane) -> tuple[float, float, float, float]:
+    """(y min, y max, z min, z max) of ``front``'s polygon in ``ref``'s plane frame, m."""
+    yz = ref.to_plane(front.polygon_world)[:, 1:]
+    return (
+        float(yz[:, 0].min()),
+        float(yz[:, 0].max()),
+        float(yz[:, 1].min()),
+        float(yz[:, 1].max()),
+    )

@@ -62,7 +62,8 @@ def test_scan_finds_fronts_and_reachable_handles(
 ) -> None:
     result, _ = scanned
     assert len(result.layout.fronts) >= 1
-    assert len(result.frames) == 4
+    # four head targets, plus one looking above the upper cabinet (cut by the high view)
+    assert len(result.frames) == 5
     errors = _handle_errors(result, robot)
     print("handle errors (m):", {k: round(v, 4) for k, v in errors.items()})
     within = [e <= 0.03 for e in errors.values()]
@@ -218,8 +219,10 @@ def test_from_the_start_pose_the_leaf_is_found_with_its_bottom_hidden(robot: Sim
 # --- the five seed kitchens: individual fronts, handle precision and recall -------------------
 
 #: Fronts found right (IoU >= 0.7 against the spec's rectangle, one-to-one) in each
-#: kitchen, 22 of 29 (18 before the lip trim and the cut between two handles). The rest,
-#: and why, in docs/perception.md: both fridges are seen only up to about 1.3 m;
+#: kitchen, 23 of 29 (18 before the lip trim and the cut between two handles, 22 before
+#: looking above cut fronts). The rest,
+#: and why, in docs/perception.md: kitchen5's fridge is split at its handle in the second
+#: split (kitchen2's is right since the scan looks above fronts cut by the view);
 #: kitchen4's middle drawer merges with the fixed panel below it (no handle, a 2 mm gap);
 #: kitchen5's right-top drawer is at the edge of the view; the upper cabinets are seen in
 #: part.
@@ -231,7 +234,8 @@ SEPARATED = {
         "cabinet_door_middle",
         "dishwasher",
     ),
-    "kitchen2": ("drawer_top", "drawer_pots", "door_left_hinged", "door_right_hinged"),
+    # the fridge (1.85 m tall) only with the extra frame looking above it (look_up)
+    "kitchen2": ("fridge", "drawer_top", "drawer_pots", "door_left_hinged", "door_right_hinged"),
     "kitchen3": ("drawer_heavy", "drawer_upper", "door_right_hinged", "door_left_hinged"),
     "kitchen4": ("drawer_top", "door_left_hinged"),
     "kitchen5": (
@@ -282,7 +286,7 @@ def test_each_front_of_a_counter_run_gets_its_own_polygon(kitchen_scans) -> None
             assert err <= 0.07, (name, obj_name, err)  # measured <= 6.3 cm
         # before the split, each counter run was one front
         assert len(result.fronts) > len(result.layout.fronts), name
-    assert right_total >= 22
+    assert right_total >= 23  # 22 before look_up (kitchen2's fridge: IoU 0.63 -> 0.95)
 
 
 def test_handle_precision_and_recall_over_the_seed_kitchens(kitchen_scans) -> None:
