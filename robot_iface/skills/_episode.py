@@ -1608,6 +1608,13 @@ def _operate_known_object(
         )
         disagrees = disagrees or r.disagrees
         q_cur = r.q_reached
+        if r.failure in (FailureMode.SLIPPED_AT_START, FailureMode.SLIPPED_DURING_MOTION):
+            # the handle slipped out: a door falling open may have gone on to the goal
+            motion.safe_stop(q_home)
+            q_seen = locate_near(q_cur)
+            if q_seen is not None and (q_seen - q_to) * way >= -tol_q:
+                q_cur = q_seen
+                return end(None, f"reached (slipped, the part moved on to {q_seen:.3f})")
         if r.failure is not None or abs(q_to - q_cur) <= tol_q:
             return end(r.failure, r.detail)
         motion.safe_stop(q_home)
