@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import numpy.typing as npt
@@ -518,20 +519,50 @@ def _look_above_cut_fronts(
     ).fronts
     out = list(fronts)
     for f, _ in cut:
-        y0, y1, z0, z1 = _span(f, f)
-        best: mapping.FrontPlane | None = None
-        for g in again:
-            if float(g.normal @ f.normal) < 0.99 or abs(g.offset - f.offset) > 0.03:
-                continue
-            gy0, gy1, gz0, gz1 = _span(g, f)
-            overlap = min(y1, gy1) - max(y0, gy0)
-            if overlap < 0.8 * max(y1 - y0, gy1 - gy0) or abs(gz0 - z0) > 0.1:
-                continue
-            if gz1 > z1 + 0.05 and (best is None or gz1 > _span(best, f)[3]):
-                best = g
-        if best is not None:
-            out[out.index(f)] = best
+        taller = _taller_front(f, again)
+        if taller is not None:
+            out[out.index(f)] = taller
     return tuple(out), extra
+
+
+def _taller_front(
+    cut: mapping.FrontPlane, again: Sequence[mapping.FrontPlane]
+) -> mapping.FrontPlane | None:
+    """The front of the second split that continues ``cut`` upwards, or ``None``.
+
+    Candidates lie on ``cut``'s plane and overlap it across (80 % of either's width).
+    Stacked candidates separated by a cut *inside* ``cut`` (below its top, with a gap of
+    at most 5 cm) are one front: the first split, which saw that part as well, found no
+    seam there. The stack must start within 10 cm of ``cut``'s bottom and reach at least
+    5 cm above its top.
+    """
+    y0, y1, z0, z1 = _span(cut, cut)
+    column = []
+    for g in again:
+        if float(g.normal @ cut.normal) < 0.99 or abs(g.offset - cut.offset) > 0.03:
+            continue
+        gy0, gy1, gz0, gz1 = _span(g, cut)
+        if min(y1, gy1) - max(y0, gy0) >= 0.8 * max(y1 - y0, gy1 - gy0):
+            column.append((gz0, gz1, g))
+    column.sort(key=lambda c: c[0])
+    for i, (bottom, top, _) in enumerate(column):
+        if abs(bottom - z0) > 0.1:
+            continue
+        stack = [column[i][2]]
+        for nb, nt, g in column[i + 1 :]:
+            if nb - top > 0.05 or nb > z1:
+                break
+            stack.append(g)
+            top = max(top, nt)
+        if top <= z1 + 0.05:
+            continue
+        if len(stack) == 1:
+            return stack[0]
+        polygon = np.vstack([g.polygon_world for g in stack])
+        n_points = sum(g.n_points for g in stack)
+        merged = mapping.ScenePlane.from_polygon("front", cut.normal, polygon, n_points)
+        return cast(mapping.FrontPlane, merged.with_kind("front"))
+    return None
 
 
 def _span(front: mapping.FrontPlane, ref: mapping.FrontPlane) -> tuple[float, float, float, float]:

@@ -219,10 +219,8 @@ def test_from_the_start_pose_the_leaf_is_found_with_its_bottom_hidden(robot: Sim
 # --- the five seed kitchens: individual fronts, handle precision and recall -------------------
 
 #: Fronts found right (IoU >= 0.7 against the spec's rectangle, one-to-one) in each
-#: kitchen, 23 of 29 (18 before the lip trim and the cut between two handles, 22 before
-#: looking above cut fronts). The rest,
-#: and why, in docs/perception.md: kitchen5's fridge is split at its handle in the second
-#: split (kitchen2's is right since the scan looks above fronts cut by the view);
+#: kitchen, 24 of 29 (18 before the lip trim and the cut between two handles, 22 before
+#: looking above cut fronts: both fridges). The rest, and why, in docs/perception.md:
 #: kitchen4's middle drawer merges with the fixed panel below it (no handle, a 2 mm gap);
 #: kitchen5's right-top drawer is at the edge of the view; the upper cabinets are seen in
 #: part.
@@ -239,6 +237,7 @@ SEPARATED = {
     "kitchen3": ("drawer_heavy", "drawer_upper", "door_right_hinged", "door_left_hinged"),
     "kitchen4": ("drawer_top", "door_left_hinged"),
     "kitchen5": (
+        "fridge",  # look_up, and its two pieces of the second split stacked
         "drawer_top",
         "drawer_middle",
         "drawer_heavy",
@@ -286,7 +285,7 @@ def test_each_front_of_a_counter_run_gets_its_own_polygon(kitchen_scans) -> None
             assert err <= 0.07, (name, obj_name, err)  # measured <= 6.3 cm
         # before the split, each counter run was one front
         assert len(result.fronts) > len(result.layout.fronts), name
-    assert right_total >= 23  # 22 before look_up (kitchen2's fridge: IoU 0.63 -> 0.95)
+    assert right_total >= 24  # 22 before look_up (the fridges: IoU 0.63 / 0.62 -> 0.95 / 0.94)
 
 
 def test_handle_precision_and_recall_over_the_seed_kitchens(kitchen_scans) -> None:
