@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from articulation import ArticulationModel, FloatArray, Pose
+from articulation.errors import InvalidInputError
 from robot_iface.control import (
     FollowResult,
     JointTrajectoryFollower,
@@ -62,7 +63,8 @@ class ReplayConfig:
     max_joint_jump_rad : consecutive IK solutions further apart than this are an IK branch
         flip: the replay is refused before moving.
     force_limit_n : a wrist force above this ...
-    force_time_s : ... for this long stops the replay (too heavy / the model disagrees);
+    force_time_s : ... for this long stops the replay (too heavy / the model disagrees;
+        compliant mode: only with less than ``progress_m`` of motion in that time);
         within ``reach_tolerance_m`` of the goal it is the end stop there (reached).
     slip_aperture_m : a gripper closing below this has lost the handle.
     disagreement_m : the hand further than this from the model's path (after the grasp
@@ -126,6 +128,29 @@ class ReplayConfig:
     free_force_n: float = 0.5
     free_travel_m: float = 0.04
     stall_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        positive = {
+            "step_m": self.step_m,
+            "force_limit_n": self.force_limit_n,
+            "admittance_m_per_ns": self.admittance_m_per_ns,
+            "progress_m": self.progress_m,
+            "free_travel_m": self.free_travel_m,
+            "stall_s": self.stall_s,
+        }
+        bad = [f"{k}={v}" for k, v in positive.items() if not (np.isfinite(v) and v > 0)]
+        if bad:
+            raise InvalidInputError(f"ReplayConfig: these must be finite and > 0: {bad}")
+        if not 0 <= self.max_offset_m < self.disagreement_m:
+            raise InvalidInputError(
+                "ReplayConfig: 0 <= max_offset_m < disagreement_m must hold (a yielded path "
+                f"is not a disagreement; got {self.max_offset_m} and {self.disagreement_m})"
+            )
+        if not self.pull_force_n < self.force_limit_n <= self.force_ceiling_n:
+            raise InvalidInputError(
+                "ReplayConfig: pull_force_n < force_limit_n <= force_ceiling_n must hold "
+                f"(got {self.pull_force_n}, {self.force_limit_n}, {self.force_ceiling_n})"
+            )
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -239,6 +264,12 @@ def follow_model(
 
     The grasp offset (current gripper pose against the model pose at the current
     configuration) is kept, so a grasp a little off the learned one still tracks the path.
+    With ``config.compliant`` (the default) the path yields to the wrist force across it
+    (a bounded offset) and the reference slows under a rising pull, so a model a few
+    millimetres off does not load the part and the grasp; a force stop needs the force
+    high without progress. The handle is lost (a slip) when the gripper closes or opens,
+    when the hand travels ``free_travel_m`` without feeling the part, or leaves the path
+    with no force at the wrist.
     The replay has reached ``q_to`` when the handle is within ``reach_tolerance_m`` of it
     (or stopped at an end stop within ``end_stop_m``); it stops at once when the hand
     leaves the model's path by ``disagreement_m`` (``disagrees``); after a slip it grasps

@@ -6,6 +6,7 @@ a hand that feels nothing while it moves has lost the part."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from articulation import PrismaticModel
 from robot_iface.robot import Wrench
@@ -97,3 +98,14 @@ def test_local_ik_tracks_a_nearby_pose_and_refuses_an_unreachable_one() -> None:
     assert float(np.max(np.abs(q - q0))) < 0.2  # stays on the seed's branch
     far = X.__class__(np.array([5.0, 0.0, 0.8]), X.quaternion)
     assert local_ik(robot, far, q0) is None
+
+
+def test_replay_config_refuses_inconsistent_bounds() -> None:
+    from articulation.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError, match="max_offset_m < disagreement_m"):
+        ReplayConfig(max_offset_m=0.05, disagreement_m=0.04)
+    with pytest.raises(InvalidInputError, match="pull_force_n < force_limit_n"):
+        ReplayConfig(pull_force_n=50.0)
+    with pytest.raises(InvalidInputError, match="finite and > 0"):
+        ReplayConfig(stall_s=0.0)
