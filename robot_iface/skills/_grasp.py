@@ -176,7 +176,7 @@ def grasp_handle(
     robot = motion.robot
     robot.open_gripper()
     motion.released()
-    best: tuple[Pose, FloatArray, float] | None = None
+    options: list[tuple[Pose, FloatArray, float]] = []
     for flip in (False, True):
         X_grasp = gripper_pose_for_handle(X_world_handle, flip=flip)
         X_pre = X_grasp @ Pose(np.array([0.0, 0.0, -cfg.pregrasp_distance_m]))
@@ -192,9 +192,8 @@ def grasp_handle(
         cost = float(np.max(np.abs(q_in - q_pre)))
         if cfg.seed_turn and q_seed is not None:
             cost = float(np.max(np.abs(q_pre - np.asarray(q_seed, dtype=np.float64))))
-        if best is None or cost < best[2]:
-            best = (X_grasp, q_pre, cost)
-    if best is None:
+        options.append((X_grasp, q_pre, cost))
+    if not options:
         return GraspResult(
             FailureMode.IK_FAILURE,
             None,
@@ -202,8 +201,10 @@ def grasp_handle(
             0.0,
             "no IK solution for the pre-grasp and grasp poses",
         )
-    X_grasp, q_pre, _ = best
-    if not motion.move_joints(q_pre):
+    # the cheaper hand turn first; the other if the arm finds no path to its pre-grasp
+    options.sort(key=lambda o: o[2])
+    chosen = next((o for o in options if motion.move_joints(o[1])), None)
+    if chosen is None:
         return GraspResult(
             FailureMode.IK_FAILURE,
             None,
@@ -211,6 +212,7 @@ def grasp_handle(
             0.0,
             "no collision-free path to the pre-grasp pose",
         )
+    X_grasp = chosen[0]
     motion.hold(motion.config.settle_s)
     f0 = np.asarray(robot.wrist_wrench().force).copy()
 
