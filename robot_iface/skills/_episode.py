@@ -1531,9 +1531,13 @@ def _operate_known_object(
         )
 
     for segment in range(max(1, cfg.operate_max_segments)):
-        if segment or abs(q_cur - q_closed) > 2 * tol_q:
-            # released (part-way, or left open): it may have moved on (a door falls open,
-            # a light door swings to its stop) or back (a spring, a retracting arm)
+        left_open_door = model.kind == "revolute" and abs(q_cur - q_closed) > 2 * tol_q
+        if segment or left_open_door:
+            # released (part-way, or a door left open): it may have moved on (a door falls
+            # open, a light door swings to its stop) or back (a spring, a retracting arm).
+            # A drawer left open stays where it was left, and the plane match of a drawer
+            # pulled far out (its front low in the view) can settle on the carcass near
+            # closed instead: it is not looked for before the first piece.
             q_seen = locate_near(q_cur)
             if q_seen is not None and (q_seen - q_to) * way >= -tol_q:
                 q_cur = q_seen
