@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -395,8 +396,15 @@ class SimRobot:
         )
         return BasePose(x, y, yaw)
 
-    def _blocked(self) -> bool:
+    def _contacts(self) -> dict[tuple[int, int, int], float]:
+        """Penetrating contacts that stop the base: (robot link, body, link) -> depth (m, < 0)."""
         c = self.world.client
+        out: dict[tuple[int, int, int], float] = {}
+
+        def add(cp: Any) -> None:
+            key = (int(cp[3]), int(cp[2]), int(cp[4]))
+            out[key] = min(out.get(key, 0.0), float(cp[8]))
+
         static = (
             self.world.structure,
             *self.world.bodies.values(),
@@ -406,14 +414,20 @@ class SimRobot:
             for cp in p.getContactPoints(self.body, other, physicsClientId=c):
                 gripper_on_handle = cp[3] in self._gripper_links and cp[4] == HANDLE_LINK
                 if not gripper_on_handle and cp[8] < -5e-4:
-                    return True
+                    add(cp)
         # the arm may push a room door's leaf or lever aside; the base may not touch them
         for other in self.world.doors.bodies.values():
             for cp in p.getContactPoints(self.body, other, physicsClientId=c):
                 arm_on_door = cp[3] in self._arm_links and cp[4] >= 0
                 if not arm_on_door and cp[8] < -5e-4:
-                    return True
-        return False
+                    add(cp)
+        return out
+
+    def _blocked(self, before: dict[tuple[int, int, int], float] | None = None) -> bool:
+        """A new penetrating contact, or one deeper than it was ``before`` the drive (a base
+        that starts touching something, e.g. a door swung against it, may drive away)."""
+        before = before or {}
+        return any(depth < before.get(key, 0.0) - 5e-4 for key, depth in self._contacts().items())
 
     def move_base(self, target: BasePose, *, timeout_s: float = 30.0) -> bool:
         """Drive straight to ``target`` (holonomic); False if blocked by the kitchen or too slow.
@@ -427,6 +441,7 @@ class SimRobot:
         duration = max(distance / BASE_SPEED_M_S, abs(d_yaw) / BASE_YAW_RATE_RAD_S, 1e-6)
         n = max(1, math.ceil(duration / self.world.time_step_s))
         t0 = self.now()
+        touching = self._contacts()
         for i in range(1, n + 1):
             s = i / n
             self._base_target = np.array(
@@ -438,7 +453,7 @@ class SimRobot:
             )
             self._hold_actuators()
             self._substep()
-            if self._blocked():
+            if self._blocked(touching):
                 return self._stop_base()
             if self.now() - t0 > timeout_s:
                 return self._stop_base()

@@ -1323,7 +1323,11 @@ def _drive_path(
     from scipy.spatial import cKDTree
 
     step = 0.1
-    radius = min(cfg.placement.footprint_half_size_m) + cfg.placement.clearance_m
+    # the base turns on the way: its corners sweep the circle through them
+    radius = max(
+        min(cfg.placement.footprint_half_size_m) + cfg.placement.clearance_m,
+        float(np.hypot(*cfg.placement.footprint_half_size_m)),
+    )
     obstacles = _obstacles_2d(world, extra, cfg.placement)
     tree = cKDTree(obstacles) if len(obstacles) else None
 
@@ -1410,10 +1414,18 @@ def _drive(  # noqa: PLR0917
         dyaw = float(np.angle(np.exp(1j * (target.yaw - start_yaw))))
         for k, p in enumerate(path[1:-1], start=1):
             yaw = start_yaw + dyaw * k / (len(path) - 1)
-            if not robot.move_base(BasePose(float(p[0]), float(p[1]), yaw)):
+            # turning while leaving a tight spot swings the base's corners into what is near
+            # (a door that swung against the base): then translate, and turn further on
+            if not robot.move_base(BasePose(float(p[0]), float(p[1]), yaw)) and not (
+                robot.move_base(BasePose(float(p[0]), float(p[1]), robot.base_pose().yaw))
+            ):
                 _log.info("blocked on the way round at %s", np.round(p, 2))
                 break
     if robot.move_base(target):
+        return True
+    # turning on the way swept the base into something: turn where it stands, then go
+    here = robot.base_pose()
+    if robot.move_base(BasePose(here.x, here.y, target.yaw)) and robot.move_base(target):
         return True
     _log.info(
         "drive to %s blocked at %s (path %s)",

@@ -70,6 +70,16 @@ def test_base_drives_in_free_space_and_is_blocked_by_the_counter(robot: SimRobot
     # The counter fronts are at y = 2.8; the base is 0.56 m square.
     assert not robot.move_base(BasePose(1.2, 2.9, 1.5707963))
     assert 2.2 < robot.base_pose().y < 2.6
+    # touching the counter where it was blocked, the base may not push further in, but it
+    # may drive away (a door that swung against the base does not pin it)
+    blocked = robot.base_pose()
+    touching = BasePose(blocked.x, blocked.y + 0.01, blocked.yaw)
+    robot.reset_base(touching)  # 1 cm further: pressed into the counter
+    robot.step(0.05)
+    assert not robot.move_base(BasePose(touching.x, touching.y + 0.05, touching.yaw))
+    assert robot.base_pose().y == pytest.approx(touching.y, abs=0.01)
+    assert robot.move_base(BasePose(touching.x, touching.y - 0.3, touching.yaw))
+    assert robot.base_pose().y == pytest.approx(touching.y - 0.3, abs=0.01)
 
 
 def test_torso_and_gripper(robot: SimRobot) -> None:
