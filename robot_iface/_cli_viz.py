@@ -42,6 +42,10 @@ def run_viz(args: argparse.Namespace) -> int:
         rec.set_time(0.0)
         objects = smap.list_objects()
         rec.log_map(smap)
-    target = args.rrd or args.rerun_connect or "a spawned viewer"
-    print(f"{len(objects)} objects -> {target}")
+    viewer = getattr(rec, "viewer", None)
+    spawned = f"a spawned viewer (pid {viewer.pid}, left open)" if viewer else "a viewer"
+    targets = [str(t) for t in (args.rrd, args.rerun_connect) if t is not None]
+    if args.rerun_spawn:
+        targets.append(spawned)
+    print(f"{len(objects)} objects -> {', '.join(targets)}")
     return 0

@@ -33,6 +33,7 @@ import numpy as np
 
 from articulation import FloatArray, Pose
 from robot_iface.viz._paths import entity_name, object_path
+from robot_iface.viz._viewer import ViewerProcess, spawn_viewer
 
 __all__ = ["NullRecorder", "Recorder", "RerunRecorder", "sample_model"]
 
@@ -158,6 +159,19 @@ def _quat_matrix(q: FloatArray) -> FloatArray:
     )
 
 
+def _axis_arrows(poses: Sequence[Pose], length: float) -> tuple[list[FloatArray], list[FloatArray]]:
+    """The x, y and z axis arrows of each pose in turn: origins and vectors (metres, world
+    frame), three of each per pose."""
+    origins: list[FloatArray] = []
+    vectors: list[FloatArray] = []
+    for pose in poses:
+        R = _quat_matrix(pose.quaternion)
+        for k in range(3):
+            origins.append(np.asarray(pose.position))
+            vectors.append(R[:, k] * length)
+    return origins, vectors
+
+
 def sample_model(model: Any, handle_position: FloatArray | None, *, n: int = 32) -> FloatArray:
     """Positions along a stored model over its configuration range, (n, 3) metres.
 
@@ -217,8 +231,12 @@ class RerunRecorder(Recorder):
     rrd : write the recording to this ``.rrd`` file.
     connect : stream to a viewer at this gRPC URL (e.g. ``rerun+http://127.0.0.1:9876/proxy``).
     spawn : start a viewer (the ``rerun`` executable on the ``PATH``) listening on
-        ``spawn_port``, and stream to it.
+        127.0.0.1:``spawn_port``, and stream to it. The recorder owns the viewer it started
+        (``viewer``): ``close`` stops it unless ``keep_viewer``. A viewer already listening
+        on the port is used instead and never stopped (``viewer`` is None).
     spawn_port : the spawned viewer's gRPC port.
+    keep_viewer : leave the spawned viewer running after ``close`` (the CLI does, for the
+        person watching); ``viewer.stop()`` stops it later.
     recording_id : groups streams of one run.
     """
 
@@ -232,8 +250,13 @@ class RerunRecorder(Recorder):
         connect: str | None = None,
         spawn: bool = False,
         spawn_port: int = SPAWN_PORT,
+        keep_viewer: bool = False,
         recording_id: str | None = None,
     ) -> None:
+        if rrd is None and connect is None and not spawn:
+            raise ValueError("a RerunRecorder needs rrd, connect or spawn")
+        if spawn and not 0 < int(spawn_port) < 65536:
+            raise ValueError(f"spawn_port must be a TCP port 1..65535 (got {spawn_port})")
         import rerun as rr
 
         from robot_iface.viz._blueprint import default_blueprint
@@ -248,14 +271,17 @@ class RerunRecorder(Recorder):
             sinks.append(rr.FileSink(str(rrd)))
         if connect is not None:
             sinks.append(rr.GrpcSink(connect))
+        #: the viewer this recorder started (``spawn``), or None
+        self.viewer: ViewerProcess | None = None
+        self._keep_viewer = bool(keep_viewer)
         if spawn:
-            if not 0 < int(spawn_port) < 65536:
-                raise ValueError(f"spawn_port must be a TCP port 1..65535 (got {spawn_port})")
-            rr.spawn(port=int(spawn_port), connect=False, recording=self.rec)
+            self.viewer = spawn_viewer(int(spawn_port))
             sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{int(spawn_port)}/proxy"))
-        if not sinks:
-            raise ValueError("a RerunRecorder needs rrd, connect or spawn")
-        self.rec.set_sinks(*sinks, default_blueprint=bp)
+        try:
+            self.rec.set_sinks(*sinks, default_blueprint=bp)
+        except BaseException:
+            self._stop_viewer()
+            raise
         self._t = 0.0
         self._closed = False
         self.rec.log("map", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
@@ -265,8 +291,16 @@ class RerunRecorder(Recorder):
             if self._closed:
                 return
             self._closed = True
-            self.rec.flush()
-            self.rec.disconnect()
+            try:
+                self.rec.flush()
+                self.rec.disconnect()
+            finally:
+                if not self._keep_viewer:
+                    self._stop_viewer()
+
+    def _stop_viewer(self) -> None:
+        if self.viewer is not None:
+            self.viewer.stop()
 
     def _log(self, path: str, *archetypes: Any, static: bool = False) -> None:
         with self._lock:
@@ -282,9 +316,7 @@ class RerunRecorder(Recorder):
     # the map --------------------------------------------------------------------------------
     def log_map(self, smap: Any) -> None:
         for obj in smap.list_objects():
-            handles = smap.handles_of(obj.iri)
-            model = smap.current_model(obj.iri)
-            self.log_object(obj, handles, model)
+            self.log_object(obj, smap.handles_of(obj.iri), smap.current_model(obj.iri))
 
     def log_object(self, obj: Any, handles: Sequence[Any] = (), model: Any = None) -> None:
         rr = self._rr
@@ -318,16 +350,27 @@ class RerunRecorder(Recorder):
 
     def _pose_arrows(self, path: str, pose: Pose, length: float, label: str | None = None) -> None:
         rr = self._rr
-        R = _quat_matrix(pose.quaternion)
-        origin = np.asarray(pose.position)
+        origins, vectors = _axis_arrows([pose], length)
         self._log(
             path,
             rr.Arrows3D(
-                origins=[origin] * 3,
-                vectors=[R[:, k] * length for k in range(3)],
+                origins=origins,
+                vectors=vectors,
                 colors=_AXIS_COLORS,
                 labels=[label, None, None] if label else None,
             ),
+        )
+
+    def _log_or_clear(self, path: str, archetype: Any) -> None:
+        """Log ``archetype``, or clear ``path`` (not its children) when it is None: an
+        empty set of detections replaces the last one."""
+        self._log(path, archetype if archetype is not None else self._rr.Clear(recursive=False))
+
+    def _transform(self, X_parent_child: Pose) -> Any:
+        rr = self._rr
+        return rr.Transform3D(
+            translation=X_parent_child.position,
+            quaternion=rr.Quaternion(xyzw=X_parent_child.quaternion),
         )
 
     def _log_model(self, base: str, model: Any, handle_pos: FloatArray | None) -> None:
@@ -413,7 +456,7 @@ class RerunRecorder(Recorder):
             q = Pose.from_xyz_rpy((float(base.x), float(base.y), 0.0), (0.0, 0.0, float(base.yaw)))
             self._log(
                 "robot/base",
-                rr.Transform3D(translation=q.position, quaternion=rr.Quaternion(xyzw=q.quaternion)),
+                self._transform(q),
                 rr.Boxes3D(
                     half_sizes=[[0.3, 0.3, 0.15]],
                     centers=[[0.0, 0.0, 0.15]],
@@ -423,9 +466,7 @@ class RerunRecorder(Recorder):
         if gripper is not None:
             self._log(
                 "robot/gripper",
-                rr.Transform3D(
-                    translation=gripper.position, quaternion=rr.Quaternion(xyzw=gripper.quaternion)
-                ),
+                self._transform(gripper),
                 rr.Arrows3D(origins=[[0, 0, 0]] * 3, vectors=np.eye(3) * 0.06, colors=_AXIS_COLORS),
             )
 
@@ -435,7 +476,7 @@ class RerunRecorder(Recorder):
         k = frame.intrinsics
         self._log(
             "robot/camera",
-            rr.Transform3D(translation=X.position, quaternion=rr.Quaternion(xyzw=X.quaternion)),
+            self._transform(X),
             rr.Pinhole(
                 image_from_camera=k.matrix(),
                 width=int(k.width),
@@ -453,19 +494,11 @@ class RerunRecorder(Recorder):
             self._log(path, self._rr.Points3D(pts, radii=0.003))
 
     def log_detections(self, poses: Sequence[Pose], *, path: str = "detections/handles") -> None:
-        rr = self._rr
-        origins, vectors, colors = [], [], []
-        for p in poses:
-            R = _quat_matrix(p.quaternion)
-            for k in range(3):
-                origins.append(np.asarray(p.position))
-                vectors.append(R[:, k] * 0.06)
-                colors.append(_AXIS_COLORS[k])
-        self._log(
+        origins, vectors = _axis_arrows(poses, 0.06)
+        colors = [_AXIS_COLORS[k % 3] for k in range(len(origins))]
+        self._log_or_clear(
             path,
-            rr.Arrows3D(origins=origins, vectors=vectors, colors=colors)
-            if origins
-            else rr.Clear(recursive=False),
+            self._rr.Arrows3D(origins=origins, vectors=vectors, colors=colors) if origins else None,
         )
 
     def log_handle_candidates(
@@ -479,22 +512,19 @@ class RerunRecorder(Recorder):
     ) -> None:
         rr = self._rr
         base = f"{object_path(object_iri, kitchen_iri)}/detected"
-        origins, vectors, colors, labels = [], [], [], []
+        origins, vectors = _axis_arrows([d.X_world_handle for d in detections], 0.06)
+        colors: list[Any] = []
+        labels: list[str] = []
         for d in detections:
-            p = d.X_world_handle
-            R = _quat_matrix(p.quaternion)
             tag = "specular" if d.specular else "geometric"
             mark = "chosen " if d is chosen else ""
-            for k in range(3):
-                origins.append(np.asarray(p.position))
-                vectors.append(R[:, k] * 0.06)
-                colors.append(_AXIS_COLORS[k] if not d.specular or k else _SPECULAR_COLOR)
-                labels.append(f"{mark}{d.kind} ({tag}, {float(d.score):.2f})" if k == 0 else "")
-        self._log(
+            colors += [_SPECULAR_COLOR if d.specular else _AXIS_COLORS[0], *_AXIS_COLORS[1:]]
+            labels += [f"{mark}{d.kind} ({tag}, {float(d.score):.2f})", "", ""]
+        self._log_or_clear(
             f"{base}/handles",
             rr.Arrows3D(origins=origins, vectors=vectors, colors=colors, labels=labels)
             if origins
-            else rr.Clear(recursive=False),
+            else None,
         )
         if chosen is not None:
             self._pose_arrows(f"{base}/handles/chosen", chosen.X_world_handle, 0.1, chosen.kind)
@@ -503,11 +533,9 @@ class RerunRecorder(Recorder):
             for f in fronts
             if len(np.asarray(f.polygon_world)) >= 3
         ]
-        self._log(
+        self._log_or_clear(
             f"{base}/fronts",
-            rr.LineStrips3D(strips, colors=[(90, 200, 220)], radii=0.004)
-            if strips
-            else rr.Clear(recursive=False),
+            rr.LineStrips3D(strips, colors=[(90, 200, 220)], radii=0.004) if strips else None,
         )
 
     def log_part(

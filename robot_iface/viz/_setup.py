@@ -34,14 +34,25 @@ def add_rerun_options(parser: argparse.ArgumentParser) -> None:
 
 def recorder_from_args(args: Any, *, application: str = "artimap") -> Recorder:
     """A recorder for ``--rrd FILE`` / ``--rerun-connect ADDR`` / ``--rerun-spawn``
-    (attributes ``rrd``, ``rerun_connect``, ``rerun_spawn`` of ``args``); else a no-op."""
+    (attributes ``rrd``, ``rerun_connect``, ``rerun_spawn`` of ``args``); else a no-op.
+
+    A viewer started by ``--rerun-spawn`` stays open after the command ends (for the person
+    watching); its pid is the recorder's ``viewer.pid``.
+    """
     rrd = getattr(args, "rrd", None)
     connect = getattr(args, "rerun_connect", None)
     spawn = getattr(args, "rerun_spawn", None)
     if rrd is None and connect is None and not spawn:
         return NullRecorder()
     port = spawn if isinstance(spawn, int) and not isinstance(spawn, bool) else SPAWN_PORT
-    return RerunRecorder(application, rrd=rrd, connect=connect, spawn=bool(spawn), spawn_port=port)
+    return RerunRecorder(
+        application,
+        rrd=rrd,
+        connect=connect,
+        spawn=bool(spawn),
+        spawn_port=port,
+        keep_viewer=True,
+    )
 
 
 def render_map(smap: Any, rrd: Path) -> int:
@@ -51,7 +62,5 @@ def render_map(smap: Any, rrd: Path) -> int:
     """
     with RerunRecorder("artimap-map", rrd=rrd) as rec:
         rec.set_time(0.0)
-        objects = smap.list_objects()
-        for obj in objects:
-            rec.log_object(obj, smap.handles_of(obj.iri), smap.current_model(obj.iri))
-    return len(objects)
+        rec.log_map(smap)
+    return len(smap.list_objects())

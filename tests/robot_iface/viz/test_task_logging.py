@@ -2,17 +2,15 @@
 (``--rerun-connect``, ``--rerun-spawn``), read back with rerun's own reader.
 
 The live sinks are tested against the real ``rerun`` CLI shipped with rerun-sdk, started on
-loopback with ``--save FILE``: it hosts the gRPC proxy an SDK (or ``rr.spawn``) connects to
-and writes what it receives to a file, with no viewer window.
+loopback with ``--save FILE``: it hosts the gRPC proxy an SDK (or a spawned viewer) listens
+on and writes what it receives to a file, with no viewer window. Each test stops every
+process it started (the ``rerun`` wrapper and the binary it runs) and shows none is left.
 """
 
 from __future__ import annotations
 
-import os
-import signal
 import socket
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -26,14 +24,13 @@ from knowledge import ArticulatedObjectRecord, HandleRecord, SemanticMap
 from mapping import ReconstructedPart
 from robot_iface.cli import main
 from robot_iface.tasks import handles_path, log_handles, log_reconstructed_part
-from robot_iface.viz import NullRecorder, RerunRecorder
+from robot_iface.viz import NullRecorder, RerunRecorder, ViewerProcess
 from tests.robot_iface.fakes import KinematicRobot
+from tests.robot_iface.viz.helpers import RERUN, FakeRerun, processes_naming, rerun_env
 
 KITCHEN = "https://w3id.org/artimap/data/kitchen1"
 DRAWER = "https://w3id.org/artimap/data/kitchen1/drawer_a"
 Q0 = np.array([0.0, 0.0, 0.0, 1.0])
-#: the rerun CLI (viewer and server) of the installed rerun-sdk
-RERUN = Path(sys.executable).with_name("rerun")
 
 
 def _entities(rrd: Path) -> dict[str, int]:
@@ -132,52 +129,6 @@ def _wait_listening(port: int, proc: subprocess.Popen[bytes], timeout_s: float =
     raise AssertionError(f"the rerun server did not listen on {port} within {timeout_s} s")
 
 
-def _stop(proc: subprocess.Popen[bytes]) -> None:
-    """Ctrl-C (the server finishes its file), then terminate, then kill."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.terminate()
-            try:
-                proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-
-
-def _gone(pid: int) -> bool:
-    """True once ``pid`` has exited (reaped here if it is a child of this process)."""
-    try:
-        done, _ = os.waitpid(pid, os.WNOHANG)
-        return done == pid
-    except ChildProcessError:  # not our child: ask the kernel
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            return True
-        return Path(f"/proc/{pid}/stat").read_text().split()[2] == "Z"
-
-
-def _stop_pid(pid: int) -> None:
-    """Ctrl-C to a process started by rr.spawn, then kill it if it lingers."""
-    for sig in (signal.SIGINT, signal.SIGKILL):
-        try:
-            os.kill(pid, sig)
-        except ProcessLookupError:
-            return
-        for _ in range(50):
-            if _gone(pid):
-                return
-            time.sleep(0.1)
-
-
-def _env(tmp_path: Path) -> dict[str, str]:
-    # keep the CLI's first-run files out of the user's home
-    return {**os.environ, "HOME": str(tmp_path), "XDG_CONFIG_HOME": str(tmp_path / "cfg")}
-
-
 @pytest.fixture
 def stored_map(tmp_path: Path) -> Iterator[str]:
     store = str(tmp_path / "map")
@@ -219,7 +170,8 @@ def test_rerun_connect_streams_to_a_running_server(
         [str(RERUN), "--bind", "127.0.0.1", "--port", str(port), "--save", str(saved)],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
-        env=_env(tmp_path),
+        env=rerun_env(tmp_path),
+        start_new_session=True,  # its own group: stopping it stops the binary it runs too
     )
     try:
         _wait_listening(port, server)
@@ -228,7 +180,11 @@ def test_rerun_connect_streams_to_a_running_server(
         assert url in capsys.readouterr().out
         _wait_for(saved, "/map/kitchen1/drawer_a/handle")
     finally:
-        _stop(server)
+        assert ViewerProcess(server.pid).stop()
+        server.poll()
+        if server.stderr:
+            server.stderr.close()
+    assert processes_naming(str(tmp_path)) == [], "the rerun server is left running"
     ents = _entities(saved)
     assert "/map/kitchen1/drawer_a/front" in ents, sorted(ents)
     assert "/map/kitchen1/drawer_a/handle" in ents, sorted(ents)
@@ -236,28 +192,26 @@ def test_rerun_connect_streams_to_a_running_server(
 
 @pytest.mark.filterwarnings("ignore:RRD file has no footer")
 def test_rerun_spawn_starts_the_viewer_and_streams_to_it(
-    tmp_path: Path, stored_map: str, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path,
+    stored_map: str,
+    fake_rerun: FakeRerun,
+    capsys: pytest.CaptureFixture[str],
 ) -> None:
-    # `rerun` on the PATH is the viewer rr.spawn starts; here it is the real CLI saving to
-    # a file instead of opening a window (no display in the tests)
-    saved = tmp_path / "spawned.rrd"
-    pid_file = tmp_path / "viewer.pid"
-    bin_dir = tmp_path / "bin"
-    bin_dir.mkdir()
-    fake = bin_dir / "rerun"
-    fake.write_text(f'#!/bin/sh\necho $$ > "{pid_file}"\nexec "{RERUN}" "$@" --save "{saved}"\n')
-    fake.chmod(0o755)
-    for key, value in _env(tmp_path).items():
-        monkeypatch.setenv(key, value)
-    monkeypatch.setenv("PATH", f"{bin_dir}{os.pathsep}{os.environ['PATH']}")
+    # `rerun` on the PATH is the viewer the recorder spawns; here a stand-in for the real CLI
+    # that saves to a file instead of opening a window (no display in the tests)
     port = _free_port()
     try:
         assert main(["viz", "--map", stored_map, "--rerun-spawn", str(port)]) == 0
-        _wait_for(saved, "/map/kitchen1/drawer_a/handle")
+        pid = fake_rerun.pid()
+        assert pid is not None, "the rerun executable on the PATH was not started"
+        # the command leaves its viewer open for the person watching, and says which it is
+        assert f"pid {pid}" in capsys.readouterr().out
+        _wait_for(fake_rerun.saved, "/map/kitchen1/drawer_a/handle")
+        assert ViewerProcess.of(pid).running()
     finally:
-        if pid_file.exists():
-            _stop_pid(int(pid_file.read_text().strip()))
-    args = pid_file.read_text() if pid_file.exists() else ""
-    assert args, "rr.spawn did not start the rerun executable on the PATH"
-    ents = _entities(saved)
+        pid = fake_rerun.pid()
+        if pid is not None:
+            assert ViewerProcess.of(pid).stop()
+    assert processes_naming(str(tmp_path)) == [], "the spawned viewer is left running"
+    ents = _entities(fake_rerun.saved)
     assert "/map/kitchen1/drawer_a/handle" in ents, sorted(ents)

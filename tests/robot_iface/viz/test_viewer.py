@@ -1,0 +1,108 @@
+"""A viewer the recorder spawns is the recorder's: it is stopped on close, with every
+process of it (the ``rerun`` wrapper and the viewer binary it runs), even when it ignores
+Ctrl-C; one kept open (``keep_viewer``) runs until stopped; one already listening is used
+and never stopped."""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from articulation import Pose
+from robot_iface.viz import RerunRecorder, ViewerProcess
+from tests.robot_iface.viz.helpers import RERUN, FakeRerun, processes_naming, rerun_env
+
+Q0 = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _listening(port: int) -> bool:
+    with socket.socket() as s:
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+def _wait_members(viewer: ViewerProcess, n: int, timeout_s: float = 30.0) -> list[int]:
+    """The viewer's processes once there are ``n`` of them (the wrapper starts the binary)."""
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        members = viewer.members()
+        if len(members) >= n:
+            return members
+        time.sleep(0.1)
+    raise AssertionError(f"the viewer group has {viewer.members()}, wanted {n} processes")
+
+
+@pytest.mark.parametrize("ctrl_c", ["handled", "ignored"])
+def test_a_spawned_viewer_is_stopped_when_the_recorder_closes(
+    fake_rerun: FakeRerun, tmp_path: Path, ctrl_c: str
+) -> None:
+    if ctrl_c == "ignored":
+        # a viewer that ignores SIGINT (started from a shell without job control): the
+        # wrapper never passes Ctrl-C on, so only stopping the whole group stops the binary
+        exe = fake_rerun.bin_dir / "rerun"
+        exe.write_text(exe.read_text().replace("#!/bin/sh\n", "#!/bin/sh\ntrap '' INT\n"))
+    with RerunRecorder("test", spawn=True, spawn_port=_free_port()) as rec:
+        assert rec.viewer is not None, "the recorder keeps the viewer it started"
+        assert rec.viewer.pid == fake_rerun.pid()
+        assert rec.viewer.group, "a spawned viewer leads its own process group"
+        members = _wait_members(rec.viewer, 2)  # the wrapper and the viewer binary
+        rec.log_detections([Pose(np.array([1.0, 0.0, 0.7]), Q0)])
+    assert not rec.viewer.running()
+    assert not [pid for pid in members if pid in processes_naming(str(tmp_path))]
+    assert processes_naming(str(tmp_path)) == []
+
+
+def test_a_kept_viewer_runs_after_close_until_stopped(
+    fake_rerun: FakeRerun, tmp_path: Path
+) -> None:
+    with RerunRecorder("test", spawn=True, spawn_port=_free_port(), keep_viewer=True) as rec:
+        assert rec.viewer is not None
+        _wait_members(rec.viewer, 2)
+    assert rec.viewer.running(), "keep_viewer: the viewer stays open for the person watching"
+    assert rec.viewer.stop()
+    assert processes_naming(str(tmp_path)) == []
+
+
+def test_a_viewer_already_listening_is_used_and_left_alone(
+    fake_rerun: FakeRerun, tmp_path: Path
+) -> None:
+    port = _free_port()
+    theirs = tmp_path / "theirs.rrd"
+    server = subprocess.Popen(
+        [str(RERUN), "--bind", "127.0.0.1", "--port", str(port), "--save", str(theirs)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=rerun_env(tmp_path),
+        start_new_session=True,
+    )
+    running = ViewerProcess(server.pid)
+    try:
+        t_end = time.monotonic() + 60.0
+        while not _listening(port):
+            assert time.monotonic() < t_end and server.poll() is None, "server did not listen"
+            time.sleep(0.1)
+        with RerunRecorder("test", spawn=True, spawn_port=port) as rec:
+            assert rec.viewer is None, "nothing was started: the listening viewer is used"
+        assert fake_rerun.pid() is None, "the rerun on the PATH was not run"
+        assert running.running(), "a viewer the recorder did not start is not stopped"
+    finally:
+        assert running.stop()
+        server.poll()
+    assert processes_naming(str(tmp_path)) == []
+
+
+def test_viewer_process_rejects_a_bad_pid() -> None:
+    with pytest.raises(ValueError, match="pid must be > 1"):
+        ViewerProcess(1)
+    with pytest.raises(ValueError, match="TCP port"):
+        RerunRecorder("x", spawn=True, spawn_port=70000)
