@@ -4,9 +4,16 @@ stand-in ``rerun`` on the PATH, and finding processes a test started."""
 from __future__ import annotations
 
 import os
+import socket
+import subprocess
 import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+
+from robot_iface.viz import ViewerProcess
 
 #: the rerun CLI (viewer and server) of the installed rerun-sdk: a Python wrapper that
 #: runs the viewer binary as its child
@@ -47,3 +54,45 @@ class FakeRerun:
         """The pid of the last start, or None if it never started."""
         text = self.pid_file.read_text().strip() if self.pid_file.exists() else ""
         return int(text) if text else None
+
+
+def free_port() -> int:
+    """A free TCP port on 127.0.0.1."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def listening(port: int) -> bool:
+    """True when something accepts connections on 127.0.0.1:``port``."""
+    with socket.socket() as s:
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+@contextmanager
+def rerun_server(tmp_path: Path, saved: Path, timeout_s: float = 60.0) -> Iterator[int]:
+    """The real rerun CLI as a gRPC server on 127.0.0.1 saving what it receives to ``saved``;
+    yields its port once it listens. On exit it is stopped with the binary it runs (its
+    own process group)."""
+    port = free_port()
+    proc = subprocess.Popen(
+        [str(RERUN), "--bind", "127.0.0.1", "--port", str(port), "--save", str(saved)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        env=rerun_env(tmp_path),
+        start_new_session=True,
+    )
+    server = ViewerProcess(proc.pid)
+    try:
+        t_end = time.monotonic() + timeout_s
+        while not listening(port):
+            assert proc.poll() is None, proc.stderr.read() if proc.stderr else b""
+            assert time.monotonic() < t_end, f"the rerun server did not listen on {port}"
+            time.sleep(0.1)
+        yield port
+    finally:
+        stopped = server.stop()
+        proc.poll()
+        if proc.stderr:
+            proc.stderr.close()
+        assert stopped, f"the rerun server (pid {proc.pid}) did not stop"

@@ -9,8 +9,6 @@ process it started (the ``rerun`` wrapper and the binary it runs) and shows none
 
 from __future__ import annotations
 
-import socket
-import subprocess
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -26,7 +24,7 @@ from robot_iface.cli import main
 from robot_iface.tasks import handles_path, log_handles, log_reconstructed_part
 from robot_iface.viz import NullRecorder, RerunRecorder, ViewerProcess
 from tests.robot_iface.fakes import KinematicRobot
-from tests.robot_iface.viz.helpers import RERUN, FakeRerun, processes_naming, rerun_env
+from tests.robot_iface.viz.helpers import FakeRerun, free_port, processes_naming, rerun_server
 
 KITCHEN = "https://w3id.org/artimap/data/kitchen1"
 DRAWER = "https://w3id.org/artimap/data/kitchen1/drawer_a"
@@ -112,23 +110,6 @@ def _labels(rrd: Path, path: str) -> list[str]:
     return out
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _wait_listening(port: int, proc: subprocess.Popen[bytes], timeout_s: float = 60.0) -> None:
-    t_end = time.monotonic() + timeout_s
-    while time.monotonic() < t_end:
-        assert proc.poll() is None, proc.stderr.read() if proc.stderr else b""
-        with socket.socket() as s:
-            if s.connect_ex(("127.0.0.1", port)) == 0:
-                return
-        time.sleep(0.1)
-    raise AssertionError(f"the rerun server did not listen on {port} within {timeout_s} s")
-
-
 @pytest.fixture
 def stored_map(tmp_path: Path) -> Iterator[str]:
     store = str(tmp_path / "map")
@@ -164,26 +145,12 @@ def _wait_for(rrd: Path, path: str, timeout_s: float = 30.0) -> None:
 def test_rerun_connect_streams_to_a_running_server(
     tmp_path: Path, stored_map: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    port = _free_port()
     saved = tmp_path / "received.rrd"
-    server = subprocess.Popen(
-        [str(RERUN), "--bind", "127.0.0.1", "--port", str(port), "--save", str(saved)],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        env=rerun_env(tmp_path),
-        start_new_session=True,  # its own group: stopping it stops the binary it runs too
-    )
-    try:
-        _wait_listening(port, server)
+    with rerun_server(tmp_path, saved) as port:
         url = f"rerun+http://127.0.0.1:{port}/proxy"
         assert main(["viz", "--map", stored_map, "--rerun-connect", url]) == 0
         assert url in capsys.readouterr().out
         _wait_for(saved, "/map/kitchen1/drawer_a/handle")
-    finally:
-        assert ViewerProcess(server.pid).stop()
-        server.poll()
-        if server.stderr:
-            server.stderr.close()
     assert processes_naming(str(tmp_path)) == [], "the rerun server is left running"
     ents = _entities(saved)
     assert "/map/kitchen1/drawer_a/front" in ents, sorted(ents)
@@ -199,7 +166,7 @@ def test_rerun_spawn_starts_the_viewer_and_streams_to_it(
 ) -> None:
     # `rerun` on the PATH is the viewer the recorder spawns; here a stand-in for the real CLI
     # that saves to a file instead of opening a window (no display in the tests)
-    port = _free_port()
+    port = free_port()
     try:
         assert main(["viz", "--map", stored_map, "--rerun-spawn", str(port)]) == 0
         pid = fake_rerun.pid()

@@ -5,8 +5,6 @@ and never stopped."""
 
 from __future__ import annotations
 
-import socket
-import subprocess
 import time
 from pathlib import Path
 
@@ -15,20 +13,9 @@ import pytest
 
 from articulation import Pose
 from robot_iface.viz import RerunRecorder, ViewerProcess
-from tests.robot_iface.viz.helpers import RERUN, FakeRerun, processes_naming, rerun_env
+from tests.robot_iface.viz.helpers import FakeRerun, free_port, processes_naming, rerun_server
 
 Q0 = np.array([0.0, 0.0, 0.0, 1.0])
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _listening(port: int) -> bool:
-    with socket.socket() as s:
-        return s.connect_ex(("127.0.0.1", port)) == 0
 
 
 def _wait_members(viewer: ViewerProcess, n: int, timeout_s: float = 30.0) -> list[int]:
@@ -51,7 +38,7 @@ def test_a_spawned_viewer_is_stopped_when_the_recorder_closes(
         # wrapper never passes Ctrl-C on, so only stopping the whole group stops the binary
         exe = fake_rerun.bin_dir / "rerun"
         exe.write_text(exe.read_text().replace("#!/bin/sh\n", "#!/bin/sh\ntrap '' INT\n"))
-    with RerunRecorder("test", spawn=True, spawn_port=_free_port()) as rec:
+    with RerunRecorder("test", spawn=True, spawn_port=free_port()) as rec:
         assert rec.viewer is not None, "the recorder keeps the viewer it started"
         assert rec.viewer.pid == fake_rerun.pid()
         assert rec.viewer.group, "a spawned viewer leads its own process group"
@@ -65,7 +52,7 @@ def test_a_spawned_viewer_is_stopped_when_the_recorder_closes(
 def test_a_kept_viewer_runs_after_close_until_stopped(
     fake_rerun: FakeRerun, tmp_path: Path
 ) -> None:
-    with RerunRecorder("test", spawn=True, spawn_port=_free_port(), keep_viewer=True) as rec:
+    with RerunRecorder("test", spawn=True, spawn_port=free_port(), keep_viewer=True) as rec:
         assert rec.viewer is not None
         _wait_members(rec.viewer, 2)
     assert rec.viewer.running(), "keep_viewer: the viewer stays open for the person watching"
@@ -76,28 +63,13 @@ def test_a_kept_viewer_runs_after_close_until_stopped(
 def test_a_viewer_already_listening_is_used_and_left_alone(
     fake_rerun: FakeRerun, tmp_path: Path
 ) -> None:
-    port = _free_port()
-    theirs = tmp_path / "theirs.rrd"
-    server = subprocess.Popen(
-        [str(RERUN), "--bind", "127.0.0.1", "--port", str(port), "--save", str(theirs)],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        env=rerun_env(tmp_path),
-        start_new_session=True,
-    )
-    running = ViewerProcess(server.pid)
-    try:
-        t_end = time.monotonic() + 60.0
-        while not _listening(port):
-            assert time.monotonic() < t_end and server.poll() is None, "server did not listen"
-            time.sleep(0.1)
+    with rerun_server(tmp_path, tmp_path / "theirs.rrd") as port:
+        theirs = [pid for pid in processes_naming(str(tmp_path)) if ViewerProcess.of(pid).group]
+        assert len(theirs) == 1
         with RerunRecorder("test", spawn=True, spawn_port=port) as rec:
             assert rec.viewer is None, "nothing was started: the listening viewer is used"
         assert fake_rerun.pid() is None, "the rerun on the PATH was not run"
-        assert running.running(), "a viewer the recorder did not start is not stopped"
-    finally:
-        assert running.stop()
-        server.poll()
+        assert ViewerProcess(theirs[0]).running(), "a viewer it did not start is not stopped"
     assert processes_naming(str(tmp_path)) == []
 
 
