@@ -496,7 +496,9 @@ def open(
     history). With a ``recorder``, the handles as grasped and the reconstructed part are
     recorded (``log_handles``, ``log_reconstructed_part``). ``q_from``: where the caller
     saw the part (configuration of the stored model, clipped to its range), instead of where
-    the last episode left it (a spring-loaded drawer shuts when released).
+    the last episode left it (a spring-loaded drawer shuts when released); a part seen at the
+    goal (within ``CloseConfig.closed_tolerance_m`` at the handle) is already open: the
+    episode is written as succeeded, with no motion.
     """
     cfg = config or TaskConfig()
     rec = smap.current_model(obj)
@@ -513,7 +515,12 @@ def open(
     # never into the end stop: stay range_end_margin_m (at the handle) short of the end
     speed = max(float(np.linalg.norm(np.asarray(record_to_model(rec).tangent(hi))[:3])), 1e-6)
     q_to = min(q_to, hi - min(cfg.episode.range_end_margin_m / speed, 0.5 * (hi - lo)))
+    seen = q_from is not None
     q_from = _current(smap, obj, rec, q_from)
+    if seen:
+        done = _already_there(smap, robot, obj, rec, q_from, q_to, "open", cfg)
+        if done is not None:
+            return done
     result = _operate_retrying(
         smap, robot, obj, rec, q_from, q_to, "open", cfg, on_observation, recorder
     )
@@ -553,17 +560,56 @@ def close(
     q_from: float | None = None,
 ) -> TaskResult:
     """Close ``obj`` along its stored model (joint space), from where it was left (or from
-    ``q_from``, where the caller saw it).
+    ``q_from``, where the caller saw it: a part seen closed, within
+    ``CloseConfig.closed_tolerance_m`` at the handle, is already closed and the episode is
+    written as succeeded, with no motion).
 
     With a ``recorder``, the handles as grasped are recorded (``log_handles``)."""
     cfg = config or TaskConfig()
     rec = smap.current_model(obj)
     if rec is None or rec.range is None or rec.parameters is None:
         raise NotFoundError(f"object {obj} has no stored model to close along")
+    seen = q_from is not None
     q_from = _current(smap, obj, rec, q_from)
+    if seen:
+        done = _already_there(smap, robot, obj, rec, q_from, rec.range[0], "close", cfg)
+        if done is not None:
+            return done
     return _operate_retrying(
         smap, robot, obj, rec, q_from, rec.range[0], "close", cfg, None, recorder
     )
+
+
+def _already_there(  # noqa: PLR0917
+    smap: SemanticMap,
+    robot: Robot,
+    obj: str,
+    rec: ModelRecord,
+    q_seen: float,
+    q_to: float,
+    action: str,
+    cfg: TaskConfig,
+) -> TaskResult | None:
+    """A part the caller saw at the goal (within ``CloseConfig.closed_tolerance_m`` at the
+    handle, along the stored model): the task is done without any motion; its episode
+    (succeeded, the configuration seen) is written. None if the part is not there yet."""
+    model = record_to_model(rec)
+    speed = max(float(np.linalg.norm(np.asarray(model.tangent(q_to))[:3])), 1e-6)
+    off_m = abs(q_seen - q_to) * speed
+    tol_m = cfg.episode.close.closed_tolerance_m
+    if off_m > tol_m:
+        return None
+    state = "closed" if action == "close" else "open"
+    detail = (
+        f"already {state}: seen at q = {q_seen:.3f}, {100 * off_m:.1f} cm (at the handle) from "
+        f"the goal {q_to:.3f}, within {100 * tol_m:.0f} cm; no motion"
+    )
+    t = robot.now()
+    phase = PhaseResult(action, SkillOutcome.SUCCEEDED, None, q_seen, t, t, detail)
+    now = _now()
+    ep = _episode(obj, action, robot, phase, now, now, rec.iri, f"from the map: {detail}")
+    smap.put(ep, robot=robot.robot_id)
+    return TaskResult(ep, (ep,), rec, (phase,), True, True)
 
 
 def left_open(smap: SemanticMap, obj: str, *, config: TaskConfig | None = None) -> float | None:

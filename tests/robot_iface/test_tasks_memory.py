@@ -184,3 +184,39 @@ def test_a_part_moved_since_it_was_left_is_found_before_the_grasp(
         assert [e.failure_mode for e in closed.episodes] == [None], summary
     finally:
         k.close()
+
+
+def test_a_part_seen_at_the_goal_is_done_at_once_without_motion(cfg: TaskConfig) -> None:
+    k = Known()
+    try:
+        lo, hi = k.model.range  # type: ignore[misc]
+        base0 = k.robot.base_pose()
+        q_home = k.robot.arm_state().positions.copy()
+        n_episodes = len(k.smap.episodes(k.iri))
+        # the caller sees the drawer closed (within the closing tolerance): closing it is done
+        closed = tasks.close(k.smap, k.robot, k.iri, config=cfg, q_from=lo + 0.01)
+        summary = [(e.outcome, e.failure_mode, e.note) for e in closed.episodes]
+        assert closed.succeeded and len(closed.episodes) == 1, summary
+        assert closed.from_memory and closed.episode.action == "close"
+        # no motion: the arm, the base and the drawer stayed where they were
+        b = k.robot.base_pose()
+        assert abs(b.x - base0.x) + abs(b.y - base0.y) < 0.01 and abs(b.yaw - base0.yaw) < 0.01
+        assert np.max(np.abs(k.robot.arm_state().positions - q_home)) < 0.02
+        assert "already closed" in (closed.episode.note or ""), summary
+        assert closed.episode.configuration_reached == pytest.approx(lo + 0.01)
+        assert k.truth().opening <= 0.02
+        # the episode is in the map, and the map now says it was left closed
+        assert len(k.smap.episodes(k.iri)) == n_episodes + 1
+        assert tasks.left_open(k.smap, k.iri, config=cfg) is None
+        # seen fully open: opening it all the way is done at once too
+        opened = tasks.open(k.smap, k.robot, k.iri, config=cfg, q_from=hi)
+        summary = [(e.outcome, e.failure_mode, e.note) for e in opened.episodes]
+        assert opened.succeeded and len(opened.episodes) == 1, summary
+        assert "already open" in (opened.episode.note or ""), summary
+        assert np.max(np.abs(k.robot.arm_state().positions - q_home)) < 0.02
+        assert k.truth().opening <= 0.02  # nothing moved it (the map is told, not the world)
+        # the map now says it was left open
+        assert tasks.left_open(k.smap, k.iri, config=cfg) is not None
+        assert k.smap.validate() == []
+    finally:
+        k.close()
