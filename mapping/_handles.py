@@ -17,7 +17,7 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 from articulation import FloatArray, Pose, readonly
 from articulation.errors import InvalidInputError, NotFoundError
 from mapping._cloud import depth_to_points_world, pixel_rays_camera, transform
-from mapping._image import canny, fit_line_ransac, to_gray
+from mapping._image import box_max, box_min, canny, fit_line_ransac, to_gray
 from mapping._planes import ScenePlane, polygon_contains
 from mapping._validate import check_depth, check_intrinsics, check_points, check_rgb
 
@@ -464,19 +464,13 @@ def detect_handles_specular(
     # square structuring elements: binary closing / opening as separable min / max filters
     # (the same result, border value 0, much faster than scipy's binary morphology)
     if closing_px > 0:
-        size = 2 * closing_px + 1
-        padded = np.pad(invalid, closing_px).astype(np.uint8)
-        dilated = ndimage.maximum_filter(padded, size=size, mode="constant", cval=0)
-        closed = ndimage.minimum_filter(dilated, size=size, mode="constant", cval=0)
-        holes_full = closed[closing_px:-closing_px, closing_px:-closing_px].astype(bool)
+        padded = np.pad(invalid, closing_px)
+        closed = box_min(box_max(padded, closing_px), closing_px)
+        holes_full = closed[closing_px:-closing_px, closing_px:-closing_px]
     if opening_px > 0:
         # thin lines of invalid depth (the shadow along a depth edge) must not join a
         # handle's hole to the invalid region beyond the front
-        size = 2 * opening_px + 1
-        eroded = ndimage.minimum_filter(
-            holes_full.astype(np.uint8), size=size, mode="constant", cval=0
-        )
-        holes_full = ndimage.maximum_filter(eroded, size=size, mode="constant", cval=0).astype(bool)
+        holes_full = box_max(box_min(holes_full, opening_px), opening_px)
     whole_full, _ = ndimage.label(holes_full, structure=np.ones((3, 3)))  # before any ROI
     whole_sizes = np.bincount(whole_full.ravel())
     gray: FloatArray | None = None

@@ -11,6 +11,7 @@ import numpy.typing as npt
 from scipy import ndimage
 
 from articulation import FloatArray
+from articulation.errors import InvalidInputError
 
 BoolArray = npt.NDArray[np.bool_]
 
@@ -71,6 +72,69 @@ def canny(
     return np.asarray(keep[labels])
 
 
+def box_max(mask: BoolArray, radius: int) -> BoolArray:
+    """Binary dilation of an (H, W) mask by a (2 r + 1) square, outside the image False.
+
+    The same as ``ndimage.maximum_filter(mask, 2 r + 1, mode="constant", cval=0)``, done
+    with shifted ORs along each axis (a few times faster on a 640 x 480 mask).
+    """
+    out = np.asarray(mask, dtype=bool)
+    for axis in (0, 1):
+        src = out
+        out = src.copy()
+        a, b = np.moveaxis(out, axis, 0), np.moveaxis(src, axis, 0)
+        for k in range(1, radius + 1):
+            a[k:] |= b[:-k]
+            a[:-k] |= b[k:]
+    return out
+
+
+def box_min(mask: BoolArray, radius: int) -> BoolArray:
+    """Binary erosion of an (H, W) mask by a (2 r + 1) square, outside the image False.
+
+    The same as ``ndimage.minimum_filter(mask, 2 r + 1, mode="constant", cval=0)``.
+    """
+    out = np.asarray(mask, dtype=bool)
+    for axis in (0, 1):
+        src = out
+        out = src.copy()
+        a, b = np.moveaxis(out, axis, 0), np.moveaxis(src, axis, 0)
+        for k in range(1, radius + 1):
+            a[k:] &= b[:-k]
+            a[:-k] &= b[k:]
+        if radius > 0:
+            a[:radius] = False
+            a[-radius:] = False
+    return out
+
+
+def sample_pairs(rng: np.random.Generator, n: int, count: int) -> npt.NDArray[np.int64]:
+    """(count, 2) int64: ``count`` draws of ``rng.choice(n, 2, replace=False)``, at once.
+
+    The same pairs, and the generator left in the same state, as the draws one by one
+    (``n`` >= 3): numpy draws each pair from three 32-bit words (Lemire's bounded integers
+    for the first in [0, n - 2] and the second in [0, n - 1], replaced by n - 1 when they
+    collide (Floyd's algorithm), then a fair swap), which are taken here in one call. In
+    the rare case where Lemire's method would reject a word (probability about n / 2**32
+    per word), the generator is rewound and the pairs are drawn one by one.
+    """
+    if n < 3 or n >= 2**32 - 1:
+        raise InvalidInputError(f"sample_pairs needs 3 <= n < 2**32 - 1 (got {n})")
+    state = rng.bit_generator.state
+    words = rng.integers(0, 2**32, size=(count, 3), dtype=np.uint32).astype(np.uint64)
+    low = np.uint64(0xFFFFFFFF)
+    span_a, span_b = np.uint64(n - 1), np.uint64(n)
+    m_a, m_b = words[:, 0] * span_a, words[:, 1] * span_b
+    if np.any((m_a & low) < span_a) or np.any((m_b & low) < span_b):
+        rng.bit_generator.state = state
+        return np.array([rng.choice(n, 2, replace=False) for _ in range(count)], dtype=np.int64)
+    a = (m_a >> np.uint64(32)).astype(np.int64)
+    b = (m_b >> np.uint64(32)).astype(np.int64)
+    b = np.where(b == a, n - 1, b)
+    swap = (words[:, 2] >> np.uint64(31)) == 0
+    return np.column_stack([np.where(swap, b, a), np.where(swap, a, b)])
+
+
 def fit_line_ransac(
     points_2d: FloatArray,
     *,
@@ -95,9 +159,10 @@ def fit_line_ransac(
     n = len(pts)
     best = np.ones(n, dtype=bool)
     if n > 2:
-        # the minimal samples are drawn one by one (the generator's stream as before), the
-        # hypotheses scored together; the first best one wins, as in a sequential loop
-        pairs = np.array([rng.choice(n, 2, replace=False) for _ in range(iterations)])
+        # the minimal samples are those of rng.choice one by one (the generator's stream as
+        # before, drawn at once), the hypotheses scored together; the first best one wins,
+        # as in a sequential loop
+        pairs = sample_pairs(rng, n, iterations)
         d = pts[pairs[:, 1]] - pts[pairs[:, 0]]  # (I, 2)
         length = np.hypot(d[:, 0], d[:, 1])
         usable = length >= 1e-9

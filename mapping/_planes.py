@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Literal, cast
 
 import numpy as np
@@ -192,7 +193,9 @@ def polygon_contains(
 
     if len(edges) <= 6 or len(pts) < 256:
         return test(pts[:, 0], pts[:, 1])
-    inner = _inner_box(np.asarray(polygon, dtype=np.float64), edges)
+    poly = np.ascontiguousarray(polygon, dtype=np.float64)
+    # the same polygons come back frame after frame (a map's fronts): the box is cached
+    inner = _inner_box_cached(poly.tobytes(), poly.shape, float(margin_m))
     if inner is None:
         return test(pts[:, 0], pts[:, 1])
     (y0, z0), (y1, z1) = inner
@@ -202,6 +205,21 @@ def polygon_contains(
     rest = np.flatnonzero(~sure)
     inside[rest] = test(py[rest], pz[rest])
     return inside
+
+
+@lru_cache(maxsize=256)
+def _inner_box_cached(
+    polygon_bytes: bytes, shape: tuple[int, ...], margin_m: float
+) -> tuple[tuple[float, float], tuple[float, float]] | None:
+    """:func:`_inner_box` of a polygon given by its bytes (hashable, for the cache)."""
+    polygon = np.frombuffer(polygon_bytes, dtype=np.float64).reshape(shape)
+    edges = []
+    for a, b in zip(polygon, np.roll(polygon, -1, axis=0), strict=True):
+        ey, ez = float(b[0] - a[0]), float(b[1] - a[1])
+        length = float(np.hypot(ey, ez))
+        if length >= 1e-12:
+            edges.append((float(a[0]), float(a[1]), ey, ez, margin_m * length))
+    return _inner_box(polygon, edges)
 
 
 def _inner_box(
