@@ -28,7 +28,10 @@ def add_rerun_options(parser: argparse.ArgumentParser) -> None:
         const=SPAWN_PORT,
         default=None,
         metavar="PORT",
-        help=f"start a rerun viewer (listening on PORT, default {SPAWN_PORT}) and stream to it",
+        help=(
+            f"start a rerun viewer (listening on 127.0.0.1:PORT, default {SPAWN_PORT}) and "
+            "stream to it; it stays open when the command ends"
+        ),
     )
 
 
