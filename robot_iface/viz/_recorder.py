@@ -7,7 +7,8 @@ spawns one. Entity paths:
 - ``map/{kitchen}/{object}/front`` boxes (the closed front, size), ``.../handle`` pose
   arrows (x red out of the front, y green along the bar, z blue) with the kind as label,
   ``.../model/axis`` (arrow: the prismatic direction or the revolute axis), ``.../model/range``
-  (segment or arc over the configuration range), ``.../model/trajectory`` (sampled strip),
+  (segment or arc over the configuration range), ``.../model/trajectory`` (the
+  model sampled over its range: a line strip and its samples as points),
   ``.../part`` (reconstructed points) and ``.../part/mesh`` (its triangle mesh);
 - ``learning/{object}/observed`` and ``.../model`` (observed gripper positions vs the current
   model's prediction, on the ``sim_time`` time line);
@@ -407,8 +408,11 @@ class RerunRecorder(Recorder):
                     radii=0.006,
                 ),
             )
+            # the sampled trajectory: a line strip through the samples, each drawn as a dot
             self._log(
-                f"{base}/model/trajectory", rr.Points3D(pts, colors=[(250, 200, 40)], radii=0.008)
+                f"{base}/model/trajectory",
+                rr.LineStrips3D([pts], colors=[(250, 200, 40)], radii=0.003),
+                rr.Points3D(pts, colors=[(250, 200, 40)], radii=0.008),
             )
 
     # learning -------------------------------------------------------------------------------

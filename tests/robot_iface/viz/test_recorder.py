@@ -85,6 +85,14 @@ def test_render_map_holds_objects_handles_models(tmp_path: Path) -> None:
         for part in ("front", "handle", "model/axis", "model/range", "model/trajectory"):
             assert f"{base}/{part}" in ents, (base, part, sorted(ents))
     assert "sim_time" in ents["/map/k1/drawer_a/front"]
+    # the sampled model is a line strip through its samples, drawn as points too
+    columns = {
+        name
+        for c in RrdReader(rrd).store().stream().to_chunks()
+        if str(c.entity_path) == "/map/k1/door_b/model/trajectory"
+        for name in c.to_record_batch().schema.names
+    }
+    assert {"LineStrips3D:strips", "Points3D:positions"} <= columns, sorted(columns)
 
 
 def test_sampled_models_follow_their_geometry() -> None:
