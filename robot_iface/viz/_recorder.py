@@ -25,7 +25,8 @@ from __future__ import annotations
 
 import math
 import threading
-from collections.abc import Mapping, Sequence
+import weakref
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -233,8 +234,9 @@ class RerunRecorder(Recorder):
     connect : stream to a viewer at this gRPC URL (e.g. ``rerun+http://127.0.0.1:9876/proxy``).
     spawn : start a viewer (the ``rerun`` executable on the ``PATH``) listening on
         127.0.0.1:``spawn_port``, and stream to it. The recorder owns the viewer it started
-        (``viewer``): ``close`` stops it unless ``keep_viewer``. A viewer already listening
-        on the port is used instead and never stopped (``viewer`` is None).
+        (``viewer``): ``close`` stops it unless ``keep_viewer`` (so does collecting a
+        recorder never closed, or the end of the process). A viewer already listening on
+        the port is used instead and never stopped (``viewer`` is None).
     spawn_port : the spawned viewer's gRPC port.
     keep_viewer : leave the spawned viewer running after ``close`` (the CLI does, for the
         person watching); ``viewer.stop()`` stops it later.
@@ -274,18 +276,23 @@ class RerunRecorder(Recorder):
             sinks.append(rr.GrpcSink(connect))
         #: the viewer this recorder started (``spawn``), or None
         self.viewer: ViewerProcess | None = None
-        self._keep_viewer = bool(keep_viewer)
+        self._stop_owned: Callable[[], Any] = lambda: None
         if spawn:
             self.viewer = spawn_viewer(int(spawn_port))
-            sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{int(spawn_port)}/proxy"))
+            if self.viewer is not None and not keep_viewer:
+                # stopped on close, or when the recorder is collected or the process exits
+                # without being closed
+                self._stop_owned = weakref.finalize(self, self.viewer.stop)
         try:
+            if spawn:
+                sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{int(spawn_port)}/proxy"))
             self.rec.set_sinks(*sinks, default_blueprint=bp)
+            self._t = 0.0
+            self._closed = False
+            self.rec.log("map", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         except BaseException:
-            self._stop_viewer()
+            self._stop_owned()
             raise
-        self._t = 0.0
-        self._closed = False
-        self.rec.log("map", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
 
     def close(self) -> None:
         with self._lock:
@@ -296,12 +303,7 @@ class RerunRecorder(Recorder):
                 self.rec.flush()
                 self.rec.disconnect()
             finally:
-                if not self._keep_viewer:
-                    self._stop_viewer()
-
-    def _stop_viewer(self) -> None:
-        if self.viewer is not None:
-            self.viewer.stop()
+                self._stop_owned()
 
     def _log(self, path: str, *archetypes: Any, static: bool = False) -> None:
         with self._lock:

@@ -5,6 +5,7 @@ and never stopped."""
 
 from __future__ import annotations
 
+import gc
 import time
 from pathlib import Path
 
@@ -46,6 +47,19 @@ def test_a_spawned_viewer_is_stopped_when_the_recorder_closes(
         rec.log_detections([Pose(np.array([1.0, 0.0, 0.7]), Q0)])
     assert not rec.viewer.running()
     assert not [pid for pid in members if pid in processes_naming(str(tmp_path))]
+    assert processes_naming(str(tmp_path)) == []
+
+
+def test_a_recorder_never_closed_stops_its_viewer_when_collected(
+    fake_rerun: FakeRerun, tmp_path: Path
+) -> None:
+    rec = RerunRecorder("test", spawn=True, spawn_port=free_port())
+    viewer = rec.viewer
+    assert viewer is not None
+    _wait_members(viewer, 2)
+    del rec
+    gc.collect()
+    assert not viewer.running()
     assert processes_naming(str(tmp_path)) == []
 
 
