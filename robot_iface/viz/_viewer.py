@@ -98,7 +98,13 @@ class ViewerProcess:
         Returns
         -------
         True once nothing of it runs any more.
+
+        Raises
+        ------
+        ValueError : it is this process, or the group this process is in.
         """
+        if self.pid == os.getpid() or (self.group and self.pid == os.getpgrp()):
+            raise ValueError(f"refusing to stop this process or its own group (pid {self.pid})")
         for sig, grace_s in _STOP_SIGNALS:
             if not self.running():
                 return True

@@ -6,6 +6,7 @@ and never stopped."""
 from __future__ import annotations
 
 import gc
+import os
 import time
 from pathlib import Path
 
@@ -90,5 +91,9 @@ def test_a_viewer_already_listening_is_used_and_left_alone(
 def test_viewer_process_rejects_a_bad_pid() -> None:
     with pytest.raises(ValueError, match="pid must be > 1"):
         ViewerProcess(1)
+    with pytest.raises(ValueError, match="refusing to stop"):
+        ViewerProcess(os.getpid(), group=False).stop()
+    with pytest.raises(ValueError, match=r"refusing to stop|pid must be > 1"):
+        ViewerProcess(os.getpgrp()).stop()  # (a runner that is pid 1 leads group 1)
     with pytest.raises(ValueError, match="TCP port"):
         RerunRecorder("x", spawn=True, spawn_port=70000)
