@@ -10,13 +10,13 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 from scipy import ndimage
-from scipy.sparse import coo_matrix
+from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from articulation import FloatArray, Pose, readonly
 from articulation.errors import InvalidInputError, NotFoundError
-from mapping._cloud import depth_to_points_world, pixel_rays_camera, transform
+from mapping._cloud import pixel_rays_camera, transform
 from mapping._image import box_max, box_min, canny, fit_line_ransac, to_gray
 from mapping._planes import ScenePlane, polygon_contains
 from mapping._validate import check_depth, check_intrinsics, check_points, check_rgb
@@ -268,9 +268,17 @@ def _line_frame(
 class _FrontPoints:
     """A front's own points in one cloud, in plane coordinates (computed on first use)."""
 
-    def __init__(self, front: ScenePlane, points_world: FloatArray) -> None:
+    def __init__(self, front: ScenePlane, points_world: Callable[[], FloatArray]) -> None:
         self._front, self._points = front, points_world
         self._yz: FloatArray | None = None
+
+    def near(self, centre: FloatArray, reach: float) -> FloatArray:
+        """(K, 2) plane (y, z) of the front points within ``reach`` of ``centre`` in y and z."""
+        if self._yz is None:
+            self._yz = self._front.to_plane(self._points())[:, 1:]
+        fyz = np.asarray(self._yz)
+        box = (np.abs(fyz[:, 0] - centre[0]) < reach) & (np.abs(fyz[:, 1] - centre[1]) < reach)
+        return np.asarray(fyz[box])
 
     def states(
         self,
@@ -281,17 +289,183 @@ class _FrontPoints:
         width: FloatArray,
     ) -> tuple[EndState, EndState]:
         """End states (:func:`handle_end_states`) of a cluster (in-plane ``yz``) on its line."""
-        if self._yz is None:
-            self._yz = self._front.to_plane(self._points)[:, 1:]
         # only front points near the cluster can lie where its posts would stand
         reach = float(np.max(np.linalg.norm(yz - centre, axis=1), initial=0.0))
         reach += 0.03 + max(float(width) / 2, 0.005)
-        fyz = np.asarray(self._yz)
-        box = (np.abs(fyz[:, 0] - centre[0]) < reach) & (np.abs(fyz[:, 1] - centre[1]) < reach)
-        rel_f = fyz[box] - centre
+        rel_f = self.near(centre, reach) - centre
         perp = np.array([-direction[1], direction[0]])
         foot = np.abs(rel_f @ perp) < max(float(width) / 2, 0.005)
         return handle_end_states((yz - centre) @ direction, protrusion, rel_f[foot] @ direction)
+
+
+class _DepthFrontPoints(_FrontPoints):
+    """A front's own points in a depth frame, back-projected only where a cluster needs them.
+
+    The same points as :class:`_FrontPoints` over the frame's whole cloud: those of the
+    pixels whose back-projection lies within ``band_m`` of the plane, in the box asked for
+    (the box, ``band_m`` deep on either side of the plane, projects inside a pixel window).
+    """
+
+    def __init__(self, front: ScenePlane, frame: _DepthCloud, band_m: float) -> None:
+        super().__init__(front, lambda: np.zeros((0, 3)))
+        self._frame, self._band = frame, band_m
+
+    def near(self, centre: FloatArray, reach: float) -> FloatArray:
+        front = self._front
+        box = np.array(
+            [
+                [d, centre[0] + sy * reach, centre[1] + sz * reach]
+                for d in (-self._band, self._band)
+                for sy in (-1.0, 1.0)
+                for sz in (-1.0, 1.0)
+            ]
+        )
+        window = self._frame.window(front.from_plane(box))
+        if window is None:
+            return np.zeros((0, 2))
+        pts, _ = self._frame.points(window)
+        pts = pts[np.abs(pts @ front.normal - front.offset) < self._band]
+        fyz = front.to_plane(pts)[:, 1:]
+        inside = (np.abs(fyz[:, 0] - centre[0]) < reach) & (np.abs(fyz[:, 1] - centre[1]) < reach)
+        return np.asarray(fyz[inside])
+
+
+class _DepthCloud:
+    """One depth frame's cloud, back-projected by pixel window (row-major pixel order).
+
+    The points of a window are those :func:`depth_to_points_world` gives for its pixels,
+    computed by the same products, so a window's points equal the whole cloud's there.
+    """
+
+    def __init__(self, depth: FloatArray, K: FloatArray, X_world_camera: Pose) -> None:
+        self.depth, self.K, self.X = depth, K, X_world_camera
+        self.rays = pixel_rays_camera(K, depth.shape)
+        self.R_T = X_world_camera.rotation_matrix().T
+        self.origin = X_world_camera.position
+
+    def window(self, corners_world: FloatArray) -> tuple[slice, slice] | None:
+        """The pixel window (rows, columns) holding the projection of a convex body given by
+        its corners (N, 3), world frame; the whole image when the body reaches behind the
+        camera; None when it lies wholly behind it or outside the image."""
+        cam = (corners_world - self.origin) @ self.R_T.T
+        z = cam[:, 2]
+        h, w = self.depth.shape
+        if np.all(z <= 1e-3):
+            return None
+        if np.any(z <= 1e-3):
+            return slice(0, h), slice(0, w)
+        u = self.K[0, 0] * cam[:, 0] / z + self.K[0, 2]
+        v = self.K[1, 1] * cam[:, 1] / z + self.K[1, 2]
+        u0, u1 = max(0, int(np.floor(u.min())) - 1), min(w, int(np.ceil(u.max())) + 2)
+        v0, v1 = max(0, int(np.floor(v.min())) - 1), min(h, int(np.ceil(v.max())) + 2)
+        if u0 >= u1 or v0 >= v1:
+            return None
+        return slice(v0, v1), slice(u0, u1)
+
+    def points(self, window: tuple[slice, slice]) -> tuple[FloatArray, npt.NDArray[np.intp]]:
+        """(N, 3) world points of a window's valid pixels and their flat window indices."""
+        flat = self.depth[window].reshape(-1)
+        idx = np.flatnonzero(np.isfinite(flat))
+        return self.at(window, idx), idx
+
+    def at(self, window: tuple[slice, slice], idx: npt.NDArray[np.intp]) -> FloatArray:
+        """(N, 3) world points of the given flat indices of a window (valid pixels)."""
+        if len(idx) == 0:
+            return np.zeros((0, 3))
+        rays = self.rays[window].reshape(-1, 3)[idx]
+        out = rays @ self.R_T
+        out *= self.depth[window].reshape(-1)[idx, None]
+        out += self.origin
+        return np.asarray(out)
+
+    def distances(self, window: tuple[slice, slice], front: ScenePlane) -> FloatArray:
+        """(h * w,) signed distances of a window's pixels to a front's plane (NaN: no depth),
+        to within rounding (a pre-filter; the points themselves give the exact ones)."""
+        n_cam = self.R_T @ front.normal
+        along = self.rays[window].reshape(-1, 3) @ n_cam
+        return np.asarray(
+            self.depth[window].reshape(-1) * along + (self.origin @ front.normal - front.offset)
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class _GeometricParams:
+    h_d: float
+    min_offset_m: float
+    cluster_radius_m: float
+    min_points: int
+    min_length_m: float
+    max_length_m: float
+    max_width_m: float
+    line_tolerance_m: float
+    min_protrusion_m: float
+    max_protrusion_m: float
+    max_bar_width_m: float
+
+
+def _clusters_on_front(
+    front: ScenePlane,
+    cand_world: FloatArray,
+    cand_dist: FloatArray,
+    *,
+    on_front: _FrontPoints,
+    prm: _GeometricParams,
+    gen: np.random.Generator,
+) -> list[HandleDetection]:
+    """The geometric detector on one front, given the points between ``min_offset_m`` and
+    ``h_d`` in front of it (world frame, in the cloud's order) and their distances."""
+    out: list[HandleDetection] = []
+    if len(cand_world) < prm.min_points:
+        return out
+    local = front.to_plane(cand_world)
+    inside = polygon_contains(front.polygon_plane, local[:, 1:])
+    cand, cand_world, cand_dist = local[inside], cand_world[inside], cand_dist[inside]
+    if len(cand) < prm.min_points:
+        return out
+    n_comp, comp = _radius_components(cand, prm.cluster_radius_m)
+    for c in range(n_comp):
+        members = np.flatnonzero(comp == c)
+        if len(members) < prm.min_points:
+            continue
+        yz = cand[members, 1:]
+        direction, length, width, kind, ends = _line_frame(
+            yz, prm.line_tolerance_m, gen, 0.06, partial(on_front.states, yz, cand_dist[members])
+        )
+        if not (prm.min_length_m <= length <= prm.max_length_m and width <= prm.max_width_m):
+            continue
+        if kind == "bar" and width > prm.max_bar_width_m:
+            continue
+        protrusion = float(np.percentile(cand_dist[members], 90))
+        if not prm.min_protrusion_m <= protrusion <= prm.max_protrusion_m:
+            continue
+        cluster_world = cand_world[members]
+        pose = _handle_pose(front, cluster_world.mean(axis=0), direction)
+        z_plane = front.X_world_plane.rotation_matrix()[:, 1:].T @ pose.rotation_matrix()[:, 2]
+        if float(z_plane @ direction) < 0:  # the pose's line points the other way
+            ends = (ends[1], ends[0])
+        score = min(1.0, len(members) / 60.0)
+        out.append(
+            HandleDetection(pose, kind, length, width, False, score, cluster_world, front, ends)
+        )
+    return out
+
+
+def _radius_components(points: FloatArray, radius_m: float) -> tuple[int, npt.NDArray[np.int32]]:
+    """Euclidean clusters: connected components of the pairs closer than ``radius_m``.
+
+    The graph goes to scipy as CSR built from the pairs directly (a COO graph is converted
+    and sorted first, which took longer than the search); the labels are the same.
+    """
+    n = len(points)
+    pairs = cKDTree(points).query_pairs(radius_m, output_type="ndarray")
+    order = np.argsort(pairs[:, 0])
+    indptr = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(np.bincount(pairs[:, 0], minlength=n), out=indptr[1:])
+    graph = csr_matrix(
+        (np.ones(len(pairs)), pairs[order, 1].astype(np.int32), indptr), shape=(n, n)
+    )
+    n_comp, labels = connected_components(graph, directed=False)
+    return int(n_comp), labels
 
 
 def detect_handles_geometric(
@@ -347,48 +521,68 @@ def detect_handles_geometric(
     if h_d <= min_offset_m:
         raise InvalidInputError(f"h_d must exceed min_offset_m={min_offset_m} (got {h_d})")
     gen = np.random.default_rng(0) if rng is None else rng
+    prm = _GeometricParams(
+        h_d,
+        min_offset_m,
+        cluster_radius_m,
+        min_points,
+        min_length_m,
+        max_length_m,
+        max_width_m,
+        line_tolerance_m,
+        min_protrusion_m,
+        max_protrusion_m,
+        max_bar_width_m,
+    )
     out: list[HandleDetection] = []
     for front in fronts:
         dist = pts @ front.normal - front.offset
         idx = np.flatnonzero((dist > min_offset_m) & (dist < h_d))
-        if len(idx) < min_points:
+        on_front = _FrontPoints(front, partial(_band, pts, dist, min_offset_m * 0.8))
+        out += _clusters_on_front(front, pts[idx], dist[idx], on_front=on_front, prm=prm, gen=gen)
+    out.sort(key=lambda h: -h.score)
+    return out
+
+
+def _band(pts: FloatArray, dist: FloatArray, band_m: float) -> FloatArray:
+    return pts[np.abs(dist) < band_m]
+
+
+def _detect_geometric_in_depth(
+    depth: FloatArray,
+    K: FloatArray,
+    X_world_camera: Pose,
+    fronts: Sequence[ScenePlane],
+    *,
+    h_d: float,
+    rng: np.random.Generator,
+    min_offset_m: float = 0.012,
+) -> list[HandleDetection]:
+    """:func:`detect_handles_geometric` of a depth frame's cloud, back-projecting only the
+    pixels that can hold a handle of a front and the front's points near each cluster.
+
+    The same detections as ``detect_handles_geometric(depth_to_points_world(depth, K,
+    X_world_camera), fronts)`` (default sizes): a point between ``min_offset_m`` and
+    ``h_d`` in front of a front, projecting inside its polygon, lies in the prism over the
+    polygon, whose corners project around its pixel; the pixels are pre-selected by their
+    distance to the plane from depth (a band 1 um wider), the points then tested exactly.
+    """
+    frame = _DepthCloud(depth, K, X_world_camera)
+    prm = _GeometricParams(h_d, min_offset_m, 0.02, 12, 0.015, 0.6, 0.085, 0.008, 0.025, 0.08, 0.03)
+    out: list[HandleDetection] = []
+    for front in fronts:
+        prism = np.vstack([front.polygon_world + lift * front.normal for lift in (0.0, h_d)])
+        window = frame.window(prism)
+        if window is None:
             continue
-        local = front.to_plane(pts[idx])
-        inside = polygon_contains(front.polygon_plane, local[:, 1:])
-        idx, local = idx[inside], local[inside]
-        if len(idx) < min_points:
-            continue
-        cand = local
-        on_front = _FrontPoints(front, pts[np.abs(dist) < min_offset_m * 0.8])
-        pairs = cKDTree(cand).query_pairs(cluster_radius_m, output_type="ndarray")
-        graph = coo_matrix(
-            (np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(cand), len(cand))
-        )
-        n_comp, comp = connected_components(graph, directed=False)
-        for c in range(n_comp):
-            members = np.flatnonzero(comp == c)
-            if len(members) < min_points:
-                continue
-            yz = cand[members, 1:]
-            direction, length, width, kind, ends = _line_frame(
-                yz, line_tolerance_m, gen, 0.06, partial(on_front.states, yz, dist[idx[members]])
-            )
-            if not (min_length_m <= length <= max_length_m and width <= max_width_m):
-                continue
-            if kind == "bar" and width > max_bar_width_m:
-                continue
-            protrusion = float(np.percentile(dist[idx[members]], 90))
-            if not min_protrusion_m <= protrusion <= max_protrusion_m:
-                continue
-            cluster_world = pts[idx[members]]
-            pose = _handle_pose(front, cluster_world.mean(axis=0), direction)
-            z_plane = front.X_world_plane.rotation_matrix()[:, 1:].T @ pose.rotation_matrix()[:, 2]
-            if float(z_plane @ direction) < 0:  # the pose's line points the other way
-                ends = (ends[1], ends[0])
-            score = min(1.0, len(members) / 60.0)
-            out.append(
-                HandleDetection(pose, kind, length, width, False, score, cluster_world, front, ends)
-            )
+        with np.errstate(invalid="ignore"):
+            approx = frame.distances(window, front)
+            pre = np.flatnonzero((approx > min_offset_m - 1e-6) & (approx < h_d + 1e-6))
+        pts = frame.at(window, pre)
+        dist = pts @ front.normal - front.offset
+        keep = (dist > min_offset_m) & (dist < h_d)
+        on_front = _DepthFrontPoints(front, frame, min_offset_m * 0.8)
+        out += _clusters_on_front(front, pts[keep], dist[keep], on_front=on_front, prm=prm, gen=rng)
     out.sort(key=lambda h: -h.score)
     return out
 
@@ -710,8 +904,13 @@ def detect_handles(
     Detections, best score first.
     """
     gen = np.random.default_rng(0) if rng is None else rng
-    points = depth_to_points_world(depth, K, X_world_camera)
-    geometric = detect_handles_geometric(points, fronts, h_d=h_d, rng=gen)
+    if h_d <= 0.012:
+        raise InvalidInputError(f"h_d must exceed min_offset_m=0.012 (got {h_d})")
+    # the same detections as detect_handles_geometric(depth_to_points_world(...)), with
+    # only the pixels near each front back-projected
+    geometric = _detect_geometric_in_depth(
+        check_depth(depth), check_intrinsics(K), X_world_camera, fronts, h_d=h_d, rng=gen
+    )
     specular = detect_handles_specular(depth, rgb, K, X_world_camera, fronts, rng=gen)
     merged = list(geometric)
     for s in specular:

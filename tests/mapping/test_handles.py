@@ -187,6 +187,40 @@ def test_kind_rules_on_plain_points(rng: np.random.Generator) -> None:
     assert classify_handle_kind(pts[:, 0], pts[:, 1]) == "lever"
 
 
+@pytest.mark.parametrize(
+    ("eye", "target"),
+    [
+        ((1.1, -0.2, 1.3), (2.4, -0.2, 0.5)),
+        ((1.5, 0.4, 1.0), (2.4, -0.6, 0.4)),
+        ((0.8, -1.0, 1.6), (2.4, 0.1, 0.6)),
+    ],
+)
+def test_combined_detector_back_projects_only_near_the_fronts_with_the_same_result(
+    kitchen_scan: Scan, eye, target
+) -> None:
+    # detect_handles back-projects only the pixels that can hold a handle of a front (and the
+    # front's points next to each cluster): every detection as from the whole cloud
+    f = render(kitchen(door_angle=0.3), look_at(eye, target), rng=np.random.default_rng(17))
+    fronts = kitchen_scan.layout.fronts
+    whole = detect_handles_geometric(depth_to_points_world(f.depth, f.K, f.X_world_camera), fronts)
+    merged = detect_handles(f.depth, f.rgb, f.K, f.X_world_camera, fronts)
+    part = [d for d in merged if not d.specular]
+    assert len(whole) >= 3 and len(part) == len(whole)
+    for a, b in zip(whole, part, strict=True):
+        np.testing.assert_array_equal(a.position, b.position)
+        np.testing.assert_array_equal(a.X_world_handle.quaternion, b.X_world_handle.quaternion)
+        np.testing.assert_array_equal(a.points_world, b.points_world)
+        assert (a.kind, a.ends, a.score, a.length_m, a.width_m) == (
+            b.kind,
+            b.ends,
+            b.score,
+            b.length_m,
+            b.width_m,
+        )
+    with pytest.raises(InvalidInputError, match="h_d"):
+        detect_handles(f.depth, f.rgb, f.K, f.X_world_camera, fronts, h_d=0.01)
+
+
 def test_detectors_validate_their_inputs(kitchen_scan: Scan) -> None:
     fronts = kitchen_scan.layout.fronts
     with pytest.raises(InvalidInputError, match="h_d"):
