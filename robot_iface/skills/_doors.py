@@ -85,6 +85,8 @@ class DoorConfig:
     lever_depth_m : distance in front of the door surface at which the search sweeps
         (the bar of a lever stands off the leaf by 4-7 cm).
     probe_touch_n : a probe's first touch of the bar (light: a free end gives way at ~2.5 N).
+    probe_slip_n : a press that went down with less than this pushing back 1 cm down slid
+        off the bar's end (a free end pushes back 2-5 N): nothing there.
     probe_offset_m : how far either side of the contact the ends are probed.
     probe_travel_m, probe_rigid_n : a probed end that goes down this far before the force
         exceeds ``probe_rigid_n`` moves, else it is rigid (a free end goes down under
@@ -161,6 +163,7 @@ class DoorConfig:
     search_below_m: float = 0.12
     lever_depth_m: float = 0.06
     probe_touch_n: float = 1.5
+    probe_slip_n: float = 1.0
     probe_offset_m: float = 0.06
     probe_travel_m: float = 0.025
     probe_rigid_n: float = 9.0
@@ -236,7 +239,8 @@ class DoorResult:
     phase : the last phase reached (align, touch, find_lever, probe, twist, push_test, pull,
         swing, push, traverse, done).
     lever_direction : ``"clockwise"`` | ``"counter_clockwise"`` seen from the robot, or None.
-    locked : True if both lever ends were rigid.
+    locked : True if both lever ends were rigid, or the lever did not turn under the
+        twisting hand (held at ``twist_done_n`` before ``twist_min_m``).
     pushable : True / False once tested, else None.
     opens : ``"push"`` once the push test moved the door, ``"pull"`` once pulling by the
         lever opened it, else None.
@@ -410,17 +414,24 @@ class _DoorArm:
 
     def straight(
         self, target: FloatArray, *, stop: Callable[[FloatArray], bool], speed: float
-    ) -> None:
-        """A plain straight equilibrium move (no force cap); ``stop(raw force)`` each cycle.
+    ) -> bool:
+        """A plain straight equilibrium move; ``stop(raw force)`` each cycle. True if it
+        ended at the force cap: the filtered force above ``stop_n``, in any direction (the
+        cap of every contact motion, so an impact stays under ``limit_n``).
 
         The end probes use it: the free end is told by the unfiltered force 1 cm down.
         """
+        capped: list[bool] = []
 
         def check() -> bool:
-            self.force_world()
+            f = self.force_world()
+            if float(np.linalg.norm(f)) > self.cfg.stop_n:
+                capped.append(True)
+                return True
             return stop(self.raw_force)
 
         self.motion.move_straight(self.pose(target), speed_m_s=speed, stop=check)
+        return bool(capped)
 
     def cycle(self) -> None:
         """One control cycle of physics, the wrist force sampled in its middle too (the
@@ -451,8 +462,13 @@ class _DoorArm:
         speed: float | None = None,
         cap_n: float | None = None,
         settle_s: float | None = None,
+        guard_n: float | None = None,
     ) -> tuple[bool, bool]:
         """Straight equilibrium move; ``stop(force_world)`` ends it early. (reached, stopped).
+
+        ``guard_n``: the move also ends (stopped) when the whole force exceeds it, in any
+        direction (the cap only holds the force against the motion: a hand moving over a
+        bar may be pushed across it).
 
         The equilibrium advances by ``speed * dt`` per control cycle; while the force against
         the motion exceeds ``cap_n`` (default ``stop_n``) it does not advance (and backs off
@@ -468,6 +484,8 @@ class _DoorArm:
         goal = np.asarray(target, dtype=np.float64)
         ctrl = self.motion.controller
         ctrl.reset()
+        if guard_n is not None:
+            stop = _guarded(stop, guard_n)
         start = self.position()
         path = goal - start
         dist = float(np.linalg.norm(path))
@@ -505,6 +523,19 @@ class _DoorArm:
                 return False, True
         err = float(np.linalg.norm(self.position() - goal))
         return err < 0.02, False
+
+
+def _guarded(
+    stop: Callable[[FloatArray], bool] | None, limit_n: float
+) -> Callable[[FloatArray], bool]:
+    """``stop``, and also true when the whole force exceeds ``limit_n``."""
+
+    def check(f: FloatArray) -> bool:
+        if float(np.linalg.norm(f)) > limit_n:
+            return True
+        return stop is not None and stop(f)
+
+    return check
 
 
 # phases ---------------------------------------------------------------------------------------
@@ -683,9 +714,16 @@ def _press(
 ) -> tuple[str, float, float]:
     """Press down at ``at`` (above a bar): (``"none"`` | ``"rigid"`` | ``"moves"``, the
     unfiltered force when the contact had gone 1 cm down, or inf, and how far the hand
-    drifted along ``t`` while pressing)."""
+    drifted along ``t`` while pressing).
+
+    Every motion of a probe ends at the force cap (``stop_n``, in any direction). A press
+    that went down without the bar pushing back 1 cm down (under ``probe_slip_n``) slid
+    off the bar's end: ``"none"``, as if nothing were there.
+    """
     up = np.array([0.0, 0.0, 1.0])
-    arm.line(at + 0.03 * up)
+    n = np.array([t[1], -t[0], 0.0])
+    cap = cfg.stop_n
+    arm.line(at + 0.03 * up, guard_n=cap)
     hit: list[bool] = []
 
     def touch(f: FloatArray) -> bool:
@@ -694,9 +732,13 @@ def _press(
             return True
         return False
 
-    arm.straight(at - 0.05 * up, stop=touch, speed=cfg.probe_speed_m_s)
+    capped = arm.straight(at - 0.05 * up, stop=touch, speed=cfg.probe_speed_m_s)
     if not hit:
-        arm.line(at + 0.03 * up)
+        # out first, then up: a hand that went down beside the bar's end would catch under
+        # the bar going straight up
+        _log.info("pressed at %s: no bar (%s)", np.round(at, 3), "capped" if capped else "free")
+        arm.line(arm.position() + 0.05 * n, guard_n=cap)
+        arm.line(at + 0.03 * up + 0.05 * n, guard_n=cap)
         return "none", math.inf, 0.0
     contact = arm.position()
     z0 = float(contact[2])
@@ -728,11 +770,12 @@ def _press(
     )
     # out first, then up: a press near the free end may have slipped off the bar's tip,
     # and the returning lever is then above the hand
-    n = np.array([t[1], -t[0], 0.0])
-    arm.line(arm.position() + 0.005 * up)  # off the bar (a pressed lever stays put)
-    arm.line(arm.position() + 0.05 * n)
-    arm.line(contact + 0.04 * up + 0.05 * n)
+    arm.line(arm.position() + 0.005 * up, guard_n=cap)  # off the bar (a pressed lever stays put)
+    arm.line(arm.position() + 0.05 * n, guard_n=cap)
+    arm.line(contact + 0.04 * up + 0.05 * n, guard_n=cap)
     moved = bool(went) or travel >= cfg.probe_travel_m
+    if moved and force < cfg.probe_slip_n:  # went down on nothing: slid off the bar's end
+        return "none", math.inf, 0.0
     return ("moves" if moved else "rigid"), force, drift
 
 
@@ -769,13 +812,14 @@ _PAD_HALF_WIDTH_M = 0.009
 def _twist(
     arm: _DoorArm, start: FloatArray, surface: DoorSurface, cfg: DoorConfig
 ) -> tuple[str, float]:
-    """Twist the lever down from ``start`` with force feedback: ("done"|"lost"|"short", travel).
+    """Twist the lever down from ``start`` with force feedback: (how, travel).
 
     The hand presses along the direction opposite the contact force in the door plane,
     re-estimated every ``direction_step_m``. The equilibrium does not advance while that
     force exceeds ``twist_done_n``; held there for ``stall_s`` (the lever at its end stop)
-    after at least ``twist_min_m`` of travel, the twist is done. Below ``lost_n`` for 10
-    cycles the contact is lost.
+    after at least ``twist_min_m`` of travel, the twist is ``"done"``; held there before
+    (the lever does not turn) it ``"stalled"``. Below ``lost_n`` for 10 cycles the contact
+    is ``"lost"``; ``twist_travel_m`` without an end stop is ``"short"``.
     """
     up = np.array([0.0, 0.0, 1.0])
     contact = _touch_along(arm, start + 0.03 * up, -up, 0.08, up, cfg.contact_n)
@@ -811,7 +855,7 @@ def _twist(
         if stopped:
             return "lost", travelled
         if arm.stalled:
-            return ("done" if travelled >= cfg.twist_min_m else "short"), travelled
+            return ("done" if travelled >= cfg.twist_min_m else "stalled"), travelled
         f = arm.force_world()
         fp = float(f @ t) * t + float(f[2]) * up
         if float(np.linalg.norm(fp)) > cfg.lost_n:
@@ -948,9 +992,23 @@ def _run(sess: _Session, point: FloatArray, traverse: bool) -> DoorResult:
             break
     if found is None:
         return _fail(sess, FailureMode.HANDLE_NOT_FOUND)
+    # the sweep's contact_n may have pressed a free end down (it gives way at ~2.5 N):
+    # touch the bar's top again from above, lightly (probe_touch_n), the lever at rest; a
+    # hand moved in over a bar found too low would strike its front
+    arm.line(top, guard_n=cfg.stop_n)
+    rest: list[bool] = []
+
+    def light(f: FloatArray) -> bool:
+        if float(f[2]) > cfg.probe_touch_n:
+            rest.append(True)
+            return True
+        return False
+
+    arm.straight(found - 0.01 * up, stop=light, speed=cfg.probe_speed_m_s)
+    if rest:
+        found = arm.position()
     _log.info("lever found by touch at %s", np.round(found, 3))
-    arm.line(found + 0.04 * up + 0.06 * n)
-    arm.line(found + 0.04 * up)
+    arm.line(found + 0.04 * up, guard_n=cfg.stop_n)
     # 4. which end moves
     sess.phase = "probe"
     sess.learned["X_world_handle"] = Pose(found - 0.01 * up, arm.quat)
@@ -964,6 +1022,16 @@ def _run(sess: _Session, point: FloatArray, traverse: bool) -> DoorResult:
                 break
             offsets[sd] = cfg.probe_offset_m / part
             ends[sd] = _press(arm, found + sd * offsets[sd] * t, cfg, t)
+    for sd in (-1, 1):
+        if ends[sd][0] == "none" and ends[-sd][0] == "rigid":
+            # no bar that way beyond a quarter of probe_offset_m: the contact is near that
+            # end of the bar. Pressed there, a free end goes down; a spindle's end or a
+            # locked lever does not
+            at_contact = _press(arm, found, cfg, t)
+            sess.notes.append(f"at the contact: {at_contact[0]} ({at_contact[1]:.1f} N)")
+            if at_contact[0] == "moves":
+                ends[sd], offsets[sd] = at_contact, 0.01
+            break
     sess.notes.append(
         f"lever ends: left {ends[-1][0]} ({ends[-1][1]:.1f} N, drift {ends[-1][2]:+.3f} m), "
         f"right {ends[1][0]} ({ends[1][1]:.1f} N, drift {ends[1][2]:+.3f} m)"
@@ -1009,8 +1077,16 @@ def _run(sess: _Session, point: FloatArray, traverse: bool) -> DoorResult:
     sess.learned_twist_at = twist_at
     how, travel = _twist(arm, twist_at, surface, cfg)
     sess.notes.append(f"twist {how} after {travel:.3f} m")
+    if how == "stalled":
+        # the lever did not turn under the twisting hand: locked (the probes took a rigid
+        # end for a free one), reported as such and stopped, nothing forced
+        sess.learned["locked"] = True
+        sess.learned["lever_direction"] = None  # from the mistaken end
+        return _fail(sess, FailureMode.LOCKED)
+    if how == "short":  # no end stop within twist_travel_m: not a lever
+        return _fail(sess, FailureMode.HANDLE_NOT_FOUND)
     if how != "done":
-        return _fail(sess, FailureMode.CONTACT_LOST if how == "lost" else FailureMode.LOCKED)
+        return _fail(sess, FailureMode.CONTACT_LOST)
     # 6. push test, holding the lever down
     sess.phase = "push_test"
     held = arm.position()
