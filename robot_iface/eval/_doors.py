@@ -50,6 +50,11 @@ THROUGH_M = 0.3
 PULL_OPEN_RAD = 0.3
 #: The sub-skills, in order, as summary keys.
 SUB_SKILLS = ("locate_handle", "decide_locked", "twist", "decide_pushable", "open_and_traverse")
+#: The behaviour's phases in the order they run (``DoorResult.phase_peaks_n`` keys).
+PHASES = (
+    "align", "touch", "find_lever", "probe", "twist", "push_test", "push", "pull", "swing",
+    "traverse",
+)  # fmt: skip
 
 
 def room_doors_available() -> bool:
@@ -273,6 +278,7 @@ class RoomDoorsProtocol(EvalProtocol):
             "failure_modes": dict(sorted(modes.items())),
             "force_within_limit": rate_row(len(done), len(within)),
             "peak_force_n": stats_row(res(r).get("max_force_n") for r in done),
+            "phase_peak_force_n": _phase_peaks(done),
             "raw_peak_force_n": stats_row(res(r).get("raw_peak_n") for r in done),
             "lever_direction": rate_row(
                 sum(res(r).get("lever_direction") is not None for r in done),
@@ -353,6 +359,16 @@ class RoomDoorsProtocol(EvalProtocol):
             f"mean {num(pf['mean'])} N, max {num(pf['max'])} N; "
             f"{pct(summary['force_within_limit']['rate'])} of trials stayed under the limit. "
             f"Largest unfiltered sample: {num(summary['raw_peak_force_n']['max'])} N.",
+            "",
+            "Peak contact force per phase (filtered), over the trials that reached the phase:",
+            "",
+            markdown_table(
+                ["phase", "trials", "mean (N)", "max (N)", "over the limit"],
+                [
+                    [f"`{k}`", v["n"], num(v["mean"]), num(v["max"]), v["over_limit"]]
+                    for k, v in summary.get("phase_peak_force_n", {}).items()
+                ],
+            ),
             "",
             "## Per door",
             "",
@@ -445,6 +461,27 @@ class RoomDoorsProtocol(EvalProtocol):
                     f"`{door}` {len(v)} ({', '.join(v)})" for door, v in sorted(over.items())
                 )
         return text
+
+
+def _phase_peaks(records: Sequence[TrialRecord]) -> dict[str, dict[str, Any]]:
+    """Per phase (in the order they run): the stats of the trials' filtered peaks in it and
+    how many were at or over the trial's limit."""
+    out: dict[str, dict[str, Any]] = {}
+    extra = sorted(
+        {k for r in records for k in ((r.result or {}).get("phase_peaks_n") or {})} - set(PHASES)
+    )
+    for phase in (*PHASES, *extra):
+        peaks = [
+            (float(x["phase_peaks_n"][phase]), float(x.get("limit_n", 20.0)))
+            for r in records
+            if phase in ((x := r.result or {}).get("phase_peaks_n") or {})
+        ]
+        if peaks:
+            out[phase] = {
+                **stats_row(p for p, _ in peaks),
+                "over_limit": sum(p >= lim for p, lim in peaks),
+            }
+    return out
 
 
 def _row(r: Mapping[str, Any]) -> list[Any]:

@@ -118,6 +118,25 @@ def test_force_explanation_names_the_doors_over_the_limit_and_plots(tmp_path: Pa
     assert all(f.stat().st_size > 1000 for f in files)
 
 
+def test_peak_force_per_phase_in_the_tables_and_the_report() -> None:
+    proto = RoomDoorsProtocol()
+    records = [
+        _record("door_push_right", False, False, "push",
+                phase_peaks_n={"touch": 8.0, "probe": 9.0, "push": 5.0}),
+        _record("door_blocked", False, True, "push", max_force_n=23.0,
+                phase_peaks_n={"touch": 7.0, "probe": 23.0, "push": 14.5}),
+        _record("door_locked", True, False, "push", phase_peaks_n={"probe": 8.5}),
+    ]  # fmt: skip
+    t = proto.tables(records)
+    phases = t["phase_peak_force_n"]
+    assert list(phases) == ["touch", "probe", "push"]  # in the order the phases run
+    assert phases["probe"]["n"] == 3 and phases["probe"]["max"] == pytest.approx(23.0)
+    assert phases["probe"]["over_limit"] == 1 and phases["push"]["over_limit"] == 0
+    assert phases["touch"]["mean"] == pytest.approx(7.5)
+    report = proto.report(t, records)
+    assert "| `probe` | 3 |" in report and "Peak contact force per phase" in report
+
+
 @pytest.mark.sim
 def test_smoke_run_on_the_locked_door(tmp_path: Path) -> None:
     out = tmp_path / "doors"
