@@ -272,13 +272,15 @@ class _FrontPoints:
         self._front, self._points = front, points_world
         self._yz: FloatArray | None = None
 
-    def near(self, centre: FloatArray, reach: float) -> FloatArray:
-        """(K, 2) plane (y, z) of the front points within ``reach`` of ``centre`` in y and z."""
+    def near(self, centre: FloatArray, reach: float, boxes: Sequence[_Box]) -> FloatArray:
+        """(K, 2) plane (y, z) of the front points within ``reach`` of ``centre`` in y and z
+        and inside one of the axis-aligned ``boxes`` (centre (2,), half extents (2,))."""
         if self._yz is None:
             self._yz = self._front.to_plane(self._points())[:, 1:]
         fyz = np.asarray(self._yz)
         box = (np.abs(fyz[:, 0] - centre[0]) < reach) & (np.abs(fyz[:, 1] - centre[1]) < reach)
-        return np.asarray(fyz[box])
+        sel = fyz[box]
+        return np.asarray(sel[_in_boxes(sel, boxes)])
 
     def states(
         self,
@@ -289,45 +291,73 @@ class _FrontPoints:
         width: FloatArray,
     ) -> tuple[EndState, EndState]:
         """End states (:func:`handle_end_states`) of a cluster (in-plane ``yz``) on its line."""
-        # only front points near the cluster can lie where its posts would stand
+        along = (yz - centre) @ direction
+        if len(along) < 3:
+            return handle_end_states(along, protrusion, np.zeros(0))
+        # only front points near the cluster can lie where its posts would stand, and of
+        # those handle_end_states counts only the ones 5 to 19 mm inside either end of the
+        # line and within half the width across it: two small boxes around those strips
         reach = float(np.max(np.linalg.norm(yz - centre, axis=1), initial=0.0))
-        reach += 0.03 + max(float(width) / 2, 0.005)
-        rel_f = self.near(centre, reach) - centre
+        half = max(float(width) / 2, 0.005)
+        reach += 0.03 + half
         perp = np.array([-direction[1], direction[0]])
-        foot = np.abs(rel_f @ perp) < max(float(width) / 2, 0.005)
-        return handle_end_states((yz - centre) @ direction, protrusion, rel_f[foot] @ direction)
+        lo, hi = np.percentile(along, [2, 98])
+        boxes = []
+        for a0, a1 in ((lo + 0.005, lo + 0.019), (hi - 0.019, hi - 0.005)):
+            mid = centre + direction * (a0 + a1) / 2
+            ext = np.abs(direction) * ((a1 - a0) / 2 + 1e-3) + np.abs(perp) * (half + 1e-3)
+            boxes.append((mid, ext))
+        rel_f = self.near(centre, reach, boxes) - centre
+        foot = np.abs(rel_f @ perp) < half
+        return handle_end_states(along, protrusion, rel_f[foot] @ direction)
+
+
+_Box = tuple[FloatArray, FloatArray]
+
+
+def _in_boxes(yz: FloatArray, boxes: Sequence[_Box]) -> npt.NDArray[np.bool_]:
+    """(N,) bool: the (y, z) points inside one of the axis-aligned boxes."""
+    inside = np.zeros(len(yz), dtype=bool)
+    for mid, ext in boxes:
+        inside |= (np.abs(yz[:, 0] - mid[0]) < ext[0]) & (np.abs(yz[:, 1] - mid[1]) < ext[1])
+    return inside
 
 
 class _DepthFrontPoints(_FrontPoints):
     """A front's own points in a depth frame, back-projected only where a cluster needs them.
 
     The same points as :class:`_FrontPoints` over the frame's whole cloud: those of the
-    pixels whose back-projection lies within ``band_m`` of the plane, in the box asked for
-    (the box, ``band_m`` deep on either side of the plane, projects inside a pixel window).
+    pixels whose back-projection lies within ``band_m`` of the plane, in the boxes asked
+    for (each box, ``band_m`` deep on either side of the plane, projects inside a pixel
+    window).
     """
 
     def __init__(self, front: ScenePlane, frame: _DepthCloud, band_m: float) -> None:
         super().__init__(front, lambda: np.zeros((0, 3)))
         self._frame, self._band = frame, band_m
 
-    def near(self, centre: FloatArray, reach: float) -> FloatArray:
+    def near(self, centre: FloatArray, reach: float, boxes: Sequence[_Box]) -> FloatArray:
         front = self._front
-        box = np.array(
-            [
-                [d, centre[0] + sy * reach, centre[1] + sz * reach]
-                for d in (-self._band, self._band)
-                for sy in (-1.0, 1.0)
-                for sz in (-1.0, 1.0)
-            ]
-        )
-        window = self._frame.window(front.from_plane(box))
-        if window is None:
-            return np.zeros((0, 2))
-        pts, _ = self._frame.points(window)
+        pixels = np.zeros(self._frame.depth.shape, dtype=bool)
+        for mid, ext in boxes:
+            corners = np.array(
+                [
+                    [d, mid[0] + sy * ext[0], mid[1] + sz * ext[1]]
+                    for d in (-self._band, self._band)
+                    for sy in (-1.0, 1.0)
+                    for sz in (-1.0, 1.0)
+                ]
+            )
+            window = self._frame.window(front.from_plane(corners))
+            if window is not None:
+                pixels[window] = True
+        everything = (slice(None), slice(None))
+        idx = np.flatnonzero(pixels.reshape(-1) & np.isfinite(self._frame.depth.reshape(-1)))
+        pts = self._frame.at(everything, idx)
         pts = pts[np.abs(pts @ front.normal - front.offset) < self._band]
         fyz = front.to_plane(pts)[:, 1:]
         inside = (np.abs(fyz[:, 0] - centre[0]) < reach) & (np.abs(fyz[:, 1] - centre[1]) < reach)
-        return np.asarray(fyz[inside])
+        return np.asarray(fyz[inside & _in_boxes(fyz, boxes)])
 
 
 class _DepthCloud:
@@ -361,12 +391,6 @@ class _DepthCloud:
         if u0 >= u1 or v0 >= v1:
             return None
         return slice(v0, v1), slice(u0, u1)
-
-    def points(self, window: tuple[slice, slice]) -> tuple[FloatArray, npt.NDArray[np.intp]]:
-        """(N, 3) world points of a window's valid pixels and their flat window indices."""
-        flat = self.depth[window].reshape(-1)
-        idx = np.flatnonzero(np.isfinite(flat))
-        return self.at(window, idx), idx
 
     def at(self, window: tuple[slice, slice], idx: npt.NDArray[np.intp]) -> FloatArray:
         """(N, 3) world points of the given flat indices of a window (valid pixels)."""
@@ -650,6 +674,54 @@ def detect_handles_specular(
     colour = check_rgb(rgb, d.shape)
     k = check_intrinsics(K)
     gen = np.random.default_rng(0) if rng is None else rng
+    return _specular(
+        d,
+        colour,
+        k,
+        X_world_camera,
+        fronts,
+        gen=gen,
+        roi_margin_m=roi_margin_m,
+        standoff_m=standoff_m,
+        closing_px=closing_px,
+        opening_px=opening_px,
+        max_outside=max_outside,
+        outside_grace_m=outside_grace_m,
+        handle_depth_m=handle_depth_m,
+        proud_m=proud_m,
+        max_proud_ring=max_proud_ring,
+        min_on_plane=min_on_plane,
+        min_length_m=min_length_m,
+        max_length_m=max_length_m,
+        max_width_m=max_width_m,
+        min_pixels=min_pixels,
+    )
+
+
+def _specular(
+    d: FloatArray,
+    colour: npt.NDArray[np.uint8],
+    k: FloatArray,
+    X_world_camera: Pose,
+    fronts: Sequence[ScenePlane],
+    *,
+    gen: np.random.Generator,
+    roi_margin_m: float = 0.015,
+    standoff_m: float = 0.03,
+    closing_px: int = 2,
+    opening_px: int = 1,
+    max_outside: float = 0.2,
+    outside_grace_m: float = 0.04,
+    handle_depth_m: float = 0.06,
+    proud_m: float = 0.012,
+    max_proud_ring: float = 0.2,
+    min_on_plane: float = 0.1,
+    min_length_m: float = 0.02,
+    max_length_m: float = 0.6,
+    max_width_m: float = 0.085,
+    min_pixels: int = 8,
+) -> list[HandleDetection]:
+    """:func:`detect_handles_specular` on checked inputs (depth float64 with NaN)."""
     rays_cam = pixel_rays_camera(k, d.shape)
     R = X_world_camera.rotation_matrix()
     origin = X_world_camera.position
@@ -667,7 +739,6 @@ def detect_handles_specular(
         holes_full = box_max(box_min(holes_full, opening_px), opening_px)
     whole_full, _ = ndimage.label(holes_full, structure=np.ones((3, 3)))  # before any ROI
     whole_sizes = np.bincount(whole_full.ravel())
-    gray: FloatArray | None = None
     out: list[HandleDetection] = []
     for front in fronts:
         box = _projected_bbox(front, k, X_world_camera, d.shape, lift_m=handle_depth_m)
@@ -737,10 +808,10 @@ def detect_handles_specular(
             centre_yz = on_hull.mean(axis=0)
             # orientation from colour edges around the hole (the hole's own outline is
             # only as sharp as the depth sensor; the RGB edge is the handle's silhouette)
-            if gray is None:
-                gray = to_gray(colour)
             near = ndimage.binary_dilation(labels[vs, us] == lab, iterations=2)
-            edges = canny(gray[v0:v1, u0:u1][vs, us], mask=near)
+            # the luma of the hole's window only (the same values as of the whole image)
+            crop = colour[v0:v1, u0:u1][vs, us]
+            edges = canny(to_gray(crop), mask=near)
             edge_yz = yz_pad[edges & roi_img[vs, us]]
             pts_2d = edge_yz if len(edge_yz) >= 6 else on_hull
             direction, length, width, kind, _ = _line_frame(pts_2d, 0.006, gen, 0.06)
@@ -908,10 +979,10 @@ def detect_handles(
         raise InvalidInputError(f"h_d must exceed min_offset_m=0.012 (got {h_d})")
     # the same detections as detect_handles_geometric(depth_to_points_world(...)), with
     # only the pixels near each front back-projected
-    geometric = _detect_geometric_in_depth(
-        check_depth(depth), check_intrinsics(K), X_world_camera, fronts, h_d=h_d, rng=gen
-    )
-    specular = detect_handles_specular(depth, rgb, K, X_world_camera, fronts, rng=gen)
+    d, k = check_depth(depth), check_intrinsics(K)
+    colour = check_rgb(rgb, d.shape)
+    geometric = _detect_geometric_in_depth(d, k, X_world_camera, fronts, h_d=h_d, rng=gen)
+    specular = _specular(d, colour, k, X_world_camera, fronts, gen=gen)
     merged = list(geometric)
     for s in specular:
         duplicates = [
