@@ -922,6 +922,7 @@ def _grasp_open_part(
     flips: tuple[bool, ...] = (False, True),
     first_wins: bool = False,
     need_contact: bool = False,
+    keep_order: bool = False,
 ) -> GraspResult:
     """Grasp the handle of a part left open, at the gripper pose ``X_world_grasp`` (from the
     learned model and where the camera sees the part).
@@ -933,8 +934,11 @@ def _grasp_open_part(
     further out (after a contact, at the grasp's own back-offs). ``depth_m`` overrides
     ``regrasp_depth_m``. The hand's turn about its approach axis (``flips``: False as
     given, True half a turn) with the smaller joint jump from pre-grasp to grasp is taken,
-    or with ``first_wins`` the first in ``flips`` that IK reaches. With ``need_contact``
-    no contact is ``handle_not_found`` (a closed part stops the fingertips).
+    or with ``first_wins`` the first in ``flips`` that IK reaches, or with ``keep_order``
+    the first in ``flips`` the arm finds a path to (the hand turn a base placement verified
+    along the rest of the path: the other one may run the wrist into its limit there).
+    With ``need_contact`` no contact is ``handle_not_found`` (a closed part stops the
+    fingertips).
     """
     from robot_iface.skills._grasp import _solve
 
@@ -942,7 +946,7 @@ def _grasp_open_part(
     robot = motion.robot
     robot.open_gripper()
     motion.released()
-    options: list[tuple[Pose, FloatArray, float]] = []
+    options: list[tuple[Pose, FloatArray, float, bool]] = []
     for flip in flips:
         if first_wins and options:
             break
@@ -956,19 +960,21 @@ def _grasp_open_part(
         q_in = _solve(motion, X_g, q_pre)
         if q_in is None:
             continue
-        options.append((X_g, q_pre, float(np.max(np.abs(q_in - q_pre)))))
+        options.append((X_g, q_pre, float(np.max(np.abs(q_in - q_pre))), flip))
     if not options:
         return GraspResult(
             FailureMode.IK_FAILURE, None, robot.gripper_width(), 0.0, "no IK for the re-grasp"
         )
     # the smaller joint jump first; the other hand turn if the arm cannot get to it
-    options.sort(key=lambda o: o[2])
+    if not keep_order:
+        options.sort(key=lambda o: o[2])
     chosen = next((o for o in options if motion.move_joints(o[1])), None)
     if chosen is None:
         return GraspResult(
             FailureMode.IK_FAILURE, None, robot.gripper_width(), 0.0, "no path to the pre-grasp"
         )
     X_g = chosen[0]
+    _log.info("re-grasp with the hand %s", "turned half a turn" if chosen[3] else "as given")
     motion.hold(motion.config.settle_s)
     f0 = np.asarray(robot.wrist_wrench().force).copy()
 
@@ -1268,13 +1274,16 @@ def _grasp_along_model(  # noqa: PLR0917
     q_home: FloatArray,
     *,
     done: Callable[[float], bool] | None = None,
+    keep_hand: bool = False,
 ) -> tuple[str, float | None]:
     """Grasp a part left open, up to ``regrasp_attempts`` times: before each attempt the
     camera looks where it stands (``locate``); it is grasped there (``_grasp_open_part``;
     ``X_off``: the grasp in the model's frame), else at the next of ``fallback``
     (configurations), never twice within ``regrasp_same_*``; the open leaf is an obstacle
     of the approach plan. Returns ("grasped", q), ("seen_done", q) if ``done(q)`` holds
-    where it is seen, or ("failed", None) (the arm retracted)."""
+    where it is seen, or ("failed", None) (the arm retracted). ``keep_hand``: the hand
+    turn of ``X_off`` first, the other only where the arm finds no path to it
+    (``_grasp_open_part``'s ``keep_order``)."""
     tol = cfg.regrasp_same_rad if model.kind == "revolute" else cfg.regrasp_same_m
     tried: list[float] = []
     last_seen: float | None = None
@@ -1299,7 +1308,9 @@ def _grasp_along_model(  # noqa: PLR0917
         motion.world = CollisionWorld(
             world.boxes, np.concatenate([world.points_world, seen_part]), world.margin_m
         )
-        g = _grasp_open_part(motion, model.forward(q_try) @ X_off, cfg, q_seed)
+        g = _grasp_open_part(
+            motion, model.forward(q_try) @ X_off, cfg, q_seed, keep_order=keep_hand
+        )
         motion.world = world
         if g.failure is None:
             return "grasped", q_try
@@ -1453,7 +1464,7 @@ def _operate_known_object(
             fallback = [q for q in fallback if (q - q_closed) * out >= 0]
             got, q_got = _grasp_along_model(
                 motion, model, X_off, locate, fallback, cfg, prior, world, q_pre, q_home,
-                done=lambda q: (q - q_to) * way >= -tol_q,
+                done=lambda q: (q - q_to) * way >= -tol_q, keep_hand=True,
             )  # fmt: skip
             if got == "seen_done" and q_got is not None:
                 # released part-way, the part went on by itself (a door falls open)

@@ -1,5 +1,6 @@
 """Helpers of opening while learning: the closed front fitted to a scan, and the check
-that a door's end of range is the robot's own base (no simulator: synthetic data)."""
+that a door's end of range is the robot's own base, the hand turn of a re-grasp (no
+simulator: synthetic data, the kinematic double)."""
 
 from __future__ import annotations
 
@@ -7,17 +8,21 @@ import math
 from typing import Any
 
 import numpy as np
+import pytest
 
 from articulation import Pose, RevoluteModel
 from robot_iface.robot import BasePose
+from robot_iface.skills import CollisionWorld, Motion
 from robot_iface.skills._episode import (
     EpisodeConfig,
     ObjectPrior,
     _blocked_by_base,
     _closed_front_points,
     _falls_open,
+    _grasp_open_part,
 )
 from robot_iface.skills._learn import OpenResult
+from tests.robot_iface.fakes import KinematicRobot
 
 #: A door front facing -y at y = 2.8, 0.6 m wide, 0.76 m tall, centre at z = 0.48.
 _FRONT = Pose.from_xyz_rpy((1.2, 2.8, 0.48), (0.0, 0.0, -math.pi / 2))
@@ -122,3 +127,41 @@ def test_only_a_door_about_a_horizontal_axis_falls_open() -> None:
     assert not _falls_open(cabinet)
     # no model yet, or a straight displacement: nothing to tell
     assert not _falls_open(OpenResult(None, traj, 0.1, "displacement", 1.0, traj, traj, ""))
+
+
+class _GripsABar(KinematicRobot):
+    """The kinematic double whose gripper closes on a 2 cm bar."""
+
+    def close_gripper(self, *, force_n: float) -> None:
+        self._width = 0.02
+
+
+@pytest.mark.parametrize("keep_order", [False, True])
+def test_a_regrasp_keeps_the_hand_turn_the_base_placement_verified(
+    keep_order: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from robot_iface.skills import _grasp
+
+    robot = _GripsABar()
+    motion = Motion(robot, world=CollisionWorld(), rng=np.random.default_rng(3))
+    start = motion.X_world_gripper()
+    # the hand turned a quarter turn about its approach axis: either half turn is in reach
+    quarter = Pose(np.zeros(3), np.array([0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4)]))
+    X_given = Pose(start.position + np.array([0.05, 0.0, -0.05]), start.quaternion) @ quarter
+    solve = _grasp._solve
+
+    def solve_spread(m: Motion, X_world: Pose, seed: Any = None, *a: Any, **k: Any) -> Any:
+        # the given hand turn's grasp lies on another IK branch than its pre-grasp (a
+        # bigger joint jump than the other turn's), as at the edge of the reach
+        q = solve(m, X_world, seed, *a, **k)
+        if q is not None and X_world.isclose(X_given, atol_m=1e-6, atol_rad=1e-6):
+            q = q + np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.5])
+        return q
+
+    monkeypatch.setattr(_grasp, "_solve", solve_spread)
+    g = _grasp_open_part(motion, X_given, EpisodeConfig(), None, keep_order=keep_order)
+    assert g.failure is None, g.detail
+    # the fingers hold the bar as given (kept order), or turned half a turn (smaller jump)
+    y_got = motion.X_world_gripper().rotation_matrix()[:, 1]
+    y_given = X_given.rotation_matrix()[:, 1]
+    assert float(y_got @ y_given) == pytest.approx(1.0 if keep_order else -1.0, abs=0.05)
