@@ -525,6 +525,11 @@ class CloseConfig:
         while opening, and the model's orientation at the closed end may be out of reach).
     ik_retries : cycles in a row without an IK solution for the next equilibrium point
         (each retried half as far ahead) before the closing ends at the workspace limit.
+    stop_force_n : pushing at least this hard within ``closed_tolerance_m`` of closed is
+        the closed end stop: the closing ends there (pushing on, the arm can turn to another
+        posture and lose the handle, the hand then stalling short of closed).
+    stop_settle_s : there the equilibrium is set to where the arm is and held up to this
+        long, until the wrist force falls below half ``stop_force_n``.
     """
 
     dt_s: float = 0.01
@@ -538,6 +543,8 @@ class CloseConfig:
     timeout_s: float = 40.0
     turn_with_model: bool = False
     ik_retries: int = 20
+    stop_force_n: float = 20.0
+    stop_settle_s: float = 1.0
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -561,7 +568,9 @@ def close_along_model(
 
     The equilibrium point moves along the model at ``speed`` (gated by the pushing force),
     keeping the grasp orientation the model predicts, corrected by the offset between the
-    current grasp and the model pose.
+    current grasp and the model pose. Within ``closed_tolerance_m`` of closed, a push of
+    ``stop_force_n`` or a stall is the closed end stop; a stall after the hand came within
+    the tolerance is closed too (the hand may have lost the handle at the stop since).
     """
     cfg = config or CloseConfig()
     robot = motion.robot
@@ -582,12 +591,14 @@ def close_along_model(
     window: deque[tuple[float, float]] = deque()
     stalled_since: float | None = None
     misses = 0
+    nearest = float("inf")  # the closest the hand came to closed, in q
     while True:
         now = robot.now()
         X = motion.X_world_gripper()
         poses.append(X.as_array())
         q_now = float(model.inverse(X.as_array()))
         remaining = (q_closed - q_now) * sign
+        nearest = min(nearest, remaining)
         if remaining <= tol_q * 0.5:
             ctrl.hold()
             return CloseResult(None, q_now, np.array(poses), "closed")
@@ -600,8 +611,13 @@ def close_along_model(
             stalled_since = now if stalled_since is None else stalled_since
             if now - stalled_since >= cfg.stall_time_s:
                 ctrl.hold()
-                if remaining <= tol_q:
-                    return CloseResult(None, q_now, np.array(poses), "closed (against the stop)")
+                if nearest <= tol_q:
+                    return CloseResult(
+                        None,
+                        q_now,
+                        np.array(poses),
+                        f"closed (against the stop; came within {nearest * speed_per_q:.3f} m)",
+                    )
                 return CloseResult(
                     FailureMode.BLOCKED,
                     q_now,
@@ -617,6 +633,23 @@ def close_along_model(
         tangent = np.asarray(model.tangent(q_now))[:3] * sign
         d = tangent / max(float(np.linalg.norm(tangent)), 1e-9)
         f_push = -float(np.dot(f_world, d))
+        if remaining <= tol_q and f_push >= cfg.stop_force_n:
+            # the equilibrium to where the hand is: it stops pushing into the stop, and
+            # the impact settles (a follower started under it would stop at its force cap)
+            ctrl.reset()
+            t_settle = robot.now() + cfg.stop_settle_s
+            while robot.now() < t_settle:
+                ctrl.hold()
+                robot.step(cfg.dt_s)
+                if float(np.linalg.norm(robot.wrist_wrench().force)) < 0.5 * cfg.stop_force_n:
+                    break
+            return CloseResult(
+                None,
+                q_now,
+                np.array(poses),
+                f"closed (against the stop at {f_push:.0f} N, "
+                f"{max(remaining, 0.0) * speed_per_q:.3f} m from the model's closed end)",
+            )
         if f_push < cfg.force_max_n:
             q_cmd = q_cmd + sign * dq_step
         # never more than max_lead ahead of the handle, never past the goal
