@@ -118,6 +118,9 @@ class EpisodeConfig:
         workspace limit during an opening.
     operate_max_segments : operating along a model, at most this many pieces of the path,
         each from its own base pose (grasp, follow, release, re-place the base).
+    regrasp_join_max_m : after a re-grasp during the exploration, the new piece of a door's
+        trajectory is moved along the approach axis to where the first grasp held the
+        handle (``_joined_pieces``), by at most this much (metres).
     front_clearance_m : the base keeps out of this depth in front of the object's front.
     base_detour_m : when the straight drive is blocked, the base goes round through a point
         this much further out from the handle than its target.
@@ -180,6 +183,7 @@ class EpisodeConfig:
     drawer_done_m: float = 0.42
     max_base_replacements: int = 2
     operate_max_segments: int = 5
+    regrasp_join_max_m: float = 0.05
     front_clearance_m: float = 0.3
     base_backoff_m: float = 0.25
     base_detour_m: float = 0.5
@@ -277,11 +281,26 @@ def _front_swept_points(prior: ObjectPrior, depth_m: float) -> FloatArray:
     return pts
 
 
+#: Largest gap between the points standing for a door leaf the arm works beside (m): the
+#: arm's clearance is measured to these points, and a finger passes between sparser ones.
+_LEAF_STEP_M = 0.04
+
+
 def _swept_by_model(
-    model: ArticulationModel, q_a: float, q_b: float, prior: ObjectPrior
+    model: ArticulationModel,
+    q_a: float,
+    q_b: float,
+    prior: ObjectPrior,
+    *,
+    leaf_step_m: float | None = None,
 ) -> FloatArray:
     """Points swept by the moving part: the front moved along the handle path (a drawer),
-    or the door leaf from its axis to beyond the handle (a door)."""
+    or the door leaf from its axis to beyond the handle (a door). ``leaf_step_m``: the
+    leaf's points are at most this far apart (else 8 across, 5 along the axis: a tall
+    leaf then has gaps a finger passes through); a single leaf (``q_a == q_b``, where the
+    arm works beside it) is always sampled every ``_LEAF_STEP_M`` at most."""
+    if leaf_step_m is None and abs(q_b - q_a) < 1e-12:
+        leaf_step_m = _LEAF_STEP_M
     qs = np.linspace(q_a, q_b, 12)
     path = np.asarray(model.forward_many(qs))[:, :3]
     if model.kind != "revolute":
@@ -301,13 +320,21 @@ def _swept_by_model(
     direction = direction / max(float(np.linalg.norm(direction)), 1e-9)
     # the leaf spans the front's height along a vertical axis, its width along a horizontal one
     half = (prior.size[1] if abs(direction[2]) > 0.7 else prior.size[0]) / 2
+    n_t, n_z = 8, 5
+    if leaf_step_m is not None:
+        radius = float(np.max(np.linalg.norm(np.cross(path - axis, direction), axis=1)))
+        n_t = max(n_t, int(np.ceil(1.15 * radius / leaf_step_m)) + 1)
+        n_z = max(n_z, int(np.ceil(2 * half / leaf_step_m)) + 1)
+    if abs(q_b - q_a) < 1e-12:
+        path = path[:1]
+    ts = np.linspace(0.0, 1.15, n_t)
+    dzs = np.linspace(-half, half, n_z)
     pts = []
     for p in path:
         foot = axis + direction * float(np.dot(p - axis, direction))
-        for t in np.linspace(0.0, 1.15, 8):
-            for dz in np.linspace(-half, half, 5):
-                pts.append(foot + t * (p - foot) + dz * direction)
-    return np.array(pts)
+        radial = foot[None, :] + ts[:, None] * (p - foot)[None, :]
+        pts.append((radial[:, None, :] + dzs[None, :, None] * direction).reshape(-1, 3))
+    return np.concatenate(pts)
 
 
 #: Kinds whose door is hinged at the bottom edge of the front.
@@ -553,6 +580,49 @@ def _set_torso(robot: Robot, chosen: CoverageCandidate) -> None:
         robot.set_torso_height(robot.torso_height() + chosen.lift_m)
 
 
+def _joined_pieces(
+    trajectory: FloatArray, starts: Sequence[int], cfg: EpisodeConfig, rng: np.random.Generator
+) -> FloatArray:
+    """The grasp trajectory (N, 7) with each door piece after a re-grasp (from index
+    ``starts``) moved to where the first grasp held the part.
+
+    A re-grasp holds the handle a little deeper or shallower in the hand (the hand finds it
+    by touch): as the hand then turns against the leaf (``hand_turn_ratio``) the tracked
+    gripper point drifts across the leaf, and one model fitted through all pieces is off
+    (a door's radius by centimetres). Each piece's points are moved along the gripper's
+    approach axis by the depth (at most ``regrasp_join_max_m``) that puts them closest to
+    the revolute model fitted to what came before (its distance from the axis).
+    """
+    out = np.array(trajectory, dtype=np.float64, copy=True)
+    bounds = [*starts, len(out)]
+    for k, i in enumerate(bounds[:-1]):
+        j = bounds[k + 1]
+        if i < 10 or j - i < 10:
+            continue
+        model = select_model(out[:i], noise=cfg.noise, rng=rng).best
+        if model.kind != "revolute":
+            continue
+        par = model.parameters()
+        a = np.asarray(par["axis_point"], dtype=np.float64)
+        u = np.asarray(par["axis_direction"], dtype=np.float64)
+        u = u / max(float(np.linalg.norm(u)), 1e-9)
+        radius = float(par["radius"])
+        approach = Rotation.from_quat(out[i:j, 3:7]).apply(np.array([0.0, 0.0, 1.0]))
+
+        def gap(depth: float) -> float:
+            v = out[i:j, :3] + depth * approach - a  # noqa: B023
+            r = np.linalg.norm(v - np.outer(v @ u, u), axis=1)  # noqa: B023
+            return float(np.mean((r - radius) ** 2))  # noqa: B023
+
+        depths = np.linspace(-cfg.regrasp_join_max_m, cfg.regrasp_join_max_m, 81)
+        costs = np.array([gap(float(d)) for d in depths])
+        best = float(depths[int(np.argmin(costs))])
+        if costs.min() < 0.5 * gap(0.0):
+            _log.info("re-grasped piece moved %.3f m along the approach onto the first grasp", best)
+            out[i:, :3] += best * Rotation.from_quat(out[i:, 3:7]).apply([0.0, 0.0, 1.0])
+    return out
+
+
 def explore_object(
     robot: Robot,
     prior: ObjectPrior,
@@ -657,6 +727,7 @@ def _explore_object(
     estimator = OnlineEstimator(noise=cfg.noise, rng=rng)
     offset = 0.0
     replacements = 0
+    regrasped_at: list[int] = []  # where in the trajectory each re-grasped piece starts
     opened_seen: float | None = None  # released, and seen open this far (beyond the bar)
     while True:
         res = open_while_learning(
@@ -706,6 +777,7 @@ def _explore_object(
         if moved.base is None:
             break
         bases.append(moved.base)
+        regrasped_at.append(len(traj_now))
         offset = res.opening if res.opening_kind == "displacement" else 0.0
     trajectory = np.asarray(estimator.trajectory())
     if replacements:
@@ -724,6 +796,7 @@ def _explore_object(
     if len(trajectory) < 10:
         phases.end("explore", res.failure or FailureMode.TOO_HEAVY_AT_START, 0.0, res.detail)
         return finish(res.failure or FailureMode.TOO_HEAVY_AT_START, traj=trajectory)
+    trajectory = _joined_pieces(trajectory, regrasped_at, cfg, rng)
     sel = select_model(trajectory, noise=cfg.noise, rng=rng)
     model = sel.best
     q_closed = float(model.inverse(trajectory[0]))
