@@ -729,6 +729,7 @@ def _explore_object(
     replacements = 0
     regrasped_at: list[int] = []  # where in the trajectory each re-grasped piece starts
     opened_seen: float | None = None  # released, and seen open this far (beyond the bar)
+    slipped_off = False  # the hand slipped off the handle beyond the bar (not holding it)
     while True:
         res = open_while_learning(
             motion, estimator, pull_direction_world=n_world, config=cfg.open, opening_offset=offset
@@ -749,6 +750,7 @@ def _explore_object(
         ):
             # the hand slipped off beyond the success bar: opened far enough
             res = replace(res, failure=None, detail=res.detail + "; far enough")
+            slipped_off = True
         if res.failure is not FailureMode.WORKSPACE_LIMIT:
             break
         if res.opening_kind != "displacement" and res.opening >= done:
@@ -824,7 +826,9 @@ def _explore_object(
     # again; while the grasp holds and the arm reaches, without letting go, else through a
     # fresh base placement and grasp from the learned model
     learned = replace(prior, X_world_handle=handle_pose_from_gripper(X_grasp))
-    holding = opened_seen is None
+    # a hand that slipped off the handle does not hold it: closing along the model would
+    # push nothing and stall short of closed; the part is grasped again from the model
+    holding = opened_seen is None and not slipped_off
     # re-open to just short of the observed end (the end stop itself would be a fight)
     sign = 1.0 if q_open >= q_closed else -1.0
     speed = max(float(np.linalg.norm(np.asarray(model.tangent(q_open))[:3])), 1e-6)
@@ -848,7 +852,7 @@ def _explore_object(
         )
         return phases.end(name, rep.phase.failure, rep.phase.q_reached, rep.phase.detail)
 
-    if not holding:  # released where it was seen open: close it from the learned model
+    if not holding:  # released (or slipped off) open: close it from the learned model
         ph = via_map("close", q_open, q_closed)
     else:
         c = close_along_model(motion, model, q_closed=q_closed, config=cfg.close)
