@@ -177,12 +177,7 @@ def polygon_contains(
     points near the border: a hull of many vertices costs about as much as a rectangle.
     """
     pts = np.asarray(points_2d, dtype=np.float64)
-    edges = []
-    for a, b in zip(polygon, np.roll(polygon, -1, axis=0), strict=True):
-        ey, ez = float(b[0] - a[0]), float(b[1] - a[1])
-        length = float(np.hypot(ey, ez))
-        if length >= 1e-12:
-            edges.append((float(a[0]), float(a[1]), ey, ez, margin_m * length))
+    edges = _edges(polygon, margin_m)
 
     def test(py: FloatArray, pz: FloatArray) -> npt.NDArray[np.bool_]:
         inside = np.ones(len(py), dtype=bool)
@@ -207,18 +202,29 @@ def polygon_contains(
     return inside
 
 
+def _edges(
+    polygon: npt.ArrayLike, margin_m: float
+) -> list[tuple[float, float, float, float, float]]:
+    """The polygon's edges of non-zero length as (start y, start z, edge y, edge z, bound):
+    a point p is inside an edge's half-plane by ``margin_m`` when
+    ``cross(edge, p - start) >= bound`` (``bound`` = ``margin_m`` times the edge's length)."""
+    poly = np.asarray(polygon, dtype=np.float64)
+    edges = []
+    for a, b in zip(poly, np.roll(poly, -1, axis=0), strict=True):
+        ey, ez = float(b[0] - a[0]), float(b[1] - a[1])
+        length = float(np.hypot(ey, ez))
+        if length >= 1e-12:
+            edges.append((float(a[0]), float(a[1]), ey, ez, margin_m * length))
+    return edges
+
+
 @lru_cache(maxsize=256)
 def _inner_box_cached(
     polygon_bytes: bytes, shape: tuple[int, ...], margin_m: float
 ) -> tuple[tuple[float, float], tuple[float, float]] | None:
     """:func:`_inner_box` of a polygon given by its bytes (hashable, for the cache)."""
     polygon = np.frombuffer(polygon_bytes, dtype=np.float64).reshape(shape)
-    edges = []
-    for a, b in zip(polygon, np.roll(polygon, -1, axis=0), strict=True):
-        ey, ez = float(b[0] - a[0]), float(b[1] - a[1])
-        length = float(np.hypot(ey, ez))
-        if length >= 1e-12:
-            edges.append((float(a[0]), float(a[1]), ey, ez, margin_m * length))
+    edges = _edges(polygon, margin_m)
     return _inner_box(polygon, edges)
 
 
