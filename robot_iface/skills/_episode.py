@@ -287,20 +287,13 @@ _LEAF_STEP_M = 0.04
 
 
 def _swept_by_model(
-    model: ArticulationModel,
-    q_a: float,
-    q_b: float,
-    prior: ObjectPrior,
-    *,
-    leaf_step_m: float | None = None,
+    model: ArticulationModel, q_a: float, q_b: float, prior: ObjectPrior
 ) -> FloatArray:
     """Points swept by the moving part: the front moved along the handle path (a drawer),
-    or the door leaf from its axis to beyond the handle (a door). ``leaf_step_m``: the
-    leaf's points are at most this far apart (else 8 across, 5 along the axis: a tall
-    leaf then has gaps a finger passes through); a single leaf (``q_a == q_b``, where the
-    arm works beside it) is always sampled every ``_LEAF_STEP_M`` at most."""
-    if leaf_step_m is None and abs(q_b - q_a) < 1e-12:
-        leaf_step_m = _LEAF_STEP_M
+    or the door leaf from its axis to beyond the handle (a door: 8 points across, 5 along
+    the axis per configuration). A single leaf (``q_a == q_b``: the arm works beside it) is
+    sampled every ``_LEAF_STEP_M`` at most, else a finger passes between the points."""
+    single = abs(q_b - q_a) < 1e-12
     qs = np.linspace(q_a, q_b, 12)
     path = np.asarray(model.forward_many(qs))[:, :3]
     if model.kind != "revolute":
@@ -321,12 +314,11 @@ def _swept_by_model(
     # the leaf spans the front's height along a vertical axis, its width along a horizontal one
     half = (prior.size[1] if abs(direction[2]) > 0.7 else prior.size[0]) / 2
     n_t, n_z = 8, 5
-    if leaf_step_m is not None:
-        radius = float(np.max(np.linalg.norm(np.cross(path - axis, direction), axis=1)))
-        n_t = max(n_t, int(np.ceil(1.15 * radius / leaf_step_m)) + 1)
-        n_z = max(n_z, int(np.ceil(2 * half / leaf_step_m)) + 1)
-    if abs(q_b - q_a) < 1e-12:
+    if single:
         path = path[:1]
+        radius = float(np.linalg.norm(np.cross(path[0] - axis, direction)))
+        n_t = max(n_t, int(np.ceil(1.15 * radius / _LEAF_STEP_M)) + 1)
+        n_z = max(n_z, int(np.ceil(2 * half / _LEAF_STEP_M)) + 1)
     ts = np.linspace(0.0, 1.15, n_t)
     dzs = np.linspace(-half, half, n_z)
     pts = []
@@ -608,16 +600,13 @@ def _joined_pieces(
         u = u / max(float(np.linalg.norm(u)), 1e-9)
         radius = float(par["radius"])
         approach = Rotation.from_quat(out[i:j, 3:7]).apply(np.array([0.0, 0.0, 1.0]))
-
-        def gap(depth: float) -> float:
-            v = out[i:j, :3] + depth * approach - a  # noqa: B023
-            r = np.linalg.norm(v - np.outer(v @ u, u), axis=1)  # noqa: B023
-            return float(np.mean((r - radius) ** 2))  # noqa: B023
-
+        # the mean squared gap to the model's radius, each depth tried (the last is 0)
         depths = np.linspace(-cfg.regrasp_join_max_m, cfg.regrasp_join_max_m, 81)
-        costs = np.array([gap(float(d)) for d in depths])
-        best = float(depths[int(np.argmin(costs))])
-        if costs.min() < 0.5 * gap(0.0):
+        v = out[None, i:j, :3] + np.append(depths, 0.0)[:, None, None] * approach - a
+        r = np.linalg.norm(v - (v @ u)[..., None] * u, axis=2)
+        costs = np.mean((r - radius) ** 2, axis=1)
+        best = float(depths[int(np.argmin(costs[:-1]))])
+        if costs[:-1].min() < 0.5 * costs[-1]:
             _log.info("re-grasped piece moved %.3f m along the approach onto the first grasp", best)
             out[i:, :3] += best * Rotation.from_quat(out[i:, 3:7]).apply([0.0, 0.0, 1.0])
     return out
