@@ -104,6 +104,8 @@ class ARTIMAP(DefinedNamespace):
     direction: URIRef
     doorFactsSeenAt: URIRef
     doorHeight: URIRef
+    doorOpening: URIRef
+    doorOpeningSeenAt: URIRef
     doorWidth: URIRef
     doorwayWidth: URIRef
     endTime: URIRef
@@ -150,6 +152,8 @@ class ARTIMAP(DefinedNamespace):
     specular: URIRef
     startTime: URIRef
     usedModel: URIRef
+    wallLength: URIRef
+    wallThickness: URIRef
     width: URIRef
     x: URIRef
     y: URIRef
