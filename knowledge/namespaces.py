@@ -130,6 +130,8 @@ class ARTIMAP(DefinedNamespace):
     label: URIRef
     leverDirection: URIRef
     lockedSeen: URIRef
+    meshChecksum: URIRef
+    meshFile: URIRef
     modelOf: URIRef
     modelSource: URIRef
     note: URIRef
@@ -137,6 +139,9 @@ class ARTIMAP(DefinedNamespace):
     openingSide: URIRef
     origin: URIRef
     outcome: URIRef
+    partConfiguration: URIRef
+    partFramePose: URIRef
+    partModel: URIRef
     pointCount: URIRef
     posterior: URIRef
     qw: URIRef
