@@ -48,19 +48,8 @@ DOOR_OPEN_TOL_RAD, DOOR_CLOSED_RAD = float(np.radians(10.0)), float(np.radians(1
 _GRASP_FAILURES = frozenset({"handle_not_found", "grasp_failed", "slipped_at_start"})
 
 
-#: Height (m) of the head camera above the floor with the torso down; the set-up raises
-#: the torso only for a front whose centre is higher than that.
-VIEW_CAMERA_HEIGHT_M = 1.3
-
-
 def _place(robot: Any, object_id: str, distance_m: float, side_m: float) -> None:
-    """Stand in front of an object and look at it (trial set-up: ground truth).
-
-    The operator frames the whole front in the image, as the door candidates need its four
-    edges: the torso goes down for a low front (from a raised camera, the robot's own torso
-    hides the lower edge of a base cabinet's door 1 m away), and up to look level at a high
-    one. The skills then lift the torso as their base placement needs.
-    """
+    """Stand in front of an object and look at it (trial set-up: ground truth)."""
     from robot_iface.robot import BasePose
 
     def place(r: Any) -> None:
@@ -71,7 +60,7 @@ def _place(robot: Any, object_id: str, distance_m: float, side_m: float) -> None
         pos = handle + R[:, 0] * distance_m + R[:, 1] * side_m
         yaw = float(np.arctan2(-R[1, 0], -R[0, 0]))
         r.reset_base(BasePose(float(pos[0]), float(pos[1]), yaw))
-        r.set_torso_height(float(np.clip(X.position[2] - VIEW_CAMERA_HEIGHT_M, 0.0, 0.45)))
+        r.set_torso_height(float(np.clip(handle[2] - 0.45, 0.0, 0.45)))
         r.point_head(X.position)
 
     robot.run(place)
