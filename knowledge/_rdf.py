@@ -351,6 +351,22 @@ def _plan_part(r: PartRecord) -> Plan:
     _vec_triples(plan, sub(n, "bbox-min"), AM.Point, r.bbox_min, "object")
     plan.add(n, AM.bboxMax, sub(n, "bbox-max"))
     _vec_triples(plan, sub(n, "bbox-max"), AM.Point, r.bbox_max, "object")
+    # where the part frame was when recorded (optional: older and imported parts lack it)
+    plan.predicates.update(
+        {AM.partFramePose, AM.partConfiguration, AM.partModel, AM.meshFile, AM.meshChecksum}
+    )
+    plan.subnodes.append(sub(n, "frame-pose"))
+    if r.pose is not None:
+        plan.add(n, AM.partFramePose, sub(n, "frame-pose"))
+        _pose_triples(plan, sub(n, "frame-pose"), r.pose, r.frame)
+    if r.configuration is not None:
+        plan.add(n, AM.partConfiguration, dbl(r.configuration))
+    if r.model is not None:
+        plan.add(n, AM.partModel, URIRef(r.model))
+        plan.context.add(URIRef(r.model))
+    if r.mesh_file is not None and r.mesh_checksum is not None:
+        plan.add(n, AM.meshFile, Literal(r.mesh_file))
+        plan.add(n, AM.meshChecksum, Literal(r.mesh_checksum))
     plan.inverse.append((AM.hasPart, n))
     plan.add(obj, AM.hasPart, n)
     plan.context.add(obj)
@@ -613,10 +629,15 @@ def read_model(node: URIRef, props: Props, fetch: Fetch) -> ModelRecord:
 
 def read_part(node: URIRef, obj: Node, props: Props, fetch: Fetch) -> PartRecord:
     lo_n, hi_n = props.one(AM.bboxMin), props.one(AM.bboxMax)
-    triples = fetch([n for n in (lo_n, hi_n) if n is not None])
+    pose_n = props.one(AM.partFramePose)
+    triples = fetch([n for n in (lo_n, hi_n, pose_n) if n is not None])
     lo = None if lo_n is None else read_vec(Props(lo_n, triples))
     hi = None if hi_n is None else read_vec(Props(hi_n, triples))
+    pose = None if pose_n is None else read_pose(Props(pose_n, triples))
     count = props.one(AM.pointCount)
+    model = props.one(AM.partModel)
+    mesh, mesh_sum = props.one(AM.meshFile), props.one(AM.meshChecksum)
+    q = props.float(AM.partConfiguration) if pose is not None else None
     return PartRecord(
         iri=str(node),
         object=str(obj),
@@ -625,6 +646,12 @@ def read_part(node: URIRef, obj: Node, props: Props, fetch: Fetch) -> PartRecord
         point_count=0 if count is None else int(str(count)),
         bbox_min=np.zeros(3) if lo is None else lo,
         bbox_max=np.zeros(3) if hi is None else hi,
+        pose=None if pose is None else pose[0],
+        configuration=q,
+        model=None if model is None or q is None else str(model),
+        mesh_file=None if mesh is None or mesh_sum is None else str(mesh),
+        mesh_checksum=None if mesh is None or mesh_sum is None else str(mesh_sum),
+        frame="map" if pose is None else pose[1],
     )
 
 

@@ -399,14 +399,33 @@ def model_from_selection(
 class PartRecord:
     """A reconstructed moving part, stored as a file next to the map.
 
+    The points (and the bounding box) are in the part's own frame: a frame fixed to the
+    moving part. artimap reconstructs a part from the clouds of one grasp of a re-open, in
+    the gripper's frame while it held the handle (the grasp frame; ``mapping.reconstruct_part``
+    without an object frame), so the part frame is that grasp frame. ``pose`` says where the
+    part frame was when it was recorded, at the object's ``configuration`` of ``model``:
+    with the model the part can be placed at any other configuration,
+    ``X(q) = model.forward(q) @ model.forward(configuration)^-1 @ pose``. Parts written
+    before these fields existed (or imported) have ``pose`` None: their frame is unknown.
+
     Attributes
     ----------
     iri : the part's IRI.
     object : IRI of the object whose moving part it is.
-    file : the file (relative to the map directory, or an absolute URI).
+    file : the point cloud file (PLY; relative to the map directory, or an absolute URI).
     checksum : ``"sha256:<64 hex digits>"`` of the file.
     point_count : number of points.
-    bbox_min, bbox_max : (3,) float64, metres, axis-aligned bounding box in the object frame.
+    bbox_min, bbox_max : (3,) float64, metres, axis-aligned bounding box in the part frame.
+    pose : ``X_frame_part``: the part frame in ``frame`` (the map) when it was recorded;
+        None if unknown.
+    configuration : the object's configuration (metres or radians, of ``model``) at which
+        the part frame is at ``pose``; None if unknown (then ``pose`` holds only for the
+        configuration the object was in when recorded).
+    model : IRI of the articulation model whose configuration ``configuration`` is (the
+        model the re-open followed); None if unknown.
+    mesh_file : the triangle mesh file (PLY, part frame), like ``file``; None if none.
+    mesh_checksum : ``"sha256:<64 hex digits>"`` of the mesh file (given with ``mesh_file``).
+    frame : name of the frame ``pose`` is in.
     """
 
     iri: str
@@ -416,6 +435,12 @@ class PartRecord:
     point_count: int
     bbox_min: FloatArray
     bbox_max: FloatArray
+    pose: Pose | None = None
+    configuration: float | None = None
+    model: str | None = None
+    mesh_file: str | None = None
+    mesh_checksum: str | None = None
+    frame: str = "map"
 
     def __post_init__(self) -> None:
         _iri(self.iri, "part iri")
@@ -428,6 +453,30 @@ class PartRecord:
             raise InvalidInputError(f"point_count must be an int (got {self.point_count!r})")
         _vec3(self, "bbox_min")
         _vec3(self, "bbox_max")
+        _pose(self.pose, "part pose", optional=True)
+        _set(
+            self, "configuration", _finite(self.configuration, "part configuration", optional=True)
+        )
+        if self.configuration is not None and self.pose is None:
+            raise InvalidInputError("a part configuration needs the part pose it holds for")
+        _iri(self.model, "part model", optional=True)
+        if self.model is not None and self.configuration is None:
+            raise InvalidInputError("a part model needs the part configuration it is of")
+        if self.mesh_file is not None and (
+            not isinstance(self.mesh_file, str) or not self.mesh_file
+        ):
+            raise InvalidInputError(
+                f"mesh_file must be a non-empty string (got {self.mesh_file!r})"
+            )
+        if (self.mesh_file is None) != (self.mesh_checksum is None):
+            raise InvalidInputError(
+                "mesh_file and mesh_checksum go together (got "
+                f"{self.mesh_file!r} and {self.mesh_checksum!r})"
+            )
+        if self.mesh_checksum is not None and not isinstance(self.mesh_checksum, str):
+            raise InvalidInputError(f"mesh_checksum must be a string (got {self.mesh_checksum!r})")
+        if not isinstance(self.frame, str) or not self.frame:
+            raise InvalidInputError(f"frame must be a non-empty string (got {self.frame!r})")
 
 
 @dataclass(frozen=True, slots=True, eq=False)
