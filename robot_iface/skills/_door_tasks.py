@@ -14,6 +14,7 @@ import math
 import uuid
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
+from typing import Any
 
 import numpy as np
 from rdflib import XSD, Literal, URIRef
@@ -33,11 +34,17 @@ from robot_iface.skills._doors import DoorConfig, DoorResult, open_room_door
 
 __all__ = [
     "DoorFacts",
+    "DoorPlan",
+    "Doorway",
     "door_facts",
     "door_facts_of",
+    "door_plan_from_spec",
+    "doorways_of",
     "record_door_result",
     "traverse_door",
     "write_door_facts",
+    "write_door_opening",
+    "write_door_plan",
 ]
 
 #: The artimap vocabulary (closed: a misspelt room-door term raises AttributeError).
@@ -115,11 +122,19 @@ def write_door_facts(
     ShapeViolationError
         The facts violate ``ams:RoomDoorFactsShape`` (the map is unchanged).
     """
-    from articulation.errors import InvalidInputError
-
     facts = _fact_nodes(result, seen_at)
     if not facts:
         return {}
+    _set_door_properties(smap, door, facts, robot_id=robot_id)
+    return {str(p): str(v) for p, v in facts.items()}
+
+
+def _set_door_properties(
+    smap: SemanticMap, door: str, facts: dict[URIRef, URIRef | Literal], *, robot_id: str
+) -> None:
+    """Replace (or add) one value of each property on ``door``: one SHACL-checked update."""
+    from articulation.errors import InvalidInputError
+
     try:
         d = URIRef(door).n3()  # rdflib refuses to serialise an invalid IRI
     except Exception as exc:
@@ -134,7 +149,6 @@ def write_door_facts(
         f"WHERE {{ {' '.join(where)} }}"
     )
     smap.sparql_update(update, robot=robot_id)
-    return {str(p): str(v) for p, v in facts.items()}
 
 
 def door_facts_of(smap: SemanticMap, door: str) -> DoorFacts:
@@ -329,3 +343,238 @@ def traverse_door(
         kitchen=kitchen,
     )
     return result, episode
+
+
+# the doorway and its wall: a floor plan's room doors, base paths between rooms ------------------
+#: Largest opening a room door's leaf may be given, radians.
+_MAX_OPENING_RAD = math.pi
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class DoorPlan:
+    """A room door as a floor plan has it: the doorway, the wall it sits in, the leaf's swing.
+
+    Attributes
+    ----------
+    door : the door's IRI; kitchen : the IRI of the kitchen (floor) it belongs to.
+    X_world_doorway : the doorway's centre on the floor, world frame: x out of the front
+        (the side it is approached from), y to the right of a person facing the front, z up.
+    width_m, height_m : the doorway's clear width and height, metres.
+    wall_m, wall_thickness_m : length of the straight wall the doorway sits in (centred on
+        it, along y) and its thickness (centred on the door plane), metres.
+    hinge : ``left`` | ``right`` seen from the front, or None; opens : ``push`` | ``pull``
+        (the leaf swings away from / towards the front), or None.
+    """
+
+    door: str
+    kitchen: str
+    X_world_doorway: Pose
+    width_m: float
+    height_m: float
+    wall_m: float
+    wall_thickness_m: float
+    hinge: str | None = None
+    opens: str | None = None
+
+
+def door_plan_from_spec(spec: Any, *, base_iri: str = "https://w3id.org/artimap/data/") -> DoorPlan:
+    """The floor plan of a simulated room door (a ``RoomDoorSpec``: the prior, as
+    ``write_prior_map`` is for the cabinets): IRI ``base_iri + door_id``."""
+    from robot_iface.sim._doors import DOOR_WALL_M
+
+    kitchen = spec.door_id.rsplit("/", 1)[0]
+    return DoorPlan(
+        door=base_iri + spec.door_id,
+        kitchen=base_iri + kitchen,
+        X_world_doorway=spec.X_world_door(),
+        width_m=float(spec.width_m),
+        height_m=float(spec.height_m),
+        wall_m=float(spec.wall_m),
+        wall_thickness_m=DOOR_WALL_M,
+        hinge=spec.hinge,
+        opens=spec.opens,
+    )
+
+
+def write_door_plan(
+    smap: SemanticMap, plans: list[DoorPlan], *, robot_id: str = "prior-map", seen_at: datetime
+) -> list[str]:
+    """Write room doors from a floor plan: the door (kind ``room_door``, its pose the doorway's
+    centre, size (width, height, wall thickness)) if the map lacks it, then its wall
+    (``am:wallLength``, ``am:wallThickness``), ``am:doorwayWidth`` and, when the plan has
+    them, ``am:hingeSide`` / ``am:openingSide`` (``am:doorFactsSeenAt`` = ``seen_at``).
+    Returns the doors' IRIs.
+
+    Raises
+    ------
+    InvalidInputError
+        A non-positive size, a wall not longer than its doorway, an unknown hinge or side,
+        or a door in the map that is not a ``room_door`` (nothing is written).
+    """
+    from articulation.errors import InvalidInputError
+
+    known = {o.iri: o.kind for o in smap.list_objects()}
+    for plan in plans:
+        sizes = (plan.width_m, plan.height_m, plan.wall_m, plan.wall_thickness_m)
+        if not all(math.isfinite(v) and v > 0 for v in sizes):
+            raise InvalidInputError(
+                f"{plan.door}: width, height, wall length and thickness must be positive "
+                f"(got {sizes})"
+            )
+        if plan.wall_m <= plan.width_m:
+            raise InvalidInputError(
+                f"{plan.door}: the wall ({plan.wall_m} m) must be longer than its doorway "
+                f"({plan.width_m} m)"
+            )
+        if plan.hinge not in (None, *_HINGE) or plan.opens not in (None, *_SIDE):
+            raise InvalidInputError(
+                f"{plan.door}: hinge must be left | right and opens push | pull "
+                f"(got {plan.hinge!r}, {plan.opens!r})"
+            )
+        if known.get(plan.door, "room_door") != "room_door":
+            raise InvalidInputError(
+                f"{plan.door} is in the map as a {known[plan.door]}, not a room_door"
+            )
+    records = [
+        ArticulatedObjectRecord(
+            plan.door,
+            "room_door",
+            plan.kitchen,
+            plan.X_world_doorway,
+            np.array([plan.width_m, plan.height_m, plan.wall_thickness_m]),
+            label=plan.door.rsplit("/", 1)[-1],
+        )
+        for plan in plans
+        if plan.door not in known
+    ]
+    if records:
+        smap.put(*records, robot=robot_id)
+    for plan in plans:
+        facts: dict[URIRef, URIRef | Literal] = {
+            AM.wallLength: Literal(float(plan.wall_m), datatype=XSD.double),
+            AM.wallThickness: Literal(float(plan.wall_thickness_m), datatype=XSD.double),
+            AM.doorwayWidth: Literal(float(plan.width_m), datatype=XSD.double),
+        }
+        if plan.hinge is not None:
+            facts[AM.hingeSide] = _HINGE[plan.hinge]
+        if plan.opens is not None:
+            facts[AM.openingSide] = _SIDE[plan.opens]
+        facts[AM.doorFactsSeenAt] = Literal(seen_at.astimezone(UTC), datatype=XSD.dateTime)
+        _set_door_properties(smap, plan.door, facts, robot_id=robot_id)
+    return [plan.door for plan in plans]
+
+
+def write_door_opening(
+    smap: SemanticMap, door: str, opening_rad: float, *, seen_at: datetime, robot_id: str
+) -> None:
+    """Record a room door's opening as seen (radians, 0 closed): ``am:doorOpening`` and
+    ``am:doorOpeningSeenAt``, one SHACL-checked update.
+
+    Raises
+    ------
+    InvalidInputError
+        ``opening_rad`` not in [0, pi], or ``door`` not a room door in the map.
+    """
+    from articulation.errors import InvalidInputError
+
+    if not (math.isfinite(opening_rad) and 0.0 <= opening_rad <= _MAX_OPENING_RAD):
+        raise InvalidInputError(f"a door's opening must lie in [0, pi] radians (got {opening_rad})")
+    if known_kind(smap, door) != "room_door":
+        raise InvalidInputError(f"{door} is not a room door in the map")
+    _set_door_properties(
+        smap,
+        door,
+        {
+            AM.doorOpening: Literal(float(opening_rad), datatype=XSD.double),
+            AM.doorOpeningSeenAt: Literal(seen_at.astimezone(UTC), datatype=XSD.dateTime),
+        },
+        robot_id=robot_id,
+    )
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Doorway:
+    """A room door's doorway and wall as the map has them (what base paths between rooms need).
+
+    Attributes
+    ----------
+    door : the door's IRI; X_world_doorway : the door's pose in the map (the doorway's
+        centre on the floor, x out of the front).
+    width_m, wall_m, wall_thickness_m : doorway width, wall length and thickness, metres
+        (``am:doorwayWidth``, else the door's size; ``am:wallLength``; ``am:wallThickness``,
+        else 0.1 m).
+    hinge, opens : the door facts, or None; opening_rad : ``am:doorOpening`` or None (never
+        seen); locked_seen : ``am:lockedSeen`` or None.
+    """
+
+    door: str
+    X_world_doorway: Pose
+    width_m: float
+    wall_m: float
+    wall_thickness_m: float
+    hinge: str | None
+    opens: str | None
+    opening_rad: float | None
+    locked_seen: bool | None
+
+    def state(self, min_opening_rad: float) -> str:
+        """``locked`` (seen locked), ``open`` (seen open at least ``min_opening_rad``),
+        ``closed`` (seen open less) or ``unknown`` (its opening never seen)."""
+        if self.locked_seen:
+            return "locked"
+        if self.opening_rad is None:
+            return "unknown"
+        return "open" if self.opening_rad >= min_opening_rad else "closed"
+
+
+def doorways_of(smap: SemanticMap) -> list[Doorway]:
+    """The room doors of the map that have a wall (``am:wallLength``), by IRI (one query)."""
+    rows = smap.query(
+        """PREFIX am: <https://w3id.org/artimap#>
+SELECT ?door ?len ?thick ?width ?hinge ?side ?open ?locked WHERE {
+  ?door a am:RoomDoor ; am:wallLength ?len .
+  OPTIONAL { ?door am:wallThickness ?thick }
+  OPTIONAL { ?door am:doorwayWidth ?width }
+  OPTIONAL { ?door am:hingeSide ?hinge }
+  OPTIONAL { ?door am:openingSide ?side }
+  OPTIONAL { ?door am:doorOpening ?open }
+  OPTIONAL { ?door am:lockedSeen ?locked }
+} ORDER BY ?door"""
+    )
+    assert isinstance(rows, dict)
+    out = []
+    for row in rows["results"]["bindings"]:
+
+        def value(key: str, row: dict[str, Any] = row) -> str | None:
+            cell = row.get(key)
+            return None if cell is None else str(cell["value"])
+
+        def back(table: dict[str, URIRef], key: str) -> str | None:
+            v = value(key)
+            return next((k for k, iri in table.items() if str(iri) == v), None)
+
+        door = value("door")
+        assert door is not None
+        rec = smap.get_object(door)
+        if rec.pose is None:
+            continue
+        width = value("width")
+        thick = value("thick")
+        opening, locked = value("open"), value("locked")
+        width_m = float(width) if width is not None else 0.9
+        if width is None and rec.size is not None:
+            width_m = float(rec.size[0])
+        out.append(
+            Doorway(
+                door=door,
+                X_world_doorway=rec.pose,
+                width_m=width_m,
+                wall_m=float(value("len") or 0.0),
+                wall_thickness_m=float(thick) if thick is not None else 0.1,
+                hinge=back(_HINGE, "hinge"),
+                opens=back(_SIDE, "side"),
+                opening_rad=None if opening is None else float(opening),
+                locked_seen=None if locked is None else locked in ("true", "1"),
+            )
+        )
+    return out
