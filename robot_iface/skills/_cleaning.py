@@ -110,6 +110,9 @@ class RoundResult:
 
 BoolArray = npt.NDArray[np.bool_]
 
+#: A room door's lever is taken off a round when its leaf was seen open more than this, rad.
+_LEAF_MOVED_RAD = 0.05
+
 #: Thickness of an open room door's leaf as an obstacle of the grid, metres.
 LEAF_OBSTACLE_M = 0.05
 
@@ -504,7 +507,8 @@ def cleaning_round(
     The base paths run on a ``FreeSpaceGrid`` over ``bounds`` through the doorways of the
     doors known open; a handle whose base pose no path reaches (behind a door closed,
     locked or never seen open) is not driven to: it is in ``RoundResult.unreachable`` with
-    the reason, and its episode failed (``blocked``). After each cleaning the arm retracts
+    the reason, and its episode failed (``blocked``); so is the lever of a room door seen
+    open (its stored pose is the closed leaf's). After each cleaning the arm retracts
     to its joint positions at the round's start (tucked: the base's footprint).
 
     Parameters
@@ -528,7 +532,14 @@ def cleaning_round(
     )  # fmt: skip
     goals = {iri: base_pose_for_handle(records[iri], cfg.standoff_m) for iri in sorted(selected)}
     start = robot.base_pose().as_array()
-    reachable = {k: g for k, g in goals.items() if grid.reachable(start, g.as_array())}
+    # a lever on an open leaf is not where the map has it (stored with the door closed)
+    opened = {iri for iri, dw in grid.doorways.items() if (dw.opening_rad or 0.0) > _LEAF_MOVED_RAD}
+    on_open_leaf = {k for k in goals if records[k].object in opened}
+    reachable = {
+        k: g
+        for k, g in goals.items()
+        if k not in on_open_leaf and grid.reachable(start, g.as_array())
+    }
     order, length = plan_tour(grid, start, reachable)
     robot.set_torso_height(cfg.torso_height_m)
 
@@ -575,7 +586,11 @@ def cleaning_round(
         )  # fmt: skip
     for iri in behind:
         t_start = t_wall + timedelta(seconds=robot.now() - t0)
-        reason, shut = _unreachable_reason(grid, every, start, goals[iri])
+        shut: list[str] = []
+        if iri in on_open_leaf:
+            reason = "on an open door's leaf, not at its stored pose"
+        else:
+            reason, shut = _unreachable_reason(grid, every, start, goals[iri])
         episode = record(iri, t_start, (False, False, 0, reason), "blocked")
         skipped.append(CleaningResult(iri, False, False, 0, reason, 0.0, episode, tuple(shut)))
     return RoundResult(tuple(order), tuple(out), length, tuple(skipped))

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from articulation.errors import InvalidInputError, ShapeViolationError
-from knowledge import SemanticMap
+from knowledge import HandleRecord, SemanticMap
 from robot_iface._cli_demo import write_prior_map
 from robot_iface.sim import SimConfig, SimRobot
 from robot_iface.skills._cleaning import FreeSpaceGrid, cleaning_round
@@ -133,8 +133,13 @@ def test_a_round_over_two_rooms_passes_the_doorway_and_cleans_every_handle(
     robot, smap = rooms2
     robot.world.doors.set_opening("rooms2/door_ab", 1.6)  # left open (and seen so)
     write_door_opening(smap, DOOR, 1.6, seen_at=T0, robot_id="test")
+    # the door's lever as a door attempt writes it (found by touch, the leaf closed)
+    X = robot.world.kitchen.doors[0].X_world_handle()
+    smap.put(HandleRecord(DOOR + "/handle", DOOR, "lever", X, False), robot="test")
     result = cleaning_round(smap, robot, bounds=BOUNDS, rng=np.random.default_rng(0), now=T0)
-    assert sorted(result.order) == sorted(ROOM_A + ROOM_B) and not result.unreachable
+    assert sorted(result.order) == sorted(ROOM_A + ROOM_B)
+    (lever,) = result.unreachable  # swung away with the open leaf: not where the map has it
+    assert lever.handle == DOOR + "/handle" and "open door's leaf" in lever.reason
     assert all(c.succeeded and c.passes == 3 for c in result.cleanings), result.cleanings
     assert all(c.base_moved_m < 0.01 for c in result.cleanings)
     # room A first (the robot starts there), then through the doorway, once
@@ -146,7 +151,7 @@ def test_a_round_over_two_rooms_passes_the_doorway_and_cleans_every_handle(
     for c in result.cleanings:
         (ep,) = smap.episodes(c.handle)
         assert ep.action == "clean" and ep.outcome == "succeeded"
-    assert smap.handles_not_cleaned_since(T0 - timedelta(seconds=1)) == []
+    assert smap.handles_not_cleaned_since(T0 - timedelta(seconds=1)) == [DOOR + "/handle"]
 
 
 def test_a_closed_door_leaves_the_far_handles_unreachable_and_not_cleaned(
