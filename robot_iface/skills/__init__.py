@@ -16,11 +16,17 @@ from robot_iface.skills._cleaning import (
 )
 from robot_iface.skills._door_tasks import (
     DoorFacts,
+    DoorPlan,
+    Doorway,
     door_facts,
     door_facts_of,
+    door_plan_from_spec,
+    doorways_of,
     record_door_result,
     traverse_door,
     write_door_facts,
+    write_door_opening,
+    write_door_plan,
 )
 from robot_iface.skills._doors import (
     DoorConfig,
@@ -98,8 +104,10 @@ __all__ = [
     "CoverageCandidate",
     "DoorConfig",
     "DoorFacts",
+    "DoorPlan",
     "DoorResult",
     "DoorSurface",
+    "Doorway",
     "FailureMode",
     "FreeSpaceGrid",
     "GraspConfig",
@@ -130,6 +138,8 @@ __all__ = [
     "default_geometry",
     "door_facts",
     "door_facts_of",
+    "door_plan_from_spec",
+    "doorways_of",
     "fit_door_line",
     "follow_model",
     "grasp_handle",
@@ -151,4 +161,6 @@ __all__ = [
     "traverse_door",
     "verified_base_poses",
     "write_door_facts",
+    "write_door_opening",
+    "write_door_plan",
 ]
