@@ -248,7 +248,9 @@ def record_door_result(
     Written: the door (kind ``room_door``) if the map lacks it, its lever handle at the pose
     found by touch, a revolute prior for the hinge (when hinge side and leaf width were
     measured) and the episode, whose note holds the learned facts (``door_facts``); then,
-    for a room door, the facts as properties of the door (``write_door_facts``).
+    for a room door, the facts as properties of the door (``write_door_facts``) and the
+    leaf's opening as left (``write_door_opening``: 0 when locked, a pulled door's
+    ``opening_rad``; a pushed leaf's is not measured).
     """
     records: list[object] = []
     known = {o.iri for o in smap.list_objects()}
@@ -297,6 +299,14 @@ def record_door_result(
     smap.put(*records, robot=robot_id)  # type: ignore[arg-type]
     if known_kind(smap, door) == "room_door":
         write_door_facts(smap, door, result, seen_at=start, robot_id=robot_id)
+        # the leaf as the attempt left it: a locked door stays shut; a pulled one where the
+        # pull (and swing) left it. A pushed leaf's opening is not measured: left unknown.
+        opening = 0.0 if result.locked else result.opening_rad
+        if opening is not None:
+            write_door_opening(
+                smap, door, min(max(float(opening), 0.0), _MAX_OPENING_RAD), seen_at=end,
+                robot_id=robot_id,
+            )  # fmt: skip
     return episode
 
 

@@ -11,6 +11,7 @@ import networkx as nx
 import numpy as np
 import pytest
 
+from articulation import Pose
 from articulation.errors import InvalidInputError, ShapeViolationError
 from knowledge import HandleRecord, SemanticMap
 from robot_iface._cli_demo import write_prior_map
@@ -20,9 +21,12 @@ from robot_iface.skills._door_tasks import (
     DoorPlan,
     door_plan_from_spec,
     doorways_of,
+    record_door_result,
     write_door_opening,
     write_door_plan,
 )
+from robot_iface.skills._doors import DoorResult, DoorSurface
+from robot_iface.skills._failure import FailureMode, SkillOutcome
 
 pytestmark = pytest.mark.sim
 
@@ -171,3 +175,35 @@ def test_a_closed_door_leaves_the_far_handles_unreachable_and_not_cleaned(
     state = robot.world.doors.state("rooms2/door_ab")
     assert state.latched and state.opening < 0.01  # nothing forced
     assert smap.handles_not_cleaned_since(T0 - timedelta(seconds=1)) == ROOM_B
+
+
+def test_a_door_attempt_writes_how_it_left_the_leaf_for_the_grid(
+    rooms2: tuple[SimRobot, SemanticMap],
+) -> None:
+    _, smap = rooms2
+    a, b = np.array([1.0, 1.0]), np.array([6.0, 1.0])
+    surface = DoorSurface(np.array([3.98, 2.0, 1.2]), np.array([-1.0, 0.0, 0.0]), 0.001, 500)
+    base = {
+        "phase": "done",
+        "hinge": "right",
+        "doorway_width_m": 0.905,
+        "X_world_handle": Pose(np.array([3.92, 2.34, 1.0])),
+        "surface": surface,
+    }
+    pulled = DoorResult(  # type: ignore[arg-type]
+        outcome=SkillOutcome.SUCCEEDED, failure_mode=None, lever_direction="clockwise",
+        pushable=False, opens="pull", traversed=True, opening_rad=1.5, **base,
+    )  # fmt: skip
+    record_door_result(smap, DOOR, pulled, robot_id="test", start=T0)
+    (dw,) = doorways_of(smap)
+    assert dw.opening_rad == pytest.approx(1.5) and dw.wall_m == pytest.approx(4.0)
+    assert _grid(smap).reachable(a, b)
+    locked = DoorResult(  # type: ignore[arg-type]
+        outcome=SkillOutcome.FAILED, failure_mode=FailureMode.LOCKED, lever_direction=None,
+        pushable=None, opens=None, locked=True, traversed=False, **base,
+    )  # fmt: skip
+    record_door_result(smap, DOOR, locked, robot_id="test", start=T0 + timedelta(hours=1))
+    (dw,) = doorways_of(smap)
+    assert dw.locked_seen and dw.opening_rad == 0.0 and dw.state(1.2) == "locked"
+    grid = _grid(smap)
+    assert grid.door_states == {DOOR: "locked"} and not grid.reachable(a, b)
