@@ -9,7 +9,9 @@ spawns one. Entity paths:
   ``.../model/axis`` (arrow: the prismatic direction or the revolute axis), ``.../model/range``
   (segment or arc over the configuration range), ``.../model/trajectory`` (the
   model sampled over its range: a line strip and its samples as points),
-  ``.../part`` (reconstructed points) and ``.../part/mesh`` (its triangle mesh);
+  ``.../part`` (reconstructed points) and ``.../part/mesh`` (its triangle mesh: by the
+  tasks where the part is when reconstructed; by ``log_map`` the object's latest stored
+  part placed at its current configuration);
 - ``learning/{object}/observed`` and ``.../model`` (observed gripper positions vs the current
   model's prediction, on the ``sim_time`` time line);
 - ``plots/posterior/{rigid,prismatic,revolute}`` and ``plots/force`` scalars;
@@ -23,6 +25,7 @@ spawns one. Entity paths:
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 import weakref
@@ -38,6 +41,8 @@ from robot_iface.viz._paths import entity_name, object_path
 from robot_iface.viz._viewer import ViewerProcess, spawn_viewer
 
 __all__ = ["NullRecorder", "Recorder", "RerunRecorder", "sample_model"]
+
+_log = logging.getLogger(__name__)
 
 MODEL_KINDS = ("rigid", "prismatic", "revolute")
 #: gRPC port of a spawned viewer (rerun's default).
@@ -81,7 +86,9 @@ class Recorder:
         """Place what follows at ``seconds`` on the ``sim_time`` time line."""
 
     def log_map(self, smap: Any) -> None:
-        """Every object of a ``SemanticMap`` with its handle and current model."""
+        """Every object of a ``SemanticMap`` with its handle, current model and latest
+        stored part (placed at the object's current configuration; a part without a frame
+        pose is skipped with a ``log`` line)."""
 
     def log_object(self, obj: Any, handles: Sequence[Any] = (), model: Any = None) -> None:
         """One ``ArticulatedObjectRecord`` with its ``HandleRecord``s and ``ModelRecord``."""
@@ -289,6 +296,8 @@ class RerunRecorder(Recorder):
             self.rec.set_sinks(*sinks, default_blueprint=bp)
             self._t = 0.0
             self._closed = False
+            #: the lines ``log_map`` already said about parts it could not draw
+            self._said: set[str] = set()
             self.rec.log("map", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         except BaseException:
             self._stop_owned()
@@ -320,6 +329,34 @@ class RerunRecorder(Recorder):
     def log_map(self, smap: Any) -> None:
         for obj in smap.list_objects():
             self.log_object(obj, smap.handles_of(obj.iri), smap.current_model(obj.iri))
+            self._log_stored_part(smap, obj)
+
+    def _log_stored_part(self, smap: Any, obj: Any) -> None:
+        """The object's latest stored part at ``.../part`` (and ``.../part/mesh``), placed
+        at the object's current configuration; a part that cannot be placed or read is
+        skipped with a line on the ``log`` entity (and the Python log)."""
+        from articulation.errors import InvalidInputError
+        from robot_iface.viz._parts import latest_part, stored_part
+
+        part = latest_part(smap, obj.iri)
+        if part is None:
+            return
+        try:
+            placed = stored_part(smap, part)
+        except (OSError, InvalidInputError) as exc:
+            why = (
+                "its frame pose is not in the map (written before parts were placed)"
+                if part.pose is None
+                else str(exc)
+            )
+            message = f"{entity_name(obj.iri)}: stored part {part.iri} not drawn: {why}"
+            if message not in self._said:  # once per recording (serve redraws on changes)
+                self._said.add(message)
+                _log.warning("%s", message)
+                self.log_text(message)
+            return
+        mesh = None if placed.mesh is None else (placed.mesh[0], placed.mesh[1].astype(float))
+        self.log_part(obj.iri, obj.kitchen, placed.points, mesh=mesh)
 
     def log_object(self, obj: Any, handles: Sequence[Any] = (), model: Any = None) -> None:
         rr = self._rr
