@@ -11,6 +11,7 @@ from knowledge._map import SemanticMap
 from knowledge._queries import NAMED_QUERIES
 from knowledge._records import (
     ACTIONS,
+    DOOR_SIDES,
     FAILURE_MODES,
     HANDLE_KINDS,
     MODEL_KINDS,
@@ -52,6 +53,7 @@ __all__ = [  # noqa: RUF022 (plain sorted(), as tests/test_public_api.py checks)
     "ArticulatedObjectRecord",
     "DATA",
     "DEFAULT_STORE",
+    "DOOR_SIDES",
     "DoorFeaturesRecord",
     "EpisodeRecord",
     "FAILURE_MODES",

@@ -391,6 +391,8 @@ def _plan_door_features(r: DoorFeaturesRecord) -> Plan:
         (AM.handleOffsetZ, r.handle_offset_z),
     ):
         plan.add(n, p, dbl(v))
+    for side in r.hidden_sides:
+        plan.add(n, AM.hiddenSide, Literal(side))
     plan.unique.append((obj, AM.hasDoorFeatures))
     plan.add(obj, AM.hasDoorFeatures, n)
     plan.context.add(obj)
@@ -663,7 +665,8 @@ def read_door_features(obj: Node, props: Props) -> DoorFeaturesRecord:
     if any(v is None for v in vals):
         raise StoreError(f"door features of <{obj}> are incomplete in the map")
     f = cast(list[float], vals)
-    return DoorFeaturesRecord(str(obj), f[0], f[1], f[2], f[3], f[4])
+    hidden = tuple(str(v) for v in props.all(AM.hiddenSide))
+    return DoorFeaturesRecord(str(obj), f[0], f[1], f[2], f[3], f[4], hidden_sides=hidden)
 
 
 def parse_datetime(v: Node) -> datetime:

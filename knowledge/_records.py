@@ -479,9 +479,18 @@ class PartRecord:
             raise InvalidInputError(f"frame must be a non-empty string (got {self.frame!r})")
 
 
+#: The sides of a front, as seen from the front (``DoorFeaturesRecord.hidden_sides``).
+DOOR_SIDES = ("left", "right", "bottom", "top")
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class DoorFeaturesRecord:
-    """Door features for teach-once recall (metres): D_H, D_W, D_Z and handle offset H_Y, H_Z."""
+    """Door features for teach-once recall (metres): D_H, D_W, D_Z and handle offset H_Y, H_Z.
+
+    ``hidden_sides`` names the sides of the front that were not seen when it was taught
+    (of ``DOOR_SIDES``, e.g. a bottom hidden behind the robot's own torso): there the door
+    may reach beyond these features. Sorted, without repeats.
+    """
 
     object: str
     door_height: float
@@ -489,9 +498,21 @@ class DoorFeaturesRecord:
     centre_height: float
     handle_offset_y: float
     handle_offset_z: float
+    hidden_sides: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         _iri(self.object, "door features object")
+        sides = self.hidden_sides
+        if isinstance(sides, str) or not isinstance(sides, (tuple, list, set, frozenset)):
+            raise InvalidInputError(
+                f"hidden_sides must be a sequence of side names (got {sides!r})"
+            )
+        unknown = sorted({str(x) for x in sides} - set(DOOR_SIDES))
+        if unknown:
+            raise InvalidInputError(
+                f"hidden_sides must be among {list(DOOR_SIDES)} (got {unknown})"
+            )
+        _set(self, "hidden_sides", tuple(sorted({str(x) for x in sides})))
         for name in (
             "door_height",
             "door_width",

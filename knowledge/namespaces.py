@@ -117,6 +117,7 @@ class ARTIMAP(DefinedNamespace):
     handleLength: URIRef
     handleOffsetY: URIRef
     handleOffsetZ: URIRef
+    hiddenSide: URIRef
     hasConfigurationRange: URIRef
     hasDoorFeatures: URIRef
     hasHandle: URIRef

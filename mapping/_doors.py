@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import cast
 
 import numpy as np
@@ -23,6 +23,17 @@ SIMILARITY_C2 = 0.5
 #: Default recall threshold: the similarity of identical features is C2**2 = 0.25; 0.2
 #: accepts a combined feature error of about 2.5 cm in each of the two factors.
 RECALL_THRESHOLD = 0.2
+#: The sides of a door candidate, as seen from the front.
+SIDES = ("left", "right", "bottom", "top")
+
+
+def _sides(sides: object) -> frozenset[str]:
+    if isinstance(sides, str) or not isinstance(sides, (set, frozenset, tuple, list)):
+        raise InvalidInputError(f"hidden_sides must be a set of side names (got {sides!r})")
+    unknown = {str(x) for x in sides} - set(SIDES)
+    if unknown:
+        raise InvalidInputError(f"hidden_sides must be among {list(SIDES)} (got {sorted(unknown)})")
+    return frozenset(str(x) for x in sides)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -40,6 +51,10 @@ class DoorCandidate:
     score : in [0, 1], mean edge support of the four sides.
     plane : the rectangle as a plane patch (kind "front"), e.g. for
         :func:`pixel_to_point`'s fallback.
+    hidden_sides : the sides (of ``SIDES``: "left", "right", "bottom", "top", as seen from
+        the front) that may not be the door's own edges: just beyond them the camera sees
+        no return, something in front of the plane (e.g. the robot's own torso) or the
+        image border, so the door may go on there. Empty when all four are seen.
     """
 
     X_world_door: Pose
@@ -49,12 +64,14 @@ class DoorCandidate:
     corners_px: FloatArray = field(repr=False)
     score: float
     plane: FrontPlane = field(repr=False)
+    hidden_sides: frozenset[str] = frozenset()
 
     def __post_init__(self) -> None:
         object.__setattr__(
             self, "corners_world", readonly(self.corners_world, (4, 3), name="corners_world")
         )
         object.__setattr__(self, "corners_px", readonly(self.corners_px, (4, 2), name="corners_px"))
+        object.__setattr__(self, "hidden_sides", _sides(self.hidden_sides))
 
     def contains(self, point_world: npt.ArrayLike, *, margin_m: float = 0.0) -> bool:
         """True if the point's projection on the door plane lies inside the rectangle.
@@ -78,6 +95,8 @@ class DoorFeatures:
     door_height : D_H.  door_width : D_W.  centre_height : D_Z, of the centre above the floor.
     handle_offset_y, handle_offset_z : (H_Y, H_Z), the handle relative to the door centre
         along the door frame's y (right as seen from the front) and z (up).
+    hidden_sides : the sides (of ``SIDES``) that were not seen (``DoorCandidate.hidden_sides``):
+        there the door may go on beyond its features' extent.
     """
 
     door_height: float
@@ -85,8 +104,10 @@ class DoorFeatures:
     centre_height: float
     handle_offset_y: float
     handle_offset_z: float
+    hidden_sides: frozenset[str] = frozenset()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "hidden_sides", _sides(self.hidden_sides))
         for name in (
             "door_height",
             "door_width",
@@ -142,7 +163,62 @@ def door_features(
         centre_height=float(candidate.X_world_door.position[2] - floor_height_m),
         handle_offset_y=float(local[1]),
         handle_offset_z=float(local[2]),
+        hidden_sides=candidate.hidden_sides,
     )
+
+
+def completed_features(
+    seen: DoorFeatures, stored: DoorFeatures
+) -> tuple[DoorFeatures, DoorFeatures]:
+    """Two doors' features made comparable where one of them was partly hidden.
+
+    Edges are taken relative to the handle (the click). A hidden side's edge is where the
+    door was last seen; the door may go on beyond it. So where one door's side is hidden
+    and the other's edge lies beyond it, the hidden one is taken to reach there; where
+    both are hidden, both reach the farther one. A side seen in both views, and a hidden
+    edge that the other door does not reach, still count in the seed's similarity.
+
+    Parameters
+    ----------
+    seen : features from the current view (:func:`door_features`).
+    stored : a taught door's features.
+
+    Returns
+    -------
+    (seen, stored) completed; the inputs themselves where nothing is hidden.
+    """
+    if not seen.hidden_sides and not stored.hidden_sides:
+        return seen, stored
+
+    def edges(f: DoorFeatures) -> dict[str, float]:
+        """Edge positions relative to the handle, door frame (y right, z up), metres."""
+        return {
+            "left": -f.door_width / 2 - f.handle_offset_y,
+            "right": f.door_width / 2 - f.handle_offset_y,
+            "bottom": -f.door_height / 2 - f.handle_offset_z,
+            "top": f.door_height / 2 - f.handle_offset_z,
+        }
+
+    def rebuilt(f: DoorFeatures, e: dict[str, float]) -> DoorFeatures:
+        handle_height = f.centre_height + f.handle_offset_z
+        return DoorFeatures(
+            door_height=e["top"] - e["bottom"],
+            door_width=e["right"] - e["left"],
+            centre_height=handle_height + (e["top"] + e["bottom"]) / 2,
+            handle_offset_y=-(e["left"] + e["right"]) / 2,
+            handle_offset_z=-(e["top"] + e["bottom"]) / 2,
+            hidden_sides=f.hidden_sides,
+        )
+
+    a, b = edges(seen), edges(stored)
+    for side in SIDES:
+        far = min if side in ("left", "bottom") else max
+        beyond = far(a[side], b[side])
+        if side in seen.hidden_sides:
+            a[side] = beyond
+        if side in stored.hidden_sides:
+            b[side] = beyond
+    return rebuilt(seen, a), rebuilt(stored, b)
 
 
 def door_similarity(a: DoorFeatures, b: DoorFeatures) -> float:
@@ -171,7 +247,10 @@ def recall(
     Every candidate whose rectangle (grown by ``margin_m``) contains the click's projection
     and whose plane is within ``max_plane_distance_m`` of it is paired with every stored
     door; the pair (i, j) of highest :func:`door_similarity` wins if it reaches
-    ``threshold``. The features are pose-invariant, so the furniture may have moved or
+    ``threshold``. Hidden sides (``DoorCandidate.hidden_sides``, e.g. a base cabinet door's
+    bottom behind the robot's own torso, in this view or when the door was taught) reach
+    as far as the other door's edge (:func:`completed_features`), so only what the camera
+    saw counts. The features are pose-invariant, so the furniture may have moved or
     turned about the vertical and the robot may look from elsewhere.
 
     Parameters
@@ -204,9 +283,10 @@ def recall(
     for c in around:
         feats = door_features(c, p, floor_height_m=floor_height_m)
         for door_id, stored in stored_doors.items():
-            s = door_similarity(feats, stored)
+            seen, ref = completed_features(feats, stored)
+            s = door_similarity(seen, ref)
             if best is None or s > best.similarity:
-                best = DoorRecall(door_id, c, feats, s)
+                best = DoorRecall(door_id, c, seen, s)
     assert best is not None
     if best.similarity < threshold:
         raise NotFoundError(
@@ -551,7 +631,51 @@ def detect_door_candidates(
                 )
             )
     out.sort(key=lambda c: -c.score)
-    return _dedupe(out)[:max_candidates]
+    return [
+        replace(c, hidden_sides=_hidden_sides(c, d_full, k_full, X_world_camera))
+        for c in _dedupe(out)[:max_candidates]
+    ]
+
+
+def _hidden_sides(
+    c: DoorCandidate,
+    depth: FloatArray,
+    K: FloatArray,
+    X_world_camera: Pose,
+    *,
+    beyond_m: float = 0.03,
+    in_front_m: float = 0.1,
+    min_fraction: float = 0.5,
+) -> frozenset[str]:
+    """The sides of a candidate beyond which the camera does not see the door's plane.
+
+    Points ``beyond_m`` outside each side (along its middle 80 %) are projected into the
+    image; a point is unseen if it falls outside the image, has no return, or shows
+    something more than ``in_front_m`` in front of the plane (an occluder, e.g. the
+    robot's own torso). A side is hidden if at least ``min_fraction`` of its points are.
+    """
+    R = c.X_world_door.rotation_matrix()
+    bl, br, tr, tl = c.corners_world
+    ends = {"left": (bl, tl, -R[:, 1]), "right": (br, tr, R[:, 1])}
+    ends |= {"bottom": (bl, br, -R[:, 2]), "top": (tl, tr, R[:, 2])}
+    t = np.linspace(0.1, 0.9, 17)[:, None]
+    h, w = depth.shape
+    hidden = set()
+    for side, (a, b, out) in ends.items():
+        pts = a + t * (b - a) + beyond_m * out
+        cam = transform(X_world_camera.inverse(), pts)
+        z = cam[:, 2]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = np.round(K[0, 0] * cam[:, 0] / z + K[0, 2])
+            v = np.round(K[1, 1] * cam[:, 1] / z + K[1, 2])
+        inside = (z > 0.05) & (u >= 0) & (u <= w - 1) & (v >= 0) & (v <= h - 1)
+        d = np.full(len(pts), np.nan)
+        d[inside] = depth[v[inside].astype(np.int64), u[inside].astype(np.int64)]
+        with np.errstate(invalid="ignore"):
+            unseen = ~inside | ~np.isfinite(d) | (d < z - in_front_m)
+        if float(np.mean(unseen)) >= min_fraction:
+            hidden.add(side)
+    return frozenset(hidden)
 
 
 def _leaf_candidates(

@@ -728,7 +728,12 @@ class OperatorWeb:
             self._refuse_known(cand, p)
             try:
                 taught = taught_object(
-                    cand.X_world_door, cand.width_m, cand.height_m, p, str(choice)
+                    cand.X_world_door,
+                    cand.width_m,
+                    cand.height_m,
+                    p,
+                    str(choice),
+                    hidden_sides=cand.hidden_sides,
                 )
             except InvalidInputError as exc:
                 raise ServiceError("bad_teach", str(exc), status=422) from None
@@ -1093,6 +1098,7 @@ def _features(rec: Any) -> Any:
         rec.centre_height,
         rec.handle_offset_y,
         rec.handle_offset_z,
+        frozenset(rec.hidden_sides),
     )
 
 

@@ -23,6 +23,7 @@ normal (towards the robot), y = right as seen from the front, z = up.
 from __future__ import annotations
 
 import uuid
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -96,6 +97,8 @@ class TaughtObject:
     X_world_handle : the handle frame (x out of the front, y along the handle's line).
     model : the canonical model (q = 0 closed), at the handle.
     range : (0, q_max): metres (drawer) or radians (doors).
+    hidden_sides : the sides of the front not seen (``mapping.DoorCandidate.hidden_sides``):
+        the front may reach beyond ``size`` there.
     """
 
     choice: str
@@ -105,6 +108,7 @@ class TaughtObject:
     X_world_handle: Pose
     model: ArticulationModel
     range: tuple[float, float]
+    hidden_sides: tuple[str, ...] = ()
 
 
 def _check_choice(choice: str) -> None:
@@ -213,10 +217,12 @@ def taught_object(
     depth_m: float = 0.5,
     drawer_stroke_m: float = DRAWER_STROKE_M,
     door_angle_rad: float = DOOR_ANGLE_RAD,
+    hidden_sides: Iterable[str] = (),
 ) -> TaughtObject:
     """A ``TaughtObject`` from a selected front, its clicked handle and the chosen model.
 
-    ``depth_m`` is the nominal depth of the body behind the front (unknown from clicks).
+    ``depth_m`` is the nominal depth of the body behind the front (unknown from clicks);
+    ``hidden_sides`` the front's sides that were not seen (kept with the door features).
     Raises ``InvalidInputError`` as ``taught_model``.
     """
     model, q_range = taught_model(
@@ -236,6 +242,7 @@ def taught_object(
         taught_handle_pose(X_world_door, handle_point_world, choice),
         model,
         q_range,
+        tuple(sorted(set(hidden_sides))),
     )
 
 
@@ -282,6 +289,7 @@ def teach_records(
             centre_height=float(taught.X_world_front.position[2]),
             handle_offset_y=float(local[1]),
             handle_offset_z=float(local[2]),
+            hidden_sides=taught.hidden_sides,
         ),
         ModelRecord(
             iri + "/model/taught",
