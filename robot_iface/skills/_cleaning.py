@@ -3,7 +3,9 @@
 A round takes the handles from the map (optionally only those not cleaned since a time,
 ``SemanticMap.handles_not_cleaned_since``), places a base pose in front of each, orders them
 as a short tour (nearest neighbour over grid path lengths, then 2-opt), drives along
-collision-free paths on a grid over the map's free space (networkx), verifies the handle in
+collision-free paths on a grid over the map's free space (networkx; through the doorways of
+room doors known open, the walls from the map's room doors; handles behind a door not known
+open are reported unreachable), verifies the handle in
 the depth image near its stored pose, and runs the cleaning motion without moving the base:
 one spray pass at a distance, then ``wipe_passes`` wipes in light contact along the handle
 from one end to the other (``+- l_h / 2``; a circle for knobs). Every cleaning is an
@@ -280,9 +282,12 @@ class FreeSpaceGrid:
         ca, cb = self.cell_of(a), self.cell_of(b)
         return list(nx.astar_path(self.graph, ca, cb, heuristic=h, weight="weight"))
 
-    def path(self, a: FloatArray, b: FloatArray) -> tuple[list[FloatArray], float]:
-        """Shortest free path from a to b (A*): waypoints (x, y) and length; NetworkXNoPath if none."""
-        cells = self.path_cells(a, b)
+    def path(
+        self, a: FloatArray, b: FloatArray, cells: list[tuple[int, int]] | None = None
+    ) -> tuple[list[FloatArray], float]:
+        """Shortest free path from a to b (A*; or along ``cells`` from ``path_cells``):
+        waypoints (x, y) and length; NetworkXNoPath if none."""
+        cells = self.path_cells(a, b) if cells is None else cells
         pts = [np.asarray(a[:2], dtype=np.float64)] + [self.centre(c) for c in cells[1:-1]]
         pts.append(np.asarray(b[:2], dtype=np.float64))
         length = float(sum(np.linalg.norm(q - p) for p, q in itertools.pairwise(pts)))
@@ -464,7 +469,7 @@ def _route(robot: Robot, grid: FreeSpaceGrid, goal: BasePose) -> tuple[bool, flo
     Returns (reached, path length in metres, the doors whose doorways the path passes)."""
     here = robot.base_pose()
     cells = grid.path_cells(here.as_array(), goal.as_array())
-    pts, length = grid.path(here.as_array(), goal.as_array())
+    pts, length = grid.path(here.as_array(), goal.as_array(), cells)
     doors = grid.doors_on(cells)
     yaw = _snap_yaw(here.yaw)
     if abs(math.remainder(here.yaw - yaw, 2 * math.pi)) > 1e-3 and not robot.move_base(

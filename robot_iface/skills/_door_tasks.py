@@ -387,11 +387,15 @@ class DoorPlan:
     opens: str | None = None
 
 
-def door_plan_from_spec(spec: Any, *, base_iri: str = "https://w3id.org/artimap/data/") -> DoorPlan:
+def door_plan_from_spec(
+    spec: Any,
+    *,
+    base_iri: str = "https://w3id.org/artimap/data/",
+    wall_thickness_m: float = 0.1,
+) -> DoorPlan:
     """The floor plan of a simulated room door (a ``RoomDoorSpec``: the prior, as
-    ``write_prior_map`` is for the cabinets): IRI ``base_iri + door_id``."""
-    from robot_iface.sim._doors import DOOR_WALL_M
-
+    ``write_prior_map`` is for the cabinets): IRI ``base_iri + door_id``; the simulated
+    doors' walls are 0.1 m thick."""
     kitchen = spec.door_id.rsplit("/", 1)[0]
     return DoorPlan(
         door=base_iri + spec.door_id,
@@ -400,7 +404,7 @@ def door_plan_from_spec(spec: Any, *, base_iri: str = "https://w3id.org/artimap/
         width_m=float(spec.width_m),
         height_m=float(spec.height_m),
         wall_m=float(spec.wall_m),
-        wall_thickness_m=DOOR_WALL_M,
+        wall_thickness_m=float(wall_thickness_m),
         hinge=spec.hinge,
         opens=spec.opens,
     )

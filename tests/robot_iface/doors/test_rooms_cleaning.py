@@ -16,6 +16,7 @@ from articulation.errors import InvalidInputError, ShapeViolationError
 from knowledge import HandleRecord, SemanticMap
 from robot_iface._cli_demo import write_prior_map
 from robot_iface.sim import SimConfig, SimRobot
+from robot_iface.sim._doors import DOOR_WALL_M
 from robot_iface.skills._cleaning import FreeSpaceGrid, cleaning_round
 from robot_iface.skills._door_tasks import (
     DoorPlan,
@@ -59,7 +60,8 @@ def test_the_map_has_the_wall_and_the_doorway_and_refuses_bad_ones(
     _, smap = rooms2
     (dw,) = doorways_of(smap)
     assert dw.door == DOOR and dw.wall_m == pytest.approx(4.0) and dw.width_m == pytest.approx(0.9)
-    assert dw.wall_thickness_m == pytest.approx(0.1) and (dw.hinge, dw.opens) == ("right", "push")
+    assert dw.wall_thickness_m == pytest.approx(DOOR_WALL_M)  # the simulated wall's
+    assert (dw.hinge, dw.opens) == ("right", "push")
     assert np.allclose(dw.X_world_doorway.position[:2], (4.0, 2.0))
     assert dw.opening_rad is None and dw.state(1.2) == "unknown"
     write_door_opening(smap, DOOR, 1.6, seen_at=T0, robot_id="test")
