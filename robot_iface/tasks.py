@@ -839,6 +839,9 @@ class _PartRecorder:
     The part moves rigidly with the gripper only while one grasp holds it: a re-open that
     re-places the base grasps again (the replay's step index starts over), so the clouds
     are kept per grasp and the part is reconstructed from the grasp with the most clouds.
+    The part's points are in that grasp's gripper frame (the part frame); the record says
+    where it was (``PartRecord.pose``: the gripper pose at the grasp's first cloud) at which
+    configuration of the followed model (``configuration``; ``model`` if given).
     """
 
     def __init__(self, robot: Robot, every: int, inner: ObservationHook | None) -> None:
@@ -848,12 +851,16 @@ class _PartRecorder:
         self.geometry = ArmGeometry.for_robot(robot)
         self.clouds: list[FloatArray] = []
         self.poses: list[Pose] = []
+        #: the model configuration at each cloud (metres or radians)
+        self.configurations: list[float] = []
         self.shapes: list[list[LinkSphere]] = []
         #: index into ``clouds`` where each grasp's clouds begin
         self.grasp_starts: list[int] = []
         self._last_index: int | None = None
         #: the part reconstructed by ``part`` (grasp frame), if any
         self.reconstructed: ReconstructedPart | None = None
+        #: where the part frame is at the last cloud of that grasp (world frame), if any
+        self.X_world_part_last: Pose | None = None
 
     def __call__(self, obs: Observation) -> None:
         if self.inner is not None:
@@ -873,10 +880,14 @@ class _PartRecorder:
             shapes = [LinkSphere(c, float(r)) for c, r in zip(centres, sph[:, 3], strict=True)]
         self.clouds.append(cloud)
         self.poses.append(obs.X_world_gripper)
+        self.configurations.append(float(obs.configuration))
         self.shapes.append(shapes)
 
-    def part(self, obj: str, directory: Path) -> tuple[PartRecord | None, str]:
-        """The reconstructed part (files written under ``directory``) and what happened."""
+    def part(
+        self, obj: str, directory: Path, *, model: str | None = None
+    ) -> tuple[PartRecord | None, str]:
+        """The reconstructed part (files written under ``directory``) and what happened;
+        ``model``: IRI of the model the re-open followed (``PartRecord.model``)."""
         bounds = [*self.grasp_starts, len(self.clouds)]
         spans = list(itertools.pairwise(bounds)) or [(0, 0)]
         a, b = max(spans, key=lambda ab: ab[1] - ab[0])
@@ -889,6 +900,7 @@ class _PartRecorder:
         except (DegenerateDataError, InvalidInputError) as exc:
             return None, f"not reconstructed ({exc})"
         self.reconstructed = rec.part
+        self.X_world_part_last = self.poses[b - 1]
         part_iri = _iri(obj, "part")
         stem = f"{obj.rsplit('/', 1)[-1]}-{part_iri.rsplit('/', 1)[-1]}"
         files = save_part(rec.part, directory, stem)
@@ -901,6 +913,13 @@ class _PartRecorder:
             part.point_count,
             part.bbox_min,
             part.bbox_max,
+            # the points are in the gripper frame of this grasp (reconstruct_part without an
+            # object frame): where that frame was at the grasp's first cloud
+            pose=self.poses[a],
+            configuration=self.configurations[a],
+            model=model,
+            mesh_file=files.mesh_path.resolve().as_uri(),
+            mesh_checksum="sha256:" + files.mesh_sha256,
         )
         grasps = f" of the longest of {len(spans)} grasps" if len(spans) > 1 else ""
         return record, f"{part.point_count} points from {b - a} clouds{grasps}"
