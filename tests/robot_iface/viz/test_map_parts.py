@@ -195,3 +195,14 @@ def test_a_part_file_that_changed_is_not_drawn(tmp_path: Path) -> None:
         render_map(smap, rrd)
     [points] = _column(rrd, "/map/kitchen1/drawer_a/part", "Points3D:positions")
     assert np.allclose(points, _plate().points_object + 1.0, atol=1e-5)
+
+
+def test_viz_reads_a_store_another_user_holds(tmp_path: Path) -> None:
+    store = str(tmp_path / "map")
+    _write_map(store, tmp_path / "map.parts")
+    rrd = tmp_path / "held.rrd"
+    with SemanticMap.open(store, create=False) as holder:  # e.g. ``artimap serve``
+        assert main(["viz", "--map", store, "--rrd", str(rrd)]) == 0
+        assert len(holder.parts_of(DRAWER)) == 2
+    [points] = _column(rrd, "/map/kitchen1/drawer_a/part", "Points3D:positions")
+    assert len(points) == _plate().point_count
