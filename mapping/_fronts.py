@@ -21,7 +21,7 @@ from articulation import Pose
 from articulation.errors import DegenerateDataError, InvalidInputError
 from mapping._cloud import pixel_rays_camera
 from mapping._handles import _projected_bbox
-from mapping._image import canny, to_gray
+from mapping._image import canny, canny_colour, to_gray
 from mapping._planes import FrontPlane, SceneLayout, ScenePlane, _patch_from_points
 from mapping._validate import check_depth, check_intrinsics, check_positive, check_rgb
 
@@ -33,9 +33,19 @@ def _check_fraction(value: float, name: str) -> float:
     return v
 
 
+def _check_non_negative(value: float, name: str) -> float:
+    v = float(value)
+    if not (np.isfinite(v) and v >= 0.0):
+        raise InvalidInputError(f"{name} must be finite and >= 0 (got {value!r})")
+    return v
+
+
 BoolArray = npt.NDArray[np.bool_]
 IntArray = npt.NDArray[np.int64]
 FloatArray = npt.NDArray[np.float64]
+
+#: Per side of a leaf box (r0, r1, c0, c1): the bound it may grow to (a cut line), or None.
+_Claims = tuple[int | None, int | None, int | None, int | None]
 
 #: A frame for :func:`split_front`: depth (H, W) metres, rgb (H, W, 3) uint8 or None,
 #: K (3, 3), X_world_camera.
@@ -64,7 +74,9 @@ def _accumulate(
     on_m: float,
     behind_m: float,
     max_depth_m: float,
-    edge_cache: dict[int, BoolArray] | None = None,
+    depth_sigma_k: float = 0.0,
+    colour_edges: bool = True,
+    edge_cache: dict[tuple[int, bool], BoolArray] | None = None,
 ) -> _Evidence:
     lo = front.polygon_plane.min(axis=0) - 0.03
     hi = front.polygon_plane.max(axis=0) + 0.03
@@ -113,16 +125,23 @@ def _accumulate(
         on = inside & valid & (np.abs(sd) < on_m)
         # the carcass seen through a gap (at 2 m the sensor's disparity steps are ~1 cm, so
         # this cue is noisy far away; the colour edges carry most of the evidence)
-        behind = inside & valid & (sd < -behind_m) & (sd > -0.15)
+        # behind by more than 3 sigma of the depth noise (sigma = depth_sigma_k z^2)
+        behind_at = np.maximum(behind_m, 3.0 * depth_sigma_k * z * z)
+        behind = inside & valid & (sd < -behind_at) & (sd > -0.15)
         busy = inside & (~valid | ((sd >= on_m) & (sd < 0.15)))
         seam = behind.copy()
         if rgb is not None:
-            if edge_cache is not None and index in edge_cache:
-                edges_full = edge_cache[index]
+            key = (index, colour_edges)
+            if edge_cache is not None and key in edge_cache:
+                edges_full = edge_cache[key]
             else:
-                edges_full = canny(to_gray(check_rgb(rgb, d_full.shape)), low=4.0, high=10.0)
+                img = check_rgb(rgb, d_full.shape)
+                if colour_edges:
+                    edges_full = canny_colour(img, low=4.0, high=10.0)
+                else:
+                    edges_full = canny(to_gray(img), low=4.0, high=10.0)
                 if edge_cache is not None:
-                    edge_cache[index] = edges_full
+                    edge_cache[key] = edges_full
             seam |= edges_full[v0:v1, u0:u1].reshape(-1) & on
         flat = cells[:, 0] * shape[1] + cells[:, 1]
         n_on += np.bincount(flat[on], minlength=n_on.size)
@@ -266,12 +285,17 @@ def _cut(
     handle_score: float = 0.3,
     handle_margin: int = 8,
     depth: int = 0,
-) -> list[tuple[int, int, int, int]]:
+    claims: _Claims = (None, None, None, None),
+) -> list[tuple[tuple[int, int, int, int], _Claims]]:
     """Recursive guillotine cut of ``box`` = (r0, r1, c0, c1) into leaf boxes.
 
     A box holding two handles (grid cells) must hold two fronts: it is cut between them
     along the best line scoring at least ``handle_score`` (a weaker seam than
     ``min_score``), at least ``handle_margin`` cells from either handle.
+
+    Returns each leaf with its claims (r0, r1, c0, c1; ``None`` where the side is not a
+    cut): the box a side made by a cut may grow to, up to the cut line's centre (the
+    seam band of 5 cells cut away belongs half to either front).
     """
     r0, r1, c0, c1 = box
     obs = observed[r0:r1, c0:c1]
@@ -281,7 +305,7 @@ def _cut(
     cols = np.flatnonzero(obs.any(axis=0))
     r0, r1, c0, c1 = r0 + rows[0], r0 + rows[-1] + 1, c0 + cols[0], c0 + cols[-1] + 1
     if depth > 12:
-        return [(r0, r1, c0, c1)]
+        return [((r0, r1, c0, c1), claims)]
     s, v = seam[r0:r1, c0:c1], valid[r0:r1, c0:c1]
     options = []
     for axis in (0, 1):
@@ -299,15 +323,18 @@ def _cut(
             if found is not None:
                 options.append((found[1], axis, found[0]))
     if not options:
-        return [(r0, r1, c0, c1)]
+        return [((r0, r1, c0, c1), claims)]
     _, axis, j = max(options)
+    a0, a1, b0, b1 = claims
     if axis == 0:
         first, second = (r0, r0 + j - 2, c0, c1), (r0 + j + 3, r1, c0, c1)
+        first_claims, second_claims = (a0, r0 + j, b0, b1), (r0 + j + 1, a1, b0, b1)
     else:
         first, second = (r0, r1, c0, c0 + j - 2), (r0, r1, c0 + j + 3, c1)
+        first_claims, second_claims = (a0, a1, b0, c0 + j), (a0, a1, c0 + j + 1, b1)
     return [
         leaf
-        for part in (first, second)
+        for part, part_claims in ((first, first_claims), (second, second_claims))
         for leaf in _cut(
             seam,
             valid,
@@ -319,8 +346,24 @@ def _cut(
             handle_score=handle_score,
             handle_margin=handle_margin,
             depth=depth + 1,
+            claims=part_claims,
         )
     ]
+
+
+def _grow_to_claims(
+    box: tuple[int, int, int, int],
+    trimmed: tuple[int, int, int, int],
+    claims: _Claims,
+) -> tuple[int, int, int, int]:
+    """``trimmed`` with each side the off-plane trim left where the cut put it moved out
+    to that cut's claim (a side the trim moved, or that no cut made, stays)."""
+    out = list(trimmed)
+    for k, claim in enumerate(claims):
+        if claim is None or trimmed[k] != box[k]:
+            continue
+        out[k] = min(claim, box[k]) if k in (0, 2) else max(claim, box[k])
+    return out[0], out[1], out[2], out[3]
 
 
 def split_front(
@@ -330,6 +373,7 @@ def split_front(
     cell_m: float = 0.005,
     on_m: float = 0.012,
     behind_m: float = 0.01,
+    depth_sigma_k: float = 0.0012,
     seam_ratio: float = 0.1,
     min_score: float = 0.6,
     min_front_m: float = 0.08,
@@ -337,7 +381,9 @@ def split_front(
     off_plane_m: float = 0.005,
     handles_world: npt.ArrayLike | None = None,
     handle_score: float = 0.3,
-    _edge_cache: dict[int, BoolArray] | None = None,
+    grow_to_cuts: bool = True,
+    colour_edges: bool = True,
+    _edge_cache: dict[tuple[int, bool], BoolArray] | None = None,
 ) -> list[FrontPlane]:
     """Split one front plane into the fronts separated by seams (gaps between fronts).
 
@@ -385,6 +431,8 @@ def split_front(
         on_m=check_positive(on_m, "on_m"),
         behind_m=check_positive(behind_m, "behind_m"),
         max_depth_m=check_positive(max_depth_m, "max_depth_m"),
+        depth_sigma_k=_check_non_negative(depth_sigma_k, "depth_sigma_k"),
+        colour_edges=bool(colour_edges),
         edge_cache=_edge_cache,
     )
     total = ev.n_on + ev.n_seam + ev.n_busy
@@ -422,8 +470,9 @@ def split_front(
     )
     out: list[FrontPlane] = []
     min_cells = max(2, round(min_front_m / cell))
-    for leaf in leaves:
-        r0, r1, c0, c1 = _trim_off_plane(ev, leaf, step_m=off_plane_m) if off_plane_m else leaf
+    for leaf, claims in leaves:
+        trimmed = _trim_off_plane(ev, leaf, step_m=off_plane_m) if off_plane_m else leaf
+        r0, r1, c0, c1 = _grow_to_claims(leaf, trimmed, claims) if grow_to_cuts else trimmed
         if r1 - r0 < min_cells or c1 - c0 < min_cells:
             continue
         sub = observed[r0:r1, c0:c1]
@@ -464,7 +513,7 @@ def split_fronts(
     handle centres, optional) and ``kwargs`` go to :func:`split_front`.
     """
     check_positive(min_height_m, "min_height_m")
-    cache: dict[int, BoolArray] = {}  # colour edges of each frame, computed once
+    cache: dict[tuple[int, bool], BoolArray] = {}  # colour edges of each frame, computed once
     fronts: list[FrontPlane] = []
     for f in layout.fronts:
         parts = split_front(

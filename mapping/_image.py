@@ -43,10 +43,61 @@ def canny(
     -------
     (H, W) bool edge map (one pixel wide after non-maximum suppression).
     """
-    g = ndimage.gaussian_filter(np.asarray(gray, dtype=np.float64), sigma)
+    gx, gy = _gradient(np.asarray(gray, dtype=np.float64), sigma)
+    return _non_max_hysteresis(gx, gy, low=low, high=high, mask=mask)
+
+
+def canny_colour(
+    rgb: npt.NDArray[np.uint8],
+    *,
+    sigma: float = 1.0,
+    low: float = 3.0,
+    high: float = 8.0,
+    mask: BoolArray | None = None,
+) -> BoolArray:
+    """Canny edges of a colour image: per pixel the gradient of its strongest channel.
+
+    Two surfaces of equal luma but different colour (a beige front in shade beside a grey
+    panel) have no luma edge; one of the R, G, B channels still steps. Each channel is
+    smoothed and differentiated as in :func:`canny`; at every pixel the channel with the
+    largest gradient magnitude gives the gradient, then non-maximum suppression and
+    hysteresis as in :func:`canny` (thresholds in channel levels per pixel).
+
+    Parameters
+    ----------
+    rgb : (H, W, 3) uint8.
+    sigma, low, high, mask : as in :func:`canny`.
+
+    Returns
+    -------
+    (H, W) bool edge map.
+    """
+    img = np.asarray(rgb)
+    gx, gy = _gradient(img[..., 0].astype(np.float64), sigma)
+    mag = np.hypot(gx, gy)
+    for c in (1, 2):
+        cx, cy = _gradient(img[..., c].astype(np.float64), sigma)
+        cm = np.hypot(cx, cy)
+        stronger = cm > mag
+        gx = np.where(stronger, cx, gx)
+        gy = np.where(stronger, cy, gy)
+        mag = np.where(stronger, cm, mag)
+    return _non_max_hysteresis(gx, gy, low=low, high=high, mask=mask)
+
+
+def _gradient(gray: FloatArray, sigma: float) -> tuple[FloatArray, FloatArray]:
+    """Gaussian-smoothed Sobel gradient (x along columns, y along rows), levels per pixel."""
+    g = ndimage.gaussian_filter(gray, sigma)
     # Sobel weights sum to 8 per unit gradient: divide so thresholds read in levels/pixel
-    gx = ndimage.sobel(g, axis=1) / 8.0
-    gy = ndimage.sobel(g, axis=0) / 8.0
+    gx: FloatArray = ndimage.sobel(g, axis=1) / 8.0
+    gy: FloatArray = ndimage.sobel(g, axis=0) / 8.0
+    return gx, gy
+
+
+def _non_max_hysteresis(
+    gx: FloatArray, gy: FloatArray, *, low: float, high: float, mask: BoolArray | None
+) -> BoolArray:
+    """Non-maximum suppression along the gradient, then hysteresis (``low``, ``high``)."""
     mag = np.hypot(gx, gy)
     angle = (np.rad2deg(np.arctan2(gy, gx)) + 180.0) % 180.0
     sector = np.round(angle / 45.0).astype(np.int64) % 4

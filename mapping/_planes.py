@@ -10,7 +10,7 @@ from typing import Literal, cast
 import numpy as np
 import numpy.typing as npt
 from scipy import ndimage
-from scipy.spatial import ConvexHull, QhullError
+from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from articulation import FloatArray, Pose, readonly
 from articulation.errors import DegenerateDataError, InvalidInputError
@@ -330,6 +330,7 @@ def segment_planes(
     cos_normal = np.cos(np.deg2rad(25.0))
     remaining = np.arange(len(pts))
     patches: list[ScenePlane] = []
+    groups: list[tuple[FloatArray, float, FloatArray]] = []
     found: list[tuple[FloatArray, float]] = []
     for _ in range(max_planes):
         if len(remaining) < min_points:
@@ -368,17 +369,23 @@ def segment_planes(
         shell = any(float(n @ m) > 0.996 and abs(off - o) < 2.5 * dist for m, o in found)
         found.append((n, off))
         if not shell:
-            patches.extend(
-                _split_patches(pts[inl], n, off, cell_m=3 * voxel, min_points=min_points)
-            )
+            for members in _split_patches(pts[inl], n, cell_m=3 * voxel, min_points=min_points):
+                groups.append((*_refit_patch(members, n, off), members))
+    for normal, offset, members in _merge_coplanar(groups, offset_m=2.5 * dist, gap_m=2 * voxel):
+        projected = members - (members @ normal - offset)[:, None] * normal
+        try:
+            patches.append(_patch_from_points("unclassified", normal, projected, len(members)))
+        except DegenerateDataError:
+            continue
     patches.sort(key=lambda p: -p.n_points)
     return patches
 
 
 def _split_patches(
-    inliers: FloatArray, normal: FloatArray, offset: float, *, cell_m: float, min_points: int
-) -> list[ScenePlane]:
-    """Split one plane's inliers into 8-connected patches on a grid of ``cell_m``."""
+    inliers: FloatArray, normal: FloatArray, *, cell_m: float, min_points: int
+) -> list[FloatArray]:
+    """Split one plane's inliers into 8-connected patches on a grid of ``cell_m``; the
+    members of each patch of at least ``min_points``."""
     X0 = plane_frame(normal, inliers.mean(axis=0))
     yz = ((inliers - X0.position) @ X0.rotation_matrix())[:, 1:]
     cells = np.floor((yz - yz.min(axis=0)) / cell_m).astype(np.int64)
@@ -386,16 +393,89 @@ def _split_patches(
     grid[cells[:, 0], cells[:, 1]] = True
     labels, count = ndimage.label(grid, structure=np.ones((3, 3)))
     point_labels = labels[cells[:, 0], cells[:, 1]]
-    out: list[ScenePlane] = []
+    out: list[FloatArray] = []
     for lab in range(1, count + 1):
         members = inliers[point_labels == lab]
-        if len(members) < min_points:
-            continue
-        projected = members - (members @ normal - offset)[:, None] * normal
-        try:
-            out.append(_patch_from_points("unclassified", normal, projected, len(members)))
-        except DegenerateDataError:
-            continue
+        if len(members) >= min_points:
+            out.append(members)
+    return out
+
+
+#: A patch refits its own plane when both its in-plane extents reach this (metres); a thin
+#: strip (a plinth's face) keeps the plane it was found on, its tilt being ill-defined.
+REFIT_MIN_EXTENT_M = 0.2
+#: ... and when its own plane is turned from the one it was found on by more than the first
+#: and at most the second of these (degrees).
+REFIT_TURN_DEG = (2.0, 10.0)
+
+
+def _refit_patch(
+    members: FloatArray, normal: FloatArray, offset: float
+) -> tuple[FloatArray, float]:
+    """The plane of one connected patch: the RANSAC plane, or the patch's own.
+
+    RANSAC's plane may span two parallel surfaces far from each other (a plinth's face and
+    an upper cabinet's front, 0.23 m apart in depth and 2 m in height, fit one plane tilted
+    5.5 degrees; the cabinet's front then lies on it only in part and tilted). A patch at
+    least ``REFIT_MIN_EXTENT_M`` in both directions whose own least-squares plane turns
+    from RANSAC's by more than ``REFIT_TURN_DEG[0]`` (and at most ``REFIT_TURN_DEG[1]``)
+    takes its own plane; every other patch keeps the plane it was found on.
+    """
+    X0 = plane_frame(normal, members.mean(axis=0))
+    yz = ((members - X0.position) @ X0.rotation_matrix())[:, 1:]
+    if float(np.ptp(yz, axis=0).min()) < REFIT_MIN_EXTENT_M:
+        return normal, offset
+    n, off = _fit_plane(members)
+    if float(n @ normal) < 0:
+        n, off = -n, -off
+    lo, hi = (np.cos(np.deg2rad(t)) for t in REFIT_TURN_DEG)
+    if hi <= float(n @ normal) < lo:
+        return n, off
+    return normal, offset
+
+
+def _merge_coplanar(
+    groups: list[tuple[FloatArray, float, FloatArray]], *, offset_m: float, gap_m: float
+) -> list[tuple[FloatArray, float, FloatArray]]:
+    """Merge the patches of one surface that several RANSAC planes shared.
+
+    Each patch took its own plane (:func:`_refit_patch`), so the parts of one surface
+    found on different planes (the upper cabinets seen steeply from below, in two or three
+    tilted bands) come out on nearly the same plane. Two patches merge when their normals
+    lie within 6 degrees, each one's centroid lies within ``offset_m`` of the other's plane
+    and their points come within ``gap_m`` of each other; the merged patch takes its own
+    least-squares plane when that lies within 10 degrees of the larger patch's (else the
+    larger's). ``gap_m`` lies below the patch split's cell, so the patches of one RANSAC
+    plane, split for not touching, stay apart.
+    """
+    out = sorted(groups, key=lambda g: -len(g[2]))
+    cos_max = np.cos(np.deg2rad(6.0))
+    merged = True
+    while merged:
+        merged = False
+        pairs = [(i, j) for i in range(len(out)) for j in range(i + 1, len(out))]
+        for i, j in pairs:
+            ni, oi, mi = out[i]
+            nj, oj, mj = out[j]
+            if float(ni @ nj) < cos_max:
+                continue
+            if abs(float(mj.mean(axis=0) @ ni) - oi) > offset_m:
+                continue
+            if abs(float(mi.mean(axis=0) @ nj) - oj) > offset_m:
+                continue
+            dist, _ = cKDTree(mi).query(mj, k=1, distance_upper_bound=gap_m)
+            if not np.any(np.isfinite(dist)):
+                continue
+            members = np.vstack([mi, mj])
+            n, off = _fit_plane(members)
+            if float(n @ ni) < 0:
+                n, off = -n, -off
+            if float(n @ ni) < np.cos(np.deg2rad(10.0)):
+                n, off = ni, oi
+            out[i] = (n, off, members)
+            del out[j]
+            merged = True
+            break
     return out
 
 

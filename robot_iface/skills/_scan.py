@@ -114,6 +114,11 @@ def _same_handle(a: mapping.HandleDetection, b: mapping.HandleDetection, radius_
     return False
 
 
+def _interior(det: mapping.HandleDetection, margin_m: float) -> bool:
+    """The detection lies at least ``margin_m`` inside its front's border."""
+    return bool(det.front.contains(det.X_world_handle.position[None, :], margin_m=margin_m)[0])
+
+
 def _parallel(a: mapping.HandleDetection, b: mapping.HandleDetection) -> bool:
     """The two poses' lines point the same way (their end states then compare)."""
     za, zb = a.X_world_handle.rotation_matrix()[:, 2], b.X_world_handle.rotation_matrix()[:, 2]
@@ -262,11 +267,8 @@ def scan_room(
                 f.depth_m, f.rgb, K, f.X_world_camera, fronts, h_d=h_d
             )
         candidates += mapping.detect_door_candidates(f.depth_m, f.rgb, K, f.X_world_camera)
-    interior = [
-        d
-        for d in detections
-        if bool(d.front.contains(d.X_world_handle.position[None, :], margin_m=edge_margin_m)[0])
-    ]
+    interior = [d for d in detections if _interior(d, edge_margin_m)]
+    more_views: list[mapping.HandleDetection] = []
     merged = _merge(interior, merge_radius_m)
     merged.sort(key=lambda d: tuple(np.round(d.X_world_handle.position, 3)))
     single: tuple[mapping.FrontPlane, ...] = ()
@@ -280,12 +282,19 @@ def scan_room(
         if look_up:
             single, extra = _look_above_cut_fronts(robot, single, frames, merged)
             frames += extra
+            # the extra frames are more views of the handles they show: for their kinds
+            # only (the handles and their poses stay those of the scan's own frames)
+            for f in extra if fronts else []:
+                seen = mapping.detect_handles(
+                    f.depth_m, f.rgb, f.intrinsics.matrix(), f.X_world_camera, fronts, h_d=h_d
+                )
+                more_views += [d for d in seen if _interior(d, edge_margin_m)]
     objects: list[ScannedObject] = []
     for i, det in enumerate(merged):
         # the kind from every view of this handle (a post is seen from some sides only)
         views = [det] + [
             d
-            for d in interior
+            for d in [*interior, *more_views]
             if d is not det and _same_handle(det, d, merge_radius_m) and _parallel(det, d)
         ]
         handle_kind = mapping.combine_handle_kind(views)
@@ -472,6 +481,52 @@ def _seen_at_top(front: mapping.FrontPlane, frames: Sequence[RGBDFrame], rows: i
     return top
 
 
+def _unseen_beyond(
+    front: mapping.FrontPlane,
+    frames: Sequence[RGBDFrame],
+    side: str,
+    *,
+    beyond_m: float = 0.05,
+    inset_m: float = 0.03,
+    samples: int = 9,
+) -> bool:
+    """Whether no frame saw the front's plane just beyond one side of its polygon.
+
+    ``side``: ``"low"`` / ``"high"`` (the -y / +y end in the front's plane frame) or
+    ``"top"``. Points on the plane ``beyond_m`` past that side, spread along it (``inset_m``
+    in from its ends), are seen by a frame that images them (inside the image, in front of
+    the camera) with a depth there not nearer than they are by more than 3 cm (nothing in
+    front of them). The side is unseen when most points are seen by no frame: the front
+    may continue there.
+    """
+    yz = front.polygon_plane
+    y0, y1 = float(yz[:, 0].min()), float(yz[:, 0].max())
+    z0, z1 = float(yz[:, 1].min()), float(yz[:, 1].max())
+    if side == "top":
+        along = np.linspace(y0 + inset_m, y1 - inset_m, samples)
+        local = np.column_stack([np.zeros(samples), along, np.full(samples, z1 + beyond_m)])
+    else:
+        y = y0 - beyond_m if side == "low" else y1 + beyond_m
+        along = np.linspace(z0 + inset_m, z1 - inset_m, samples)
+        local = np.column_stack([np.zeros(samples), np.full(samples, y), along])
+    pts = front.from_plane(local)
+    seen = np.zeros(samples, dtype=bool)
+    for f in frames:
+        h, w = f.depth_m.shape
+        cam = f.X_world_camera.inverse().transform_points(pts)
+        K = f.intrinsics.matrix()
+        ahead = cam[:, 2] > 0.1
+        z = np.where(ahead, cam[:, 2], 1.0)
+        u = np.floor(K[0, 0] * cam[:, 0] / z + K[0, 2]).astype(np.int64)
+        v = np.floor(K[1, 1] * cam[:, 1] / z + K[1, 2]).astype(np.int64)
+        inside = ahead & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        d = np.full(samples, np.nan)
+        d[inside] = f.depth_m[v[inside], u[inside]]
+        with np.errstate(invalid="ignore"):
+            seen |= inside & ~(d < cam[:, 2] - 0.03)
+    return bool(np.count_nonzero(seen) < samples / 2)
+
+
 def _look_above_cut_fronts(
     robot: Robot,
     fronts: Sequence[mapping.FrontPlane],
@@ -479,50 +534,157 @@ def _look_above_cut_fronts(
     handles: Sequence[mapping.HandleDetection],
     *,
     look_above_m: float = 0.35,
+    look_beside_m: float = 0.3,
 ) -> tuple[tuple[mapping.FrontPlane, ...], list[RGBDFrame]]:
-    """Fronts cut by the top of the view, seen again from a frame looking above them.
+    """Fronts cut by the views, seen again from a frame looking where they continue.
 
-    A front seen in the top rows of a frame continues above the view (the scan's frames
-    see a 1.85 m fridge only up to about 1.3 m). For each such front the head looks
-    ``look_above_m`` above the highest point seen; the run planes are fused and split
-    again with every frame, and the cut front is replaced by the new front on its plane
-    that overlaps it across (80 % of either's width), starts at about its bottom (10 cm)
-    and reaches at least 5 cm higher. Every other front keeps the first split (more
-    frames, seen obliquely from the high view, add false seams elsewhere).
+    - Cut at a side: no frame saw the front's plane just beyond its left or right end
+      (:func:`_unseen_beyond`; an upper cabinet seen in part from the one high frame). The
+      head looks at the point ``look_beside_m`` beyond that end (both ends cut: the
+      middle), at its middle height, or 15 cm above the highest point seen when it is cut
+      at the top as well. The run planes are fused and split again with the scan's frames
+      and these, and the front is replaced by the new front on its plane that continues it
+      (:func:`_wider_front`).
+    - Cut at the top only: the front is seen in the top rows of a frame (the scan's frames
+      see a 1.85 m fridge only up to about 1.3 m). The head looks ``look_above_m`` above
+      the highest point seen; the run planes are fused and split again with the scan's
+      frames and these, and the front is replaced by the new front on its plane that
+      continues it upwards (:func:`_taller_front`).
+
+    Every other front keeps the first split (more frames, seen obliquely from the high
+    view, add false seams elsewhere), and the two kinds of extra frames go to separate
+    second splits.
 
     Returns
     -------
     (fronts, the extra frames taken).
     """
-    cut = [(f, _seen_at_top(f, frames)) for f in fronts]
-    cut = [(f, z) for f, z in cut if np.isfinite(z)]
-    targets: list[npt.NDArray[np.float64]] = []
-    for f, z in cut:
-        t = f.X_world_plane.position.copy()
-        t[2] = z + look_above_m
-        if all(float(np.linalg.norm(t - o)) > 0.3 for o in targets):
+    top = [_seen_at_top(f, frames) for f in fronts]
+    sides = [(_unseen_beyond(f, frames, "low"), _unseen_beyond(f, frames, "high")) for f in fronts]
+    above: list[npt.NDArray[np.float64]] = []
+    beside: list[npt.NDArray[np.float64]] = []
+
+    def add(targets: list[npt.NDArray[np.float64]], t: npt.NDArray[np.float64]) -> None:
+        if all(float(np.linalg.norm(t - o)) > 0.3 for o in [*above, *beside]):
             targets.append(t)
-    if not targets:
-        return tuple(fronts), []
-    extra: list[RGBDFrame] = []
-    for t in targets:
-        robot.point_head(t)
-        extra.append(robot.capture())
-    every = [*frames, *extra]
-    layout = mapping.scan_layout(
-        [(f.depth_m, f.intrinsics.matrix(), f.X_world_camera) for f in every]
-    )
-    again = mapping.split_fronts(
-        layout,
-        [(f.depth_m, f.rgb, f.intrinsics.matrix(), f.X_world_camera) for f in every],
-        handles_world=np.array([d.X_world_handle.position for d in handles]).reshape(-1, 3),
-    ).fronts
+
+    for f, z_top, (low, high) in zip(fronts, top, sides, strict=True):
+        yz = f.polygon_plane
+        if low or high:
+            y = 0.5 * float(yz[:, 0].min() + yz[:, 0].max())
+            if low != high:
+                y = (
+                    float(yz[:, 0].min()) - look_beside_m
+                    if low
+                    else float(yz[:, 0].max()) + look_beside_m
+                )
+            z = 0.5 * float(yz[:, 1].min() + yz[:, 1].max())
+            if np.isfinite(z_top):
+                z = float(f.to_plane(np.array([[0.0, 0.0, z_top]]))[0, 2]) + 0.15
+            add(beside, f.from_plane(np.array([[0.0, y, z]]))[0])
+        elif np.isfinite(z_top):
+            t = f.X_world_plane.position.copy()
+            t[2] = z_top + look_above_m
+            add(above, t)
     out = list(fronts)
-    for f, _ in cut:
-        taller = _taller_front(f, again)
-        if taller is not None:
-            out[out.index(f)] = taller
+    extra: list[RGBDFrame] = []
+    for targets, grow in ((above, "top"), (beside, "side")):
+        if not targets:
+            continue
+        taken = []
+        for t in targets:
+            robot.point_head(t)
+            taken.append(robot.capture())
+        extra += taken
+        every = [*frames, *taken]
+        layout = mapping.scan_layout(
+            [(f.depth_m, f.intrinsics.matrix(), f.X_world_camera) for f in every]
+        )
+        again = mapping.split_fronts(
+            layout,
+            [(f.depth_m, f.rgb, f.intrinsics.matrix(), f.X_world_camera) for f in every],
+            handles_world=np.array([d.X_world_handle.position for d in handles]).reshape(-1, 3),
+        ).fronts
+        for i, f in enumerate(fronts):
+            low, high = sides[i]
+            grown: mapping.FrontPlane | None = None
+            if grow == "top" and not (low or high) and np.isfinite(top[i]):
+                grown = _taller_front(f, again)
+            elif grow == "side" and (low or high):
+                grown = _wider_front(f, again, low, high, top=bool(np.isfinite(top[i])))
+            if grown is not None:
+                out[i] = grown
     return tuple(out), extra
+
+
+def _wider_front(
+    cut: mapping.FrontPlane,
+    again: Sequence[mapping.FrontPlane],
+    low: bool,
+    high: bool,
+    *,
+    top: bool = False,
+) -> mapping.FrontPlane | None:
+    """The front of the second split that continues ``cut`` sideways, or ``None``.
+
+    Candidates lie on ``cut``'s plane (within 3 cm at ``cut``'s centre: planes fused from
+    other views tilt a little). Each cut side (``low``: -y, ``high``: +y of ``cut``'s
+    plane frame) must reach at least 5 cm beyond ``cut``'s; each side not cut must lie
+    within 10 cm of ``cut``'s; the bottom within 10 cm of ``cut``'s, and the top too
+    unless ``top`` (cut at the top as well: then at least as high). Candidates stacked
+    one above the other (80 % of either's width in common) and separated by a cut inside
+    ``cut``'s height (a gap of at most 5 cm) count as one, their hull: the first split saw
+    that part too and found no seam there (a shading edge seen from another view). The
+    widest candidate.
+    """
+    y0, y1, z0, z1 = _span(cut, cut)
+    centre = cut.X_world_plane.position[None, :]
+    on_plane = [
+        (g, _span(g, cut))
+        for g in again
+        # planes fused from other views tilt a little: compare them at the cut front
+        if float(g.normal @ cut.normal) >= 0.99 and abs(float(g.signed_distance(centre)[0])) <= 0.03
+    ]
+    best: tuple[float, mapping.FrontPlane] | None = None
+    for g, (gy0, gy1, _, _) in on_plane:
+        ok = gy0 <= y0 - 0.05 if low else abs(gy0 - y0) <= 0.1
+        ok &= gy1 >= y1 + 0.05 if high else abs(gy1 - y1) <= 0.1
+        if not ok:
+            continue
+        column = sorted(
+            (
+                (hz0, hz1, h)
+                for h, (hy0, hy1, hz0, hz1) in on_plane
+                if min(gy1, hy1) - max(gy0, hy0) >= 0.8 * max(gy1 - gy0, hy1 - hy0)
+            ),
+            key=lambda c: c[0],
+        )
+        # the stack through g: neighbours joined across gaps inside cut's height
+        k = next(i for i, c in enumerate(column) if c[2] is g)
+        lo_i = hi_i = k
+        while lo_i > 0 and column[lo_i][0] - column[lo_i - 1][1] <= 0.05 and column[lo_i][0] < z1:
+            lo_i -= 1
+        while (
+            hi_i + 1 < len(column)
+            and column[hi_i + 1][0] - column[hi_i][1] <= 0.05
+            and column[hi_i + 1][0] < z1
+        ):
+            hi_i += 1
+        stack = [c[2] for c in column[lo_i : hi_i + 1]]
+        sz0 = min(c[0] for c in column[lo_i : hi_i + 1])
+        sz1 = max(c[1] for c in column[lo_i : hi_i + 1])
+        if abs(sz0 - z0) > 0.1 or not (sz1 >= z1 - 0.02 if top else abs(sz1 - z1) <= 0.1):
+            continue
+        if best is not None and gy1 - gy0 <= best[0]:
+            continue
+        if len(stack) == 1:
+            best = (gy1 - gy0, g)
+        else:
+            polygon = np.vstack([h.polygon_world for h in stack])
+            n_points = sum(h.n_points for h in stack)
+            hull = mapping.ScenePlane.from_polygon("front", cut.normal, polygon, n_points)
+            best = (gy1 - gy0, cast(mapping.FrontPlane, hull.with_kind("front")))
+    return None if best is None else best[1]
 
 
 def _taller_front(

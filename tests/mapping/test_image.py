@@ -9,7 +9,15 @@ from hypothesis import strategies as st
 from scipy import ndimage
 
 from articulation.errors import InvalidInputError
-from mapping._image import box_max, box_min, fit_line_ransac, sample_pairs
+from mapping._image import (
+    box_max,
+    box_min,
+    canny,
+    canny_colour,
+    fit_line_ransac,
+    sample_pairs,
+    to_gray,
+)
 from mapping._planes import polygon_contains
 
 
@@ -78,3 +86,24 @@ def test_polygon_contains_gives_the_same_answer_from_its_cache(rng: np.random.Ge
             np.testing.assert_array_equal(
                 polygon_contains(poly, pts[chunk], margin_m=margin), first[chunk]
             )
+
+
+def test_colour_edges_see_a_step_of_equal_luma(rng: np.random.Generator) -> None:
+    # a beige front in shade beside a grey-blue panel: the same luma, the blue channel steps
+    img = np.zeros((60, 80, 3))
+    img[:30] = (120.0, 106.0, 90.0)
+    img[30:] = (100.0, 110.0, 126.0)
+    img += rng.normal(0.0, 0.5, img.shape)
+    rgb = np.clip(img, 0, 255).astype(np.uint8)
+    luma = to_gray(rgb)
+    assert abs(float(luma[:30].mean() - luma[30:].mean())) < 1.0
+    assert not canny(luma, low=4.0, high=10.0)[25:35].any()
+    edges = canny_colour(rgb, low=4.0, high=10.0)
+    assert edges[29:31, 5:75].any(axis=0).all()  # the whole step, on its two rows
+    assert not edges[:25].any() and not edges[36:].any()
+    # a grey image gives the grey image's edges
+    grey = np.repeat(rgb[..., :1], 3, axis=2)
+    np.testing.assert_array_equal(
+        canny_colour(grey, low=4.0, high=10.0),
+        canny(grey[..., 0].astype(float), low=4.0, high=10.0),
+    )

@@ -148,3 +148,66 @@ def test_scan_layout_fuses_segments_and_classifies(kitchen_scan: Scan) -> None:
     np.testing.assert_allclose(
         layout.fronts[0].extent, kitchen_scan.layout.fronts[0].extent, atol=0.03
     )
+
+
+def _face(rng: np.random.Generator, y: float, x: tuple[float, float], z: tuple[float, float]):
+    """Points of a vertical face {y = const} facing -y on a 2 cm grid, 2 mm noise."""
+    xs, zs = np.meshgrid(np.arange(*x, 0.02), np.arange(*z, 0.02))
+    pts = np.column_stack([xs.ravel(), np.full(xs.size, y), zs.ravel()])
+    return pts + rng.normal(0.0, 0.002, pts.shape)
+
+
+def test_a_patch_refits_the_plane_ransac_spanned_over_two_surfaces(
+    rng: np.random.Generator,
+) -> None:
+    from mapping._planes import _refit_patch
+
+    # an upper cabinet's front (y = 3.65, z 1.9-2.4) on the plane RANSAC put through it and
+    # a plinth 0.23 m nearer and 2 m lower: tilted 5.5 degrees
+    cabinet = _face(rng, 3.65, (2.2, 3.3), (1.9, 2.4))
+    tilt = np.deg2rad(5.5)
+    n_bad = np.array([0.0, -np.cos(tilt), np.sin(tilt)])
+    off_bad = float(np.array([2.7, 3.42, 0.04]) @ n_bad)  # through the plinth
+    n, off = _refit_patch(cabinet, n_bad, off_bad)
+    assert float(n @ np.array([0.0, -1.0, 0.0])) > np.cos(np.deg2rad(0.5))
+    assert abs(float(cabinet.mean(axis=0) @ n) - off) < 1e-9
+    assert abs(off + 3.65) < 0.003
+    # a thin strip (the plinth: 8 cm tall) keeps the plane it was found on
+    plinth = _face(rng, 3.43, (1.0, 3.8), (0.0, 0.08))
+    assert _refit_patch(plinth, n_bad, off_bad) == (n_bad, off_bad)
+    # a patch already on its plane (turned by less than 2 degrees) keeps it exactly
+    n_ok = np.array([0.0, -np.cos(0.01), np.sin(0.01)])
+    same = _refit_patch(cabinet, n_ok, float(cabinet.mean(axis=0) @ n_ok))
+    assert same[0] is n_ok
+
+
+def test_bands_of_one_surface_on_two_planes_merge(rng: np.random.Generator) -> None:
+    from mapping._planes import _fit_plane, _merge_coplanar
+
+    # a face seen steeply from below came out as two bands on planes tilted a few degrees
+    low = _face(rng, 3.65, (2.2, 3.3), (1.9, 2.15))
+    high = _face(rng, 3.65, (2.2, 3.3), (2.16, 2.4))
+
+    def tilted(points: np.ndarray, deg: float) -> tuple[np.ndarray, float, np.ndarray]:
+        t = np.deg2rad(deg)
+        n = np.array([0.0, -np.cos(t), np.sin(t)])
+        return n, float(points.mean(axis=0) @ n), points
+
+    away = _face(rng, 3.45, (2.2, 3.3), (2.4, 2.6))  # 20 cm nearer: another surface
+    apart = _face(rng, 3.65, (0.2, 1.0), (1.9, 2.4))  # coplanar, 1.2 m to the side
+    out = _merge_coplanar(
+        [tilted(low, 4.0), tilted(high, -1.5), tilted(away, 0.0), tilted(apart, 0.0)],
+        offset_m=0.05,
+        gap_m=0.04,
+    )
+    assert len(out) == 3
+    merged = max(out, key=lambda g: len(g[2]))
+    assert len(merged[2]) == len(low) + len(high)
+    n, _ = _fit_plane(np.vstack([low, high]))
+    assert float(abs(merged[0] @ n)) > 1 - 1e-9
+    assert float(merged[0] @ np.array([0.0, -1.0, 0.0])) > np.cos(np.deg2rad(0.5))
+    # the two bands stay apart when they do not touch
+    gap = _face(rng, 3.65, (2.2, 3.3), (2.25, 2.4))
+    assert (
+        len(_merge_coplanar([tilted(low, 4.0), tilted(gap, -1.5)], offset_m=0.05, gap_m=0.04)) == 2
+    )

@@ -62,8 +62,9 @@ def test_scan_finds_fronts_and_reachable_handles(
 ) -> None:
     result, _ = scanned
     assert len(result.layout.fronts) >= 1
-    # four head targets, plus one looking above the upper cabinet (cut by the high view)
-    assert len(result.frames) == 5
+    # four head targets, plus two looking beside the upper run (the fixed box and the
+    # upper door, both cut by the high view at a side and at the top)
+    assert len(result.frames) == 6
     errors = _handle_errors(result, robot)
     print("handle errors (m):", {k: round(v, 4) for k, v in errors.items()})
     within = [e <= 0.03 for e in errors.values()]
@@ -219,11 +220,10 @@ def test_from_the_start_pose_the_leaf_is_found_with_its_bottom_hidden(robot: Sim
 # --- the five seed kitchens: individual fronts, handle precision and recall -------------------
 
 #: Fronts found right (IoU >= 0.7 against the spec's rectangle, one-to-one) in each
-#: kitchen, 24 of 29 (18 before the lip trim and the cut between two handles, 22 before
-#: looking above cut fronts: both fridges). The rest, and why, in docs/perception.md:
-#: kitchen4's middle drawer merges with the fixed panel below it (no handle, a 2 mm gap);
-#: kitchen5's right-top drawer is at the edge of the view; the upper cabinets are seen in
-#: part.
+#: kitchen: all 29 (18 before the lip trim and the cut between two handles, 22 before
+#: looking above cut fronts, 24 before colour edges, fronts grown to their cuts, noise-scaled
+#: depth seams, planes refitted per patch and looking beside fronts cut at a side; see
+#: docs/perception.md).
 SEPARATED = {
     "kitchen1": (
         "drawer_top_left",
@@ -231,11 +231,13 @@ SEPARATED = {
         "drawer_bottom_left",
         "cabinet_door_middle",
         "dishwasher",
+        "upper_door_right",  # a frame looking beside it (cut at the high view's side)
     ),
     # the fridge (1.85 m tall) only with the extra frame looking above it (look_up)
     "kitchen2": ("fridge", "drawer_top", "drawer_pots", "door_left_hinged", "door_right_hinged"),
     "kitchen3": ("drawer_heavy", "drawer_upper", "door_right_hinged", "door_left_hinged"),
-    "kitchen4": ("drawer_top", "door_left_hinged"),
+    # the middle drawer: cut from the panel below it by the colour edge alone
+    "kitchen4": ("drawer_top", "drawer_middle", "door_left_hinged"),
     "kitchen5": (
         "fridge",  # look_up, and its two pieces of the second split stacked
         "drawer_top",
@@ -244,7 +246,10 @@ SEPARATED = {
         "dishwasher",
         "door_pair_left",
         "door_pair_right",
+        "drawer_right_top",  # grown to its cuts: 9 cm tall before, dropped as a lip
         "door_right_lower",
+        "upper_door_left",  # the upper run on one refitted plane, looked above
+        "upper_door_right",  # looked beside, its two pieces stacked
     ),
 }
 
@@ -282,10 +287,10 @@ def test_each_front_of_a_counter_run_gets_its_own_polygon(kitchen_scans) -> None
                     m.front.X_world_plane.position - np.array(objects[obj_name].position)
                 )
             )
-            assert err <= 0.07, (name, obj_name, err)  # measured <= 6.3 cm
+            assert err <= 0.07, (name, obj_name, err)  # measured <= 4.3 cm
         # before the split, each counter run was one front
         assert len(result.fronts) > len(result.layout.fronts), name
-    assert right_total >= 24  # 22 before look_up (the fridges: IoU 0.63 / 0.62 -> 0.95 / 0.94)
+    assert right_total == 29  # 24 at the start of session 6 (22 before look_up)
 
 
 def test_handle_precision_and_recall_over_the_seed_kitchens(kitchen_scans) -> None:
@@ -339,7 +344,9 @@ def test_handle_kinds_over_the_seed_kitchens(kitchen_scans) -> None:
                     else:
                         wrong.append((name, obj_name, o.handle.kind, want))
     print(f"handle kinds right: {right} / {right + len(wrong)}", wrong)
-    # measured: 28 / 28 (the three levers among them; before: 25 / 28, levers called bars)
+    # measured: 29 / 29 (the three levers among them; before: 25 / 28, levers called bars);
+    # kitchen5's upper left bar, seen in one scan frame at 2.3 m, is called a lever from
+    # that frame alone: the frames looking at the upper run are more views of it
     assert right >= 10 and not wrong, wrong
 
 
@@ -517,3 +524,71 @@ def test_a_low_drawer_handle_hidden_by_the_torso_is_found_from_a_lower_head(
         assert np.linalg.norm(view.chosen.position - true) < 0.03
         assert abs(r.torso_height() - torso) < 1e-3
         assert np.hypot(r.base_pose().x - start.x, r.base_pose().y - start.y) < 1e-6
+
+
+# --- fronts cut by the views: which side, and the front that continues them ---------------
+
+
+def _front(x0: float, x1: float, z0: float, z1: float, y: float = 3.0) -> mapping.FrontPlane:
+    """A front on the plane {y = const} facing -y (its plane frame's +y is world +x)."""
+    poly = [(x0, y, z0), (x1, y, z0), (x1, y, z1), (x0, y, z1)]
+    plane = mapping.ScenePlane.from_polygon("front", (0.0, -1.0, 0.0), poly, 100)
+    return plane.with_kind("front")  # type: ignore[return-value]
+
+
+def _wall_frame(x: float, depth_m: float = 1.5, nearer_from_u: int = 640) -> RGBDFrame:
+    """A camera at (x, 3 - depth_m, 0.75) looking along +y at the plane y = 3 (something
+    30 cm nearer from image column ``nearer_from_u`` on)."""
+    from robot_iface.robot import CameraIntrinsics
+
+    k = CameraIntrinsics(width=640, height=480, fx=525.0, fy=525.0, cx=319.5, cy=239.5)
+    M = np.eye(4)
+    M[:3, :3] = np.column_stack([(1.0, 0.0, 0.0), (0.0, 0.0, -1.0), (0.0, 1.0, 0.0)])
+    M[:3, 3] = (x, 3.0 - depth_m, 0.75)
+    depth = np.full((480, 640), depth_m, dtype=np.float32)
+    depth[:, nearer_from_u:] = depth_m - 0.3
+    return RGBDFrame(np.zeros((480, 640, 3), np.uint8), depth, k, Pose.from_matrix(M))
+
+
+def test_a_side_no_frame_saw_beyond_is_cut() -> None:
+    from robot_iface.skills._scan import _unseen_beyond
+
+    front = _front(0.0, 1.0, 0.5, 1.0)
+    # from x = 0.5 the view spans x -0.41 .. 1.41 at the plane: both ends seen beyond
+    centred = [_wall_frame(0.5)]
+    assert not any(_unseen_beyond(front, centred, s) for s in ("low", "high", "top"))
+    # from x = 1.3 it starts at x = 0.39: nothing seen beyond the low (-x) end
+    right = [_wall_frame(1.3)]
+    assert _unseen_beyond(front, right, "low") and not _unseen_beyond(front, right, "high")
+    # ... unless another frame saw it
+    assert not _unseen_beyond(front, [*right, _wall_frame(0.5)], "low")
+    # something nearer hides the plane beyond the high end: not seen there either
+    hidden = _wall_frame(0.5, nearer_from_u=320 + int(525 * 0.5 / 1.5))  # from x = 1.0 on
+    assert _unseen_beyond(front, [hidden], "high")
+    assert not _unseen_beyond(front, [hidden], "low")
+
+
+def test_the_front_continuing_a_cut_one_is_the_widest_on_its_plane() -> None:
+    from robot_iface.skills._scan import _wider_front
+
+    cut = _front(0.5, 1.0, 0.5, 1.0)
+    whole = _front(0.5, 1.6, 0.5, 1.0)
+    got = _wider_front(cut, [_front(0.5, 1.2, 0.5, 1.0), whole], low=False, high=True)
+    assert got is whole
+    # not on the plane, reaching too far on the side not cut, too low, too short: none
+    others = [
+        _front(0.5, 1.6, 0.5, 1.0, y=2.95),
+        _front(0.2, 1.6, 0.5, 1.0),
+        _front(0.5, 1.6, 0.3, 1.0),
+        _front(0.5, 1.03, 0.5, 1.0),
+    ]
+    assert _wider_front(cut, others, low=False, high=True) is None
+    # two pieces one above the other, split inside the cut front's height, are one front
+    pieces = [_front(0.5, 1.6, 0.5, 0.74), _front(0.5, 1.6, 0.76, 1.0)]
+    stacked = _wider_front(cut, pieces, low=False, high=True)
+    assert stacked is not None
+    np.testing.assert_allclose(stacked.extent, (1.1, 0.5), atol=1e-9)
+    # cut at the top too: the continuing front may be taller
+    tall = _front(0.5, 1.6, 0.5, 1.3)
+    assert _wider_front(cut, [tall], low=False, high=True, top=True) is tall
+    assert _wider_front(cut, [tall], low=False, high=True) is None
