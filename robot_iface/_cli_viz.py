@@ -16,8 +16,11 @@ def register(subparsers: Any) -> None:
 
     p = subparsers.add_parser(
         "viz",
-        help="render a stored map (objects, handles, models) in rerun",
-        description="Log every object of the map with its handles and current model.",
+        help="render a stored map (objects, handles, models, parts) in rerun",
+        description=(
+            "Log every object of the map with its handles, current model and latest "
+            "reconstructed part (placed at the object's current configuration)."
+        ),
     )
     p.add_argument("--map", default=DEFAULT_STORE, metavar="STORE", help=f"default {DEFAULT_STORE}")
     add_rerun_options(p)
