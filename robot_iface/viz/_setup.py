@@ -59,7 +59,7 @@ def recorder_from_args(args: Any, *, application: str = "artimap") -> Recorder:
 
 
 def render_map(smap: Any, rrd: Path) -> int:
-    """Write a recording of a stored map (objects, handles, models) to ``rrd``.
+    """Write a recording of a stored map (objects, handles, models, parts) to ``rrd``.
 
     Returns the number of objects logged.
     """
