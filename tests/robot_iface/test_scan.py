@@ -14,7 +14,7 @@ from scipy.spatial.transform import Rotation
 
 import mapping
 from articulation import Pose
-from articulation.errors import InvalidInputError
+from articulation.errors import InvalidInputError, NotFoundError
 from knowledge import SemanticMap
 from robot_iface.eval._fronts import match_fronts
 from robot_iface.robot import BasePose, RGBDFrame
@@ -592,3 +592,91 @@ def test_the_front_continuing_a_cut_one_is_the_widest_on_its_plane() -> None:
     tall = _front(0.5, 1.6, 0.5, 1.3)
     assert _wider_front(cut, [tall], low=False, high=True, top=True) is tall
     assert _wider_front(cut, [tall], low=False, high=True) is None
+
+
+# --- door candidates and teach-once recall in the simulated kitchens ------------------------
+
+
+def _click(frame: RGBDFrame, p_world: np.ndarray) -> np.ndarray:
+    """The operator's click on a handle: the pixel where it appears, back to a 3D point (the
+    robot side: its depth, or the door plane behind it without one)."""
+    K = frame.intrinsics.matrix()
+    cam = frame.X_world_camera.inverse().transform_points(np.asarray(p_world)[None])[0]
+    u, v = K[0, 0] * cam[0] / cam[2] + K[0, 2], K[1, 1] * cam[1] / cam[2] + K[1, 2]
+    return mapping.pixel_to_point(u, v, frame.depth_m, K, frame.X_world_camera)
+
+
+def _teach_view(kitchen: str, obj: str, side_m: float = 0.0, distance_m: float = 1.2):
+    """One frame 1.2 m in front of a door (``side_m`` to its right), the door's candidates
+    and the click on its handle; the simulator places the robot (evaluation side)."""
+    with SimRobot(SimConfig(kitchen=kitchen, seed=0)) as r:
+        spec = next(o for o in r.world.kitchen.objects if o.name == obj)
+        X = spec.X_world_object()
+        R = X.rotation_matrix()
+        base = X.position + distance_m * R[:, 0] + side_m * R[:, 1]
+        yaw = float(np.arctan2(-R[1, 0], -R[0, 0]))
+        r.reset_base(BasePose(float(base[0]), float(base[1]), yaw))
+        r.point_head(X.position)
+        frame = r.capture()
+        handle = r.world.handle_pose(f"{kitchen}/{obj}").position
+    K = frame.intrinsics.matrix()
+    cands = mapping.detect_door_candidates(frame.depth_m, frame.rgb, K, frame.X_world_camera)
+    return cands, _click(frame, handle), X
+
+
+def test_taught_door_recalled_from_the_side_and_moved_and_turned() -> None:
+    # taught in kitchen1 (cabinet_door_middle, 0.6 x 0.76 m, bar 0.24 / 0.22 off centre)
+    cands, click, _ = _teach_view("kitchen1", "cabinet_door_middle")
+    around = [c for c in cands if c.contains(click, margin_m=0.03)]
+    assert around
+    taught = mapping.door_features(max(around, key=lambda c: c.width_m * c.height_m), click)
+    print("taught", taught)
+    # a door of another size stored as well (0.45 m wide, as kitchen2's): never the answer
+    other = mapping.DoorFeatures(0.76, 0.45, 0.48, 0.17, 0.2)
+    stored = {"taught": taught, "other": other}
+    results = {}
+    # from 30 cm to the side (and 1.5 m back: from 1.2 m the body hides the door's lower
+    # part and no rectangle closes); the same door design in kitchen4: moved 1.5 m, turned
+    # 90 degrees about the vertical, in another kitchen
+    for name, view in (
+        ("side", ("kitchen1", "cabinet_door_middle", 0.3, 1.5)),
+        ("moved", ("kitchen4", "door_left_hinged", 0.0)),
+    ):
+        c, p, _ = _teach_view(*view)
+        got = mapping.recall(c, p, stored)
+        results[name] = got
+        print(name, got.door_id, round(got.similarity, 3), got.features)
+        assert got.door_id == "taught", name
+        assert got.similarity >= 0.22, name  # measured 0.24-0.25 (identical: 0.25)
+        seen = (got.features.door_width, got.features.handle_offset_y)
+        assert np.allclose(seen, (taught.door_width, taught.handle_offset_y), atol=0.03), name
+    # the other door alone is not recalled
+    c, p, _ = _teach_view("kitchen4", "door_left_hinged")
+    with pytest.raises(NotFoundError):
+        mapping.recall(c, p, {"other": other})
+
+
+@pytest.mark.parametrize(("kitchen", "obj", "q"), [("kitchen1", "drawer_middle_left", 0.25)])
+def test_a_pulled_out_drawer_front_is_a_candidate(kitchen: str, obj: str, q: float) -> None:
+    with SimRobot(SimConfig(kitchen=kitchen, seed=0)) as r:
+        spec = next(o for o in r.world.kitchen.objects if o.name == obj)
+        r.world.set_opening(f"{kitchen}/{obj}", q)
+        X = spec.X_world_object()
+        R = X.rotation_matrix()
+        true = X.position + q * R[:, 0]  # the front's centre, pulled out along its normal
+        base = true + 1.3 * R[:, 0]
+        r.reset_base(
+            BasePose(float(base[0]), float(base[1]), float(np.arctan2(-R[1, 0], -R[0, 0])))
+        )
+        r.point_head(true)
+        frame = r.capture()
+    K = frame.intrinsics.matrix()
+    cands = mapping.detect_door_candidates(frame.depth_m, frame.rgb, K, frame.X_world_camera)
+    facing = [c for c in cands if float(c.X_world_door.rotation_matrix()[:, 0] @ R[:, 0]) > 0.99]
+    assert facing
+    best = min(facing, key=lambda c: float(np.linalg.norm(c.X_world_door.position - true)))
+    err = float(np.linalg.norm(best.X_world_door.position - true))
+    print(f"{obj} out {q} m: centre error {err:.3f} m, {best.width_m:.3f} x {best.height_m:.3f}")
+    assert err <= 0.03
+    assert abs(best.width_m - spec.width_m) <= 0.03
+    assert abs(best.height_m - spec.height_m) <= 0.03
