@@ -680,3 +680,49 @@ def test_a_pulled_out_drawer_front_is_a_candidate(kitchen: str, obj: str, q: flo
     assert err <= 0.03
     assert abs(best.width_m - spec.width_m) <= 0.03
     assert abs(best.height_m - spec.height_m) <= 0.03
+
+
+# --- reconstruction precision and recall per object kind, simulator frames -----------------
+
+RECONSTRUCTION_CASES = {
+    # kind: (score_reconstruction arguments, least precision, least recall); measured in
+    # docs/perception.md (1.00 / 0.39, 0.97 / 0.88, 0.91 / 0.95, 0.97 / 0.60)
+    "drawer": ({"kitchen": "kitchen1", "name": "drawer_top_left", "q_max": 0.3}, 0.95, 0.3),
+    "cabinet_door": (
+        {"kitchen": "kitchen1", "name": "cabinet_door_middle", "q_max": 1.2, "side_m": -0.5},
+        0.93,
+        0.8,
+    ),
+    "dishwasher": ({"kitchen": "kitchen1", "name": "dishwasher", "q_max": 1.2}, 0.87, 0.9),
+    "fridge": (
+        {"kitchen": "kitchen2", "name": "fridge", "q_max": 1.2, "distance_m": 1.8, "side_m": -0.5},
+        0.93,
+        0.5,
+    ),
+}
+LOOK_OUT_M = {"drawer": 0.0, "cabinet_door": 0.25, "dishwasher": 0.2, "fridge": 0.3}
+
+
+@pytest.mark.parametrize("kind", sorted(RECONSTRUCTION_CASES))
+def test_reconstruction_precision_and_recall_per_object_kind(kind: str) -> None:
+    from robot_iface.eval._reconstruction import score_reconstruction
+
+    args, min_precision, min_recall = RECONSTRUCTION_CASES[kind]
+    s = score_reconstruction(**args, look_at_m=LOOK_OUT_M[kind])  # type: ignore[arg-type]
+    print(f"{kind}: precision {s.precision:.3f} recall {s.recall:.3f} ({s.n_points} points)")
+    assert s.n_clouds == 12
+    assert s.precision >= min_precision
+    assert s.recall >= min_recall
+
+
+def test_part_score_counts_points_near_the_truth() -> None:
+    from robot_iface.eval._reconstruction import score_part
+
+    gen = np.random.default_rng(5)
+    truth = gen.uniform(0.0, 0.3, (4000, 3)) * np.array([1.0, 1.0, 0.0])  # a square face
+    half = truth[truth[:, 0] < 0.15]
+    stray = np.array([[0.1, 0.1, 0.2]] * len(half))  # 20 cm off the face
+    precision, recall = score_part(np.vstack([half, stray]), truth)
+    assert abs(precision - 0.5) < 1e-9
+    assert 0.45 < recall < 0.6  # half the face (and the voxels just beyond its half)
+    assert score_part(np.zeros((0, 3)), truth) == (0.0, 0.0)
