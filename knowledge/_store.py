@@ -271,6 +271,26 @@ def _check_var(name: str) -> None:
 
 
 # embedded / in-memory Oxigraph --------------------------------------------------------------
+#: Attempts (and the pause between them, seconds) of a read-only open of a store that another
+#: process holds: it may be compacting, and a file listed a moment ago is then gone.
+READ_ONLY_ATTEMPTS, READ_ONLY_PAUSE_S = 5, 0.2
+
+
+def _open_read_only(path: Path) -> ox.Store:
+    """``ox.Store.read_only``, retried while the holder's compaction races the open."""
+    for attempt in range(READ_ONLY_ATTEMPTS):
+        try:
+            return ox.Store.read_only(str(path))
+        except RuntimeError as exc:  # RocksDB: "Corruption: ... .sst" mid-compaction
+            if attempt == READ_ONLY_ATTEMPTS - 1:
+                raise StoreError(
+                    f"cannot open the map store {path} read-only: it changed under the open "
+                    f"{READ_ONLY_ATTEMPTS} times (another process is writing it): {exc}"
+                ) from exc
+            time.sleep(READ_ONLY_PAUSE_S)
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
 class OxigraphBackend:
     """An Oxigraph store in this process: on disk (``path``) or in memory (``path=None``).
 
@@ -286,9 +306,11 @@ class OxigraphBackend:
             if path is None:
                 self._store = ox.Store()
             elif read_only:
-                self._store = ox.Store.read_only(str(path))
+                self._store = _open_read_only(path)
             else:
                 self._store = ox.Store(str(path))
+        except StoreError:
+            raise
         except OSError as exc:
             text = str(exc)
             if "lock" in text.lower():
