@@ -17,7 +17,7 @@ import numpy.typing as npt
 
 import mapping
 from articulation._pose import Pose
-from articulation.errors import InvalidInputError
+from articulation.errors import InvalidInputError, NotFoundError
 from knowledge import ArticulatedObjectRecord, HandleRecord, SemanticMap
 from robot_iface.robot import BasePose, RGBDFrame, Robot
 
@@ -208,6 +208,7 @@ def scan_room(
     write: bool = True,
     split_fronts: bool = True,
     look_up: bool = True,
+    replace_prior: bool = False,
 ) -> ScanResult:
     """Scan the room from where the robot stands and write fronts and handles as the prior map.
 
@@ -239,6 +240,11 @@ def scan_room(
         tall unit continuing above the view), take one more frame looking above it and
         replace that front by the taller one the split finds with it
         (:func:`_look_above_cut_fronts`); the other fronts keep the first split.
+    replace_prior : before writing, remove the kitchen's objects that no scan wrote (IRIs
+        not under ``<kitchen_iri>/scan/``: a spec-written prior), with everything they own
+        (``SemanticMap.remove``: handles, models, episodes), so the skills start from the
+        scanned prior alone. Objects of an earlier scan are kept (and their IRIs may be
+        written again). Off by default: learned models are not thrown away unasked.
     """
     targets = (
         default_head_targets(robot)
@@ -335,6 +341,15 @@ def scan_room(
             length=float(det.length_m),
         )
         objects.append(ScannedObject(record, handle, det, cand, own))
+    if write and replace_prior:
+        scanned = f"{kitchen_iri}/scan/"
+        try:
+            old = [o.iri for o in smap.list_objects(kitchen=kitchen_iri)]
+        except NotFoundError:
+            old = []
+        prior = [iri for iri in old if not iri.startswith(scanned)]
+        if prior:
+            smap.remove(*prior, robot=robot_name)
     if write and objects:
         smap.put(*[r for o in objects for r in (o.record, o.handle)], robot=robot_name)
     return ScanResult(

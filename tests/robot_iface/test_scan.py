@@ -726,3 +726,28 @@ def test_part_score_counts_points_near_the_truth() -> None:
     assert abs(precision - 0.5) < 1e-9
     assert 0.45 < recall < 0.6  # half the face (and the voxels just beyond its half)
     assert score_part(np.zeros((0, 3)), truth) == (0.0, 0.0)
+
+
+def test_the_scan_replaces_the_spec_written_prior_the_skills_start_from(robot: SimRobot) -> None:
+    from robot_iface.service._sim import DATA, entity_safe, write_sim_prior
+    from robot_iface.tasks import _object_prior
+
+    smap = SemanticMap.open("memory:")
+    kitchen = str(DATA[entity_safe("kitchen1")])
+    assert write_sim_prior(smap, robot.world.prior_map(), kitchen="kitchen1") == 6
+    spec_iris = {o.iri for o in smap.list_objects(kitchen=kitchen)}
+    result = scan_room(robot, smap, kitchen, replace_prior=True)
+    left = {o.iri for o in smap.list_objects(kitchen=kitchen)}
+    assert left == {o.record.iri for o in result.objects}
+    assert not left & spec_iris and smap.validate() == []
+    # a skill's prior of a scanned object comes from the scan: the drawer's handle
+    true = robot.world.handle_pose("kitchen1/drawer_top_left").position
+    obj = min(result.objects, key=lambda o: float(np.linalg.norm(o.handle.pose.position - true)))  # type: ignore[union-attr]
+    prior, handle = _object_prior(smap, obj.record.iri)
+    assert prior.kind == "drawer" and handle.iri == obj.handle.iri
+    assert np.linalg.norm(prior.X_world_handle.position - true) <= 0.02
+    # without replace_prior the spec-written objects stay beside the scanned ones
+    again = SemanticMap.open("memory:")
+    write_sim_prior(again, robot.world.prior_map(), kitchen="kitchen1")
+    scan_room(robot, again, kitchen)
+    assert spec_iris <= {o.iri for o in again.list_objects(kitchen=kitchen)}
