@@ -66,6 +66,21 @@ def test_demo_learns_then_reopens_from_the_map_and_records(
     ):
         assert path in ents, (path, sorted(ents))
         assert "sim_time" in ents[path], path
+    # learning on the time line: observed vs model trajectory, the posterior over the model
+    # kinds; the robot's base and gripper; the learned model drawn on its object
+    learning = [e for e in ents if e.startswith("/learning/") and OBJECT in e]
+    assert any(e.endswith("/observed") for e in learning), sorted(ents)
+    assert any(e.endswith("/model") for e in learning), sorted(ents)
+    for path in (
+        "/plots/posterior/prismatic",
+        "/plots/posterior/revolute",
+        "/robot/base",
+        "/robot/gripper",
+    ):
+        assert path in ents, (path, sorted(ents))
+        assert "sim_time" in ents[path], path
+    for path in ("axis", "range", "trajectory"):
+        assert f"/map/kitchen1/{OBJECT}/model/{path}" in ents, (path, sorted(ents))
 
     # The map persisted: a second run on the same store re-opens from memory, no learning.
     assert main([*args, "--seed", "1"]) == 0
