@@ -728,7 +728,13 @@ def test_part_score_counts_points_near_the_truth() -> None:
     assert score_part(np.zeros((0, 3)), truth) == (0.0, 0.0)
 
 
-def test_the_scan_replaces_the_spec_written_prior_the_skills_start_from(robot: SimRobot) -> None:
+def test_the_scan_replaces_the_spec_written_prior_the_skills_start_from() -> None:
+    # a fresh world: the module's robot has been moved and its doors opened by other tests
+    with SimRobot(SimConfig(kitchen="kitchen1", seed=0)) as robot:
+        _replace_prior(robot)
+
+
+def _replace_prior(robot: SimRobot) -> None:
     from robot_iface.service._sim import DATA, entity_safe, write_sim_prior
     from robot_iface.tasks import _object_prior
 
