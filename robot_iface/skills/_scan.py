@@ -28,6 +28,7 @@ __all__ = [
     "default_head_targets",
     "look_for_handle",
     "scan_room",
+    "write_scan",
 ]
 
 NOMINAL_DEPTH_M = 0.5
@@ -341,7 +342,36 @@ def scan_room(
             length=float(det.length_m),
         )
         objects.append(ScannedObject(record, handle, det, cand, own))
-    if write and replace_prior:
+    if write:
+        write_scan(smap, objects, kitchen_iri, robot_name=robot_name, replace_prior=replace_prior)
+    return ScanResult(
+        layout, tuple(objects), tuple(detections), tuple(candidates), tuple(frames), single
+    )
+
+
+def write_scan(
+    smap: SemanticMap,
+    objects: Sequence[ScannedObject],
+    kitchen_iri: str,
+    *,
+    robot_name: str = "artimap",
+    replace_prior: bool = False,
+) -> list[str]:
+    """Write scanned objects and their handles to the map (what :func:`scan_room` does
+    with ``write=True``).
+
+    With ``replace_prior``, the kitchen's objects no scan wrote (IRIs not under
+    ``<kitchen_iri>/scan/``) are first removed with everything they own
+    (``SemanticMap.remove``, its own transaction); then every object and handle is
+    written in one ``smap.put``.
+
+    Returns
+    -------
+    list of str : the IRIs of the removed spec-written objects (empty without
+        ``replace_prior``).
+    """
+    prior: list[str] = []
+    if replace_prior:
         scanned = f"{kitchen_iri}/scan/"
         try:
             old = [o.iri for o in smap.list_objects(kitchen=kitchen_iri)]
@@ -350,11 +380,9 @@ def scan_room(
         prior = [iri for iri in old if not iri.startswith(scanned)]
         if prior:
             smap.remove(*prior, robot=robot_name)
-    if write and objects:
+    if objects:
         smap.put(*[r for o in objects for r in (o.record, o.handle)], robot=robot_name)
-    return ScanResult(
-        layout, tuple(objects), tuple(detections), tuple(candidates), tuple(frames), single
-    )
+    return prior
 
 
 @dataclass(frozen=True, slots=True, eq=False)
