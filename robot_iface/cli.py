@@ -18,7 +18,17 @@ from articulation.errors import ArtimapError
 __all__ = ["build_parser", "main"]
 
 #: The command modules, in the order their commands appear in ``--help``.
-COMMAND_MODULES: tuple[str, ...] = ("learn", "map", "sim", "serve", "client", "viz", "eval", "demo")
+COMMAND_MODULES: tuple[str, ...] = (
+    "learn",
+    "map",
+    "sim",
+    "serve",
+    "client",
+    "viz",
+    "eval",
+    "demo",
+    "scan",
+)
 
 Handler = Callable[[argparse.Namespace], int]
 
