@@ -10,6 +10,7 @@ import contextlib
 import io
 import json
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -117,3 +118,25 @@ def test_a_store_held_by_another_process_is_named_and_left_alone(
     cap = capsys.readouterr()
     assert code == 2 and cap.out == ""
     assert "is in use by another process" in cap.err and "artimap serve" in cap.err
+
+
+def test_a_scan_without_handles_exits_1_and_keeps_the_prior(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import robot_iface.skills._scan as scan_module
+
+    store = str(tmp_path / "store")
+    with SemanticMap.open(store) as smap, SimRobot(SimConfig(kitchen="kitchen1")) as sim:
+        write_sim_prior(smap, sim.world.prior_map(), kitchen="kitchen1")
+        spec = {o.iri for o in smap.list_objects(kitchen=KITCHEN_IRI)}
+    # a room where nothing is found (the frames are not looked at)
+    empty = SimpleNamespace(objects=(), frames=(), fronts=())
+    monkeypatch.setattr(scan_module, "scan_room", lambda *a, **k: empty)
+    code = main(["scan", "--sim", "kitchen1", "--map", store, "--replace-prior"])
+    cap = capsys.readouterr()
+    assert code == 1
+    assert "no handle found in kitchen1: nothing written, the map is unchanged" in cap.err
+    assert "0 objects with handles found, nothing written" in cap.out
+    # the store was closed by the command, and the spec prior is still there
+    with SemanticMap.open(store) as smap:
+        assert {o.iri for o in smap.list_objects(kitchen=KITCHEN_IRI)} == spec
