@@ -202,3 +202,82 @@ def test_place_base_covering_with_a_torso_lift(rmap: ReachabilityMap) -> None:
         robot, rmap, [hyp], [pre, grasp], lifts_m=(0.0, 1.5), joint_margin_rad=0.0
     )
     assert cands and cands[0].lift_m == pytest.approx(1.5)
+
+
+class _BodyCylinder:
+    """A robot body stand-in: the arm touches it with the gripper within 0.62 m of the
+    base's vertical axis (``self_clearance`` < 0 there)."""
+
+    def __init__(self, robot: KinematicRobot) -> None:
+        self.robot = robot
+
+    def spheres_base(self, q: np.ndarray) -> np.ndarray:
+        return np.zeros((0, 4))
+
+    def self_clearance(self, q: np.ndarray, *, lift_m: float = 0.0) -> float:
+        p = self.robot.forward_kinematics(q).position
+        return float(np.hypot(p[0], p[1]) - 0.62)
+
+
+def test_place_base_covering_keeps_the_arm_clear_of_the_robot_body(
+    rmap: ReachabilityMap,
+) -> None:
+    # a drawer pulled 0.4 m towards the robot: the end of the pull brings the hand near
+    # the body; only the prefix of the path the arm follows clear of it counts
+    robot = KinematicRobot()
+    q = grasp_orientation(0.0).as_quat()
+    grasp, pre = Pose((1.9, 0.0, 0.8), q), Pose((1.78, 0.0, 0.8), q)
+    pulled = tuple(Pose((1.9 - s, 0.0, 0.8), q) for s in np.linspace(0, 0.4, 6))
+    hyp = [PathHypothesis("drawer", 1.0, pulled, np.zeros((0, 3)), keep_clear=False)]
+    kw = {"joint_margin_rad": 0.0, "bound_slack": -1.0, "max_checks": 6}
+    free = place_base_covering(robot, rmap, hyp, [pre, grasp], **kw)  # type: ignore[arg-type]
+    assert free and free[0].score == pytest.approx(1.0)
+    body = _BodyCylinder(robot)
+    cands = place_base_covering(
+        robot,
+        rmap,
+        hyp,
+        [pre, grasp],
+        geometry=body,
+        keep_body_clear=True,
+        **kw,  # type: ignore[arg-type]
+    )
+    assert cands
+    clear_m = BasePlacementConfig().arm_body_clearance_m
+    for c in cands:
+        # the approach solutions keep the gap ...
+        assert all(body.self_clearance(qj) >= clear_m for qj in c.joints)
+        # ... and the path counts only as far as the hand stays clear of the body
+        d = np.array([np.hypot(t.position[0] - c.base.x, t.position[1] - c.base.y) for t in pulled])
+        ok = np.cumprod(d >= 0.62 + clear_m - 0.01)
+        assert c.score <= ok.sum() / len(pulled) + 1e-9, (c.base, c.score, d)
+    assert max(c.score for c in cands) < 1.0  # the whole pull is never clear of the body
+
+
+def test_place_base_covering_can_require_a_pregrasp_clear_of_the_world(
+    rmap: ReachabilityMap,
+) -> None:
+    # an obstacle where the wrist stands at the pre-grasp (the hand and wrist spheres lie
+    # behind the tool frame along the approach): no base pose has a free pre-grasp
+    robot = KinematicRobot()
+    q = grasp_orientation(0.0).as_quat()
+    grasp, pre = Pose((1.9, 0.0, 0.8), q), Pose((1.78, 0.0, 0.8), q)
+    hyp = [PathHypothesis("still", 1.0, (grasp,), np.zeros((0, 3)), keep_clear=False)]
+    wrist = Box(Pose(np.array([1.78 - 0.2, 0.0, 1.1])), np.array([0.03, 0.03, 0.3]))
+    world = CollisionWorld([wrist])
+    kw = {"joint_margin_rad": 0.0, "world": world}
+    assert place_base_covering(robot, rmap, hyp, [pre, grasp], **kw)  # type: ignore[arg-type]
+    blocked = place_base_covering(
+        robot,
+        rmap,
+        hyp,
+        [pre, grasp],
+        clear_pregrasp=True,
+        **kw,  # type: ignore[arg-type]
+    )
+    assert blocked == []
+    # the same obstacle beside the path: a clear pre-grasp exists
+    beside = CollisionWorld([Box(Pose(np.array([1.78, 0.5, 1.1])), np.array([0.03, 0.03, 0.3]))])
+    assert place_base_covering(
+        robot, rmap, hyp, [pre, grasp], joint_margin_rad=0.0, world=beside, clear_pregrasp=True
+    )
