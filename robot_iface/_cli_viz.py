@@ -27,28 +27,6 @@ def register(subparsers: Any) -> None:
     p.set_defaults(handler=run_viz)
 
 
-def _open_read_only(store: str, attempts: int = 5) -> Any:
-    """A store another process holds, opened read-only. The read-only view is taken from
-    the files as they are: when the holder compacts them at that moment (e.g. just after
-    it opened the store) the view names a file already gone; it is taken again."""
-    import time
-
-    from articulation.errors import StoreError
-    from knowledge import SemanticMap
-
-    last: Exception | None = None
-    for attempt in range(attempts):
-        try:
-            return SemanticMap.open(store, create=False, read_only=True, agent="artimap-viz")
-        except (RuntimeError, OSError) as exc:  # StoreError is an OSError
-            last = exc
-            time.sleep(0.2 * (attempt + 1))
-    raise StoreError(
-        f"could not open the map store {store} read-only while another process holds it "
-        f"({attempts} attempts): {last}"
-    )
-
-
 def run_viz(args: argparse.Namespace) -> int:
     """Handler of ``artimap viz``."""
     from articulation.errors import InvalidInputError, StoreError
@@ -62,7 +40,8 @@ def run_viz(args: argparse.Namespace) -> int:
     except StoreError as exc:
         if "locked" not in str(exc):
             raise
-        smap = _open_read_only(args.map)
+        # the store retries a read-only view taken while the holder compacts its files
+        smap = SemanticMap.open(args.map, create=False, read_only=True, agent="artimap-viz")
     with smap, recorder_from_args(args, application="artimap-map") as rec:
         rec.set_time(0.0)
         objects = smap.list_objects()
