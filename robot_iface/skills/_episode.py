@@ -1520,7 +1520,6 @@ def _operate_known_object(
             if q_seen is not None and moved(q_seen, q_cur):
                 _log.info("%s: the released part moved to %.3f (left at %.3f)", name, q_seen, q_cur)
                 q_cur = q_seen
-        q_start = q_cur
         plan = _plan_segment(
             robot, model, X_off0, q_cur, q_to, rmap, world, cfg, prior, name, q_closed,
             own_points=own_points,
@@ -1605,17 +1604,6 @@ def _operate_known_object(
             if q_seen is not None and (q_seen - q_to) * way >= -tol_q:
                 q_cur = q_seen
                 return end(None, f"reached (slipped, the part moved on to {q_seen:.3f})")
-        if (
-            r.failure is FailureMode.IK_FAILURE
-            and r.steps_done == 0
-            and segment + 1 < n_segments
-            and abs(q_cur - q_start) > tol_q
-        ):
-            # grasped elsewhere than the piece was planned from (the part was pushed, or
-            # seen badly), and the path does not track from there: release, plan again
-            _log.info("%s: no path from the grasp at %.3f; placing the base again", name, q_cur)
-            motion.safe_stop(q_home)
-            continue
         if r.failure is not None or abs(q_to - q_cur) <= tol_q:
             return end(r.failure, r.detail)
         motion.safe_stop(q_home)
