@@ -28,7 +28,7 @@ from articulation import (
 from robot_iface.robot import BasePose, Robot
 from robot_iface.skills._drive import _drive
 from robot_iface.skills._failure import FailureMode, SkillOutcome
-from robot_iface.skills._geometry import CollisionWorld, own_arm_points
+from robot_iface.skills._geometry import CollisionWorld
 from robot_iface.skills._grasp import (
     _R_HANDLE_GRIPPER,
     GraspConfig,
@@ -479,21 +479,15 @@ def _choose_base(  # noqa: PLR0917
     approach: Sequence[Pose],
     world: CollisionWorld,
     cfg: EpisodeConfig,
-    *,
-    operating: bool = False,
-    clear_pregrasp: bool = False,
 ) -> CoverageCandidate | None:
     """The verified base pose (and torso lift, from the current height or one of
     ``torso_heights_m``) that covers the most of the hypotheses; None if none reaches the
-    approach (with ``clear_pregrasp``: with the arm at the pre-grasp clear of ``world``).
-    ``operating`` (a piece of a known path): the arm keeps clear of the robot's own body
-    along it (``BasePlacementConfig.arm_body_clearance_m``)."""
+    approach."""
     now = robot.torso_height()
     lifts = [0.0, *[h - now for h in cfg.torso_heights_m if abs(h - now) >= 0.02]]
     cands = place_base_covering(
         robot, rmap, hypotheses, approach, world=world, config=cfg.placement, lifts_m=lifts,
-        reachable_from=robot.base_pose().as_array()[:2], clear_pregrasp=clear_pregrasp,
-        keep_body_clear=operating,
+        reachable_from=robot.base_pose().as_array()[:2],
     )  # fmt: skip
     return cands[0] if cands else None
 
@@ -664,9 +658,6 @@ def _explore_object(
     phases = _Phases(robot)
     bases: list[BasePose] = []
     empty = np.zeros((0, 7))
-    # the scan was taken from here: the arm's own links seen in it are no obstacles (they
-    # may leave the base no way round an open part when the part is operated from the map)
-    own_points = world.points_world[own_arm_points(robot, world.points_world)]
 
     def finish(  # noqa: PLR0917
         failure: FailureMode | None,
@@ -832,11 +823,7 @@ def _explore_object(
     speed = max(float(np.linalg.norm(np.asarray(model.tangent(q_open))[:3])), 1e-6)
     q_reopen = q_open - sign * min(cfg.range_end_margin_m / speed, 0.5 * abs(q_open - q_closed))
 
-    def via_map(name: str, q_from: float, q_to: float, *, let_go: bool = False) -> PhaseResult:
-        if let_go:
-            # the hand still holds the part: the bar leaves between the open fingers before
-            # the arm retracts (backing off along its turned axis drags a light door shut)
-            _let_go(motion, cfg, model, trajectory)
+    def via_map(name: str, q_from: float, q_to: float) -> PhaseResult:
         motion.safe_stop(q_home)
         rep = operate_known_object(
             robot,
@@ -851,7 +838,6 @@ def _explore_object(
             config=cfg,
             on_observation=on_observation,
             name=name,
-            own_points=own_points,
         )
         return phases.end(name, rep.phase.failure, rep.phase.q_reached, rep.phase.detail)
 
@@ -859,8 +845,8 @@ def _explore_object(
         ph = via_map("close", q_open, q_closed)
     else:
         c = close_along_model(motion, model, q_closed=q_closed, config=cfg.close)
-        if c.failure in _CLOSE_VIA_MAP:
-            ph = via_map("close", c.q_reached, q_closed, let_go=True)
+        if c.failure is FailureMode.WORKSPACE_LIMIT:
+            ph = via_map("close", c.q_reached, q_closed)
             holding = False
         else:
             ph = phases.end("close", c.failure, c.q_reached, c.detail)
@@ -871,7 +857,7 @@ def _explore_object(
             motion, model, q_to=q_reopen, on_observation=on_observation, config=cfg.replay
         )
         if r.failure is FailureMode.IK_FAILURE:
-            ph = via_map("reopen", r.q_reached, q_reopen, let_go=True)
+            ph = via_map("reopen", r.q_reached, q_reopen)
             holding = False
         else:
             ph = phases.end("reopen", r.failure, r.q_reached, r.detail)
@@ -882,20 +868,13 @@ def _explore_object(
     q_now = ph.q_reached if ph.q_reached is not None else q_reopen
     if holding:
         c2 = close_along_model(motion, model, q_closed=q_closed, config=cfg.close)
-        if c2.failure in _CLOSE_VIA_MAP:
-            ph = via_map("close_again", c2.q_reached, q_closed, let_go=True)
+        if c2.failure is FailureMode.WORKSPACE_LIMIT:
+            ph = via_map("close_again", c2.q_reached, q_closed)
         else:
             ph = phases.end("close_again", c2.failure, c2.q_reached, c2.detail)
     else:
         ph = via_map("close_again", q_now, q_closed)
     return finish(ph.failure, sel, trajectory, X_grasp, q_closed, q_open)
-
-
-#: A close along the model with the hand still holding the part that ends in one of these
-#: goes on from the learned model instead (release, base placement, grasp, joint-space
-#: follower): the arm at the end of its reach after an opening may find no IK on, or
-#: stall, pushing from the posture the opening left it in.
-_CLOSE_VIA_MAP = (FailureMode.WORKSPACE_LIMIT, FailureMode.BLOCKED)
 
 
 def _rest_of_path(  # noqa: PLR0917
@@ -1420,7 +1399,6 @@ def operate_known_object(
     config: EpisodeConfig | None = None,
     on_observation: ObservationHook | None = None,
     name: str = "reopen",
-    own_points: FloatArray | None = None,
 ) -> ReplayOutcome:
     """Open or close a known object along ``model`` from ``q_from`` to ``q_to`` in joint space.
 
@@ -1434,16 +1412,14 @@ def operate_known_object(
     model). A part seen at ``q_to`` (a released door falls open) ends the operation there.
     Each piece: grasp, follow in joint space, release, retract. The torso returns to its
     height at the start. Door paths are grasped with the hand turn their base placement
-    verified (``GraspConfig.seed_turn``). ``own_points`` (M, 3): points of ``world``'s
-    cloud that are the robot's own arm as it stood at the scan (``own_arm_points``); the
-    base placements ignore them.
+    verified (``GraspConfig.seed_turn``).
     """
     torso0 = robot.torso_height()
     try:
         return _operate_known_object(
             robot, model, prior=prior, q_closed=q_closed, q_from=q_from, q_to=q_to,
             rmap=rmap, world=world, rng=rng, config=config, on_observation=on_observation,
-            name=name, own_points=own_points,
+            name=name,
         )  # fmt: skip
     finally:
         if abs(robot.torso_height() - torso0) > 1e-3:
@@ -1464,7 +1440,6 @@ def _operate_known_object(
     config: EpisodeConfig | None = None,
     on_observation: ObservationHook | None = None,
     name: str = "reopen",
-    own_points: FloatArray | None = None,
 ) -> ReplayOutcome:
     """``operate_known_object`` at the torso height it chooses."""
     cfg = config or EpisodeConfig()
@@ -1503,9 +1478,7 @@ def _operate_known_object(
             robot, model, q_closed, q_closed + out * search, front_closed, q_closed, look_at
         )
 
-    moved = partial(_seen_elsewhere, model=model, cfg=cfg, way=way)
-    n_segments = max(1, cfg.operate_max_segments)
-    for segment in range(n_segments):
+    for segment in range(max(1, cfg.operate_max_segments)):
         left_open_door = model.kind == "revolute" and abs(q_cur - q_closed) > 2 * tol_q
         if segment or left_open_door:
             # released (part-way, or a door left open): it may have moved on (a door falls
@@ -1517,13 +1490,13 @@ def _operate_known_object(
             if q_seen is not None and (q_seen - q_to) * way >= -tol_q:
                 q_cur = q_seen
                 return end(None, f"reached (the released part moved on to {q_seen:.3f})")
-            if q_seen is not None and moved(q_seen, q_cur):
+            steps0 = (cfg.regrasp_steps_rad if model.kind == "revolute" else cfg.regrasp_steps_m)[0]
+            if q_seen is not None and abs(q_seen - q_cur) > steps0:
                 _log.info("%s: the released part moved to %.3f (left at %.3f)", name, q_seen, q_cur)
                 q_cur = q_seen
         plan = _plan_segment(
-            robot, model, X_off0, q_cur, q_to, rmap, world, cfg, prior, name, q_closed,
-            own_points=own_points,
-        )  # fmt: skip
+            robot, model, X_off0, q_cur, q_to, rmap, world, cfg, prior, name, q_closed
+        )
         if plan is None:
             detail = "no base pose reaches the trajectory"
             if segment:
@@ -1553,16 +1526,6 @@ def _operate_known_object(
                 _locate_along_model, robot, model, q_closed, q_closed + out * search,
                 front_closed, q_closed, X_world_handle.position,
             )  # fmt: skip
-            q_there = locate()
-            if q_there is not None and (q_there - q_to) * way >= -tol_q:
-                q_cur = q_there
-                return end(None, f"reached (the released part moved on to {q_there:.3f})")
-            if q_there is not None and moved(q_there, q_cur) and segment + 1 < n_segments:
-                # seen from the new base elsewhere than planned for (pushed while the arm
-                # retracted, or seen badly before): place the base again for where it is
-                _log.info("%s: the part stands at %.3f, not at %.3f", name, q_there, q_cur)
-                q_cur = q_there
-                continue
             fallback = [q_cur, *[q_cur - out * dq for dq in steps], q_cur + out * steps[0]]
             fallback = [q for q in fallback if (q - q_closed) * out >= 0]
             got, q_got = _grasp_along_model(
@@ -1610,20 +1573,6 @@ def _operate_known_object(
     return end(FailureMode.WORKSPACE_LIMIT, "too many base re-placements")
 
 
-def _seen_elsewhere(
-    q_seen: float, q_left: float, *, model: ArticulationModel, cfg: EpisodeConfig, way: float
-) -> bool:
-    """Is a released part seen at ``q_seen`` elsewhere than where it was left (``q_left``)
-    for planning the next piece of a path going in direction ``way`` (+1 or -1)? More than
-    the first re-grasp step either way, or pushed back against ``way`` (a retracting arm, a
-    spring) by more than ``regrasp_same_*`` (the camera's doubt): a base chosen for
-    ``q_left`` may not reach it there."""
-    revolute = model.kind == "revolute"
-    step = (cfg.regrasp_steps_rad if revolute else cfg.regrasp_steps_m)[0]
-    same = cfg.regrasp_same_rad if revolute else cfg.regrasp_same_m
-    return abs(q_seen - q_left) > step or (q_seen - q_left) * way < -same
-
-
 #: The hand turned half a turn about its approach axis (the other way to hold a bar).
 _FLIP = Pose(np.zeros(3), Rotation.from_euler("z", np.pi).as_quat())
 
@@ -1640,8 +1589,6 @@ def _plan_segment(  # noqa: PLR0917
     prior: ObjectPrior,
     name: str,
     q_closed: float,
-    *,
-    own_points: FloatArray | None = None,
 ) -> tuple[CoverageCandidate, Pose, float] | None:
     """The base pose (and torso lift) from which the longest piece of the rest of the path
     from ``q_cur`` to ``q_to`` is reachable, with the hand turn that reaches it (the grasp
@@ -1654,29 +1601,20 @@ def _plan_segment(  # noqa: PLR0917
 
     The base keeps clear of the part swept along all of the rest, else along only
     ``operate_clear_*`` of it (each in turn; the piece then ends there). Of all these, the
-    one reaching furthest is taken; one that reaches ``q_to`` ends the search. The
-    points of ``own_points`` (the robot's arm seen in the scan) are left out of the
-    placement's world.
+    one reaching furthest is taken; one that reaches ``q_to`` ends the search.
     """
     way = 1.0 if q_to >= q_cur else -1.0
     parts = cfg.operate_clear_rad if model.kind == "revolute" else cfg.operate_clear_m
     clear_ends = [q_to] + [q_cur + way * d for d in parts if d < abs(q_to - q_cur)]
     # the part where it stands is an obstacle of the drive there (the map's box is closed)
-    cloud = world.points_world
-    if own_points is not None and len(own_points) and len(cloud):
-        from scipy.spatial import cKDTree
-
-        d, _ = cKDTree(np.asarray(own_points, dtype=np.float64)).query(cloud)
-        cloud = cloud[np.asarray(d) > 1e-6]
     world = CollisionWorld(
         world.boxes,
-        np.concatenate([cloud, _swept_by_model(model, q_cur, q_cur, prior)]),
+        np.concatenate([world.points_world, _swept_by_model(model, q_cur, q_cur, prior)]),
         world.margin_m,
     )
     best_plan: tuple[CoverageCandidate, Pose, float] | None = None
     best_gain = 0.0
     hands = [X_off, X_off @ _FLIP] if model.kind == "revolute" else [X_off]
-    door_open = model.kind == "revolute" and abs(q_cur - q_closed) > cfg.min_progress_rad
     if model.kind == "revolute" and abs(q_cur - q_closed) > cfg.min_progress_rad:
         # a door left open: the hand may hold the bar turned back towards square to the
         # front, as the compliant wrist held it while opening (``hand_turn_ratio``)
@@ -1696,11 +1634,7 @@ def _plan_segment(  # noqa: PLR0917
             hyp = PathHypothesis(
                 "model", 1.0, tuple(targets), _swept_by_model(model, q_cur, q_clear, prior)
             )
-            # a door stands open next to the arm: its pre-grasp must be clear of the leaf
-            cand = _choose_base(
-                robot, rmap, [hyp], [X_pre, targets[0]], world, cfg,
-                operating=model.kind == "revolute", clear_pregrasp=door_open,
-            )  # fmt: skip
+            cand = _choose_base(robot, rmap, [hyp], [X_pre, targets[0]], world, cfg)
             k = -1 if cand is None else round(cand.coverage[0] * len(qs)) - 1
             if cand is None or k < 1:
                 continue

@@ -26,7 +26,6 @@ __all__ = [
     "GripperGeometry",
     "RobotGeometry",
     "default_geometry",
-    "own_arm_points",
     "scan_points",
 ]
 
@@ -70,9 +69,8 @@ class RobotGeometry(Protocol):
         """(K, 4) sphere centres (metres, base frame) and radii."""
         ...
 
-    def self_clearance(self, q: FloatArray, *, lift_m: float = 0.0) -> float:
-        """Smallest gap (metres) between the arm and the robot's own body (inf if unknown),
-        with the torso (and the arm on it) ``lift_m`` higher than now."""
+    def self_clearance(self, q: FloatArray) -> float:
+        """Smallest gap (metres) between the arm and the robot's own body (inf if unknown)."""
         ...
 
 
@@ -106,7 +104,7 @@ class GripperGeometry:
         radii[0] = self.finger_radius_m
         return np.column_stack([centres, radii])
 
-    def self_clearance(self, q: FloatArray, *, lift_m: float = 0.0) -> float:
+    def self_clearance(self, q: FloatArray) -> float:
         """The hand alone knows nothing of the robot's body: always ``inf``."""
         return float("inf")
 
@@ -287,27 +285,24 @@ class ArmGeometry:
         c = a + _SPH_T[:, None] * (b - a)
         return np.column_stack([c, _SPH_R + self.inflate_m])
 
-    def _body(self, lift_m: float = 0.0) -> CollisionWorld:
+    def _body(self) -> CollisionWorld:
         h = round(float(self.robot.torso_height()), 4)
-        key = -1.0 - round(h + lift_m, 4)
+        key = -1.0 - h
         body = self._bodies.get(key)
         if body is None:
             tc, th = self.torso_box
-            X_mount = Pose(np.array([0.0, 0.0, lift_m])) @ Pose.from_matrix(self.X_base_mount())
-            torso = Box(X_mount @ Pose(np.asarray(tc)), np.asarray(th))
+            torso = Box(
+                Pose.from_matrix(self.X_base_mount()) @ Pose(np.asarray(tc)), np.asarray(th)
+            )
             bc, bh = self.base_box
             body = CollisionWorld([torso, Box(Pose(np.asarray(bc)), np.asarray(bh))], margin_m=0.0)
             self._bodies[key] = body
         return body
 
-    def self_clearance(self, q: FloatArray, *, lift_m: float = 0.0) -> float:
-        """Smallest gap (metres) between the forearm, wrist and hand and the robot's body,
-        with the torso ``lift_m`` higher than now (the arm and the torso column rise, the
-        base does not)."""
+    def self_clearance(self, q: FloatArray) -> float:
+        """Smallest gap (metres) between the forearm, wrist and hand and the robot's body."""
         s = self.spheres_base(q)[_SPH_LINK >= _PANDA_SELF_FROM]
-        if lift_m:
-            s[:, 2] += lift_m
-        return self._body(lift_m).clearance(s)
+        return self._body().clearance(s)
 
 
 def default_geometry(robot: Robot) -> RobotGeometry:
@@ -405,22 +400,6 @@ class CollisionWorld:
         return CollisionWorld(self.boxes, np.concatenate([self.points_world, pts]), self.margin_m)
 
 
-def own_arm_points(robot: Robot, points_world: FloatArray, *, margin_m: float = 0.05) -> np.ndarray:
-    """(N,) mask of the points (N, 3) (world frame) within ``margin_m`` of the arm's link
-    spheres where the arm stands now: the robot itself, never an obstacle (all False for
-    an arm whose links are unknown, ``GripperGeometry``)."""
-    pts = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
-    own = np.zeros(len(pts), dtype=bool)
-    geometry = default_geometry(robot)
-    if len(pts) == 0 or not isinstance(geometry, ArmGeometry):
-        return own
-    sph = geometry.spheres_base(np.asarray(robot.arm_state().positions, dtype=np.float64))
-    centres = robot.base_pose().as_pose().transform_points(sph[:, :3])
-    for idx in cKDTree(pts).query_ball_point(centres, r=sph[:, 3] + margin_m):
-        own[idx] = True
-    return own
-
-
 def scan_points(
     robot: Robot,
     *,
@@ -439,8 +418,7 @@ def scan_points(
     ``height_m``; the fused cloud (world frame) keeps one point per ``voxel_m`` cell and
     drops the floor (below ``min_height_m``) and the robot itself: the base (a cylinder of
     ``base_radius_m`` up to ``base_height_m``) and the arm (within ``arm_radius_m`` of the
-    hand and of the line from above the base centre to the hand). An elbow off that line
-    stays in the cloud: ``own_arm_points`` finds it.
+    hand and of the line from above the base centre to the hand).
 
     Returns
     -------

@@ -17,9 +17,8 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +28,7 @@ from scipy.spatial.transform import Rotation
 from articulation import FloatArray, Pose
 from articulation.errors import DegenerateDataError, InvalidInputError
 from robot_iface.robot import BasePose, Robot
-from robot_iface.skills._geometry import CollisionWorld, RobotGeometry, default_geometry
+from robot_iface.skills._geometry import CollisionWorld
 
 __all__ = [
     "BaseCandidate",
@@ -362,10 +361,6 @@ class BasePlacementConfig:
     clearance_m : extra gap to obstacles and to the swept volume of the moving part.
     min_score : every target must score at least this.
     max_candidates : how many to return, best first.
-    arm_body_clearance_m : with ``place_base_covering(keep_body_clear=True)``, the arm's IK
-        solutions for the approach and along the paths count only where the arm keeps this
-        gap (metres) to the robot's own body (``RobotGeometry.self_clearance``): a path
-        that ends with the forearm against the torso leaves no collision-free retraction.
     """
 
     max_distance_m: float = 1.2
@@ -376,7 +371,6 @@ class BasePlacementConfig:
     clearance_m: float = 0.05
     min_score: float = 0.3
     max_candidates: int = 60
-    arm_body_clearance_m: float = 0.03
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -729,12 +723,9 @@ def _ik_prefix(
     targets: Sequence[Pose],
     seed: FloatArray | None,
     limits: tuple[FloatArray, FloatArray, float, float],
-    *,
-    free: Callable[[FloatArray], bool] | None = None,
 ) -> list[FloatArray]:
     """Joint solutions of the leading targets IK reaches in order (the first seeded by
-    ``seed``, each further one by the last; no jump between them above the limit; each
-    ``free`` if given).
+    ``seed``, each further one by the last; no jump between them above the limit).
 
     ``limits``: (lower, upper, max_joint_jump_rad, joint_margin_rad)."""
     lower, upper, max_joint_jump_rad, joint_margin_rad = limits
@@ -748,28 +739,9 @@ def _ik_prefix(
             break
         if np.any(q < lower + joint_margin_rad) or np.any(q > upper - joint_margin_rad):
             break
-        if free is not None and not free(q):
-            break
         path.append(q)
         seed = q
     return path
-
-
-def _world_clearance(
-    world: CollisionWorld, geometry: RobotGeometry, base: BasePose, lift_m: float, q: FloatArray
-) -> float:
-    """The arm's smallest gap (metres) to ``world`` at ``q`` from ``base``, the torso
-    ``lift_m`` higher than now."""
-    sph = np.array(geometry.spheres_base(np.asarray(q, dtype=np.float64)))
-    sph[:, 2] += lift_m
-    sph[:, :3] = base.as_pose().transform_points(sph[:, :3])
-    return float(world.clearance(sph))
-
-
-def _body_clear(geometry: RobotGeometry, lift_m: float, clearance_m: float, q: FloatArray) -> bool:
-    """Does the arm at ``q`` (the torso ``lift_m`` higher) keep ``clearance_m`` to the
-    robot's own body?"""
-    return bool(geometry.self_clearance(q, lift_m=lift_m) >= clearance_m)
 
 
 def _track_prefix(
@@ -780,7 +752,6 @@ def _track_prefix(
     limits: tuple[FloatArray, FloatArray, float, float],
     *,
     iterations: int = 8,
-    free: Callable[[FloatArray], bool] | None = None,
 ) -> list[FloatArray]:
     """Joint solutions of the leading targets a local IK tracker reaches in order.
 
@@ -788,8 +759,7 @@ def _track_prefix(
     previous solution and kept ``joint_margin_rad`` inside the limits: the way the
     equilibrium-point controller moves along a path (no branch flips), and much cheaper
     than a global IK where the path leaves the workspace. A target counts as reached
-    within 2 mm and 0.02 rad after at most ``iterations`` steps, and only where ``free``
-    holds (if given).
+    within 2 mm and 0.02 rad after at most ``iterations`` steps.
     """
     lower, upper, max_jump, margin = limits
     lo, hi = lower + margin, upper - margin
@@ -825,8 +795,6 @@ def _track_prefix(
             q = np.clip(q + step, lo, hi)
         if not reached or float(np.max(np.abs(q - q_start))) > max_jump:
             break
-        if free is not None and not free(q):
-            break
         path.append(q.copy())
     return path
 
@@ -848,9 +816,6 @@ def place_base_covering(
     joint_margin_rad: float = 0.1,
     diversity_m: float = 0.12,
     diversity_rad: float = 0.3,
-    geometry: RobotGeometry | None = None,
-    keep_body_clear: bool = False,
-    clear_pregrasp: bool = False,
 ) -> list[CoverageCandidate]:
     """Base poses (best first) that reach the approach and as much of the paths as possible.
 
@@ -863,11 +828,7 @@ def place_base_covering(
     lifts ``lifts_m``); candidates are then verified with IK in that order (along the
     approach and along each hypothesis of at least ``verify_weight`` (normalised), seeded
     by the previous solution; no joint jump above ``max_joint_jump_rad``, no joint within
-    ``joint_margin_rad`` of a limit; with ``keep_body_clear`` none with the arm closer
-    than ``config.arm_body_clearance_m`` to the robot's own body by ``geometry`` (default
-    ``default_geometry(robot)``); with ``clear_pregrasp``, the whole arm at the first
-    approach pose, the pre-grasp, also clear of ``world`` (by its margin): a part left
-    open stands near the arm; lighter hypotheses keep the map's estimate). The
+    ``joint_margin_rad`` of a limit; lighter hypotheses keep the map's estimate). The
     search stops after ``max_checks`` verified candidates (spread by ``diversity_m`` /
     ``diversity_rad``), or as soon as the best verified score is within ``bound_slack`` of
     the next candidate's map estimate (the map's estimate bounds what IK finds).
@@ -949,7 +910,6 @@ def place_base_covering(
     ranked.sort(key=lambda t: (-t[0], -t[1], abs(t[5])))
     lower, upper = (np.asarray(a, dtype=np.float64) for a in robot.arm_joint_limits())
     limits = (lower, upper, max_joint_jump_rad, joint_margin_rad)
-    geo = geometry if geometry is not None else default_geometry(robot)
     out: list[CoverageCandidate] = []
     tried: list[FloatArray] = []
     for est_k, mean_k, x, y, yaw, lift, per_k in ranked:
@@ -971,23 +931,11 @@ def place_base_covering(
         X_bw = Pose(np.array([0.0, 0.0, -lift])) @ base.as_pose().inverse()
         # IK returns the first solution it finds, which may lie near a joint limit: seed
         # it again from the middle of the joint ranges before giving up
-        body_ok = (
-            partial(_body_clear, geo, lift, cfg.arm_body_clearance_m) if keep_body_clear else None
-        )
         q_app: list[FloatArray] = []
-        seeds: list[FloatArray | None] = [None, (lower + upper) / 2]
-        if clear_pregrasp and world is not None:
-            gen = np.random.default_rng(len(tried))
-            seeds += [gen.uniform(lower, upper) for _ in range(3)]
-        for seed in seeds:
-            q_app = _ik_prefix(robot, X_bw, approach_world, seed, limits, free=body_ok)
-            if len(q_app) == len(approach_world) and (
-                not clear_pregrasp
-                or world is None
-                or _world_clearance(world, geo, base, lift, q_app[0]) >= world.margin_m
-            ):
+        for seed in (None, (lower + upper) / 2):
+            q_app = _ik_prefix(robot, X_bw, approach_world, seed, limits)
+            if len(q_app) == len(approach_world):
                 break
-            q_app = []
         if len(q_app) < len(approach_world):
             continue
         cov = []
@@ -998,7 +946,7 @@ def place_base_covering(
             # the path starts at the grasp (the last approach pose): skip a repeat of it
             tg = list(h.targets)
             skip = 1 if tg[0].isclose(approach_world[-1], atol_m=1e-4, atol_rad=1e-3) else 0
-            q_h = _track_prefix(robot, X_bw, tg[skip:], q_app[-1], limits, free=body_ok)
+            q_h = _track_prefix(robot, X_bw, tg[skip:], q_app[-1], limits)
             cov.append((len(q_h) + skip) / len(tg))
         score = float(np.dot(weights, cov))
         out.append(CoverageCandidate(base, score, tuple(cov), np.array(q_app), est_k, lift, mean_k))
